@@ -1,0 +1,24 @@
+"""Array-API dispatch: the controller runs under `jax.numpy` (training) and `numpy` (robot).
+
+No module of the controller imports JAX at import time; `namespace` picks `jax.numpy`
+only when it is handed a JAX array (or tracer), so `lmpc_jax.deploy` stays numpy-only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def namespace(*arrays):
+    """Return `jax.numpy` if any argument is a JAX array or tracer, else `numpy`."""
+    for a in arrays:
+        mod = type(a).__module__
+        if mod.startswith("jax") or mod.startswith("jaxlib"):
+            import jax.numpy as jnp
+
+            return jnp
+    return np
+
+
+def where(xp, cond, a, b):
+    return xp.where(cond, a, b)

@@ -1,0 +1,272 @@
+"""Augmented Random Search, V2-t (Mania et al. 2018), as one jitted iteration.
+
+An iteration: N antithetic directions delta_k; 2N perturbed matrices M +- nu delta_k
+(each pair shares its tracks and initial states: common random numbers), plus the
+unperturbed M for monitoring; rollouts vmapped over policies x tracks and scanned over
+the episode; the top b directions by max(r+, r-) give
+
+    M <- M + lr / (b sigma_R) * sum_k (r+_k - r-_k) delta_k        (through optax)
+
+with sigma_R the std of the 2b selected returns. Observation statistics (running mean
+and std over every state visited) are updated after the step. Returns never contain
+NaN: a diverged rollout counts as a fall and keeps only its finite rewards.
+
+`ARSHyper` (lr, noise, top_frac) is pytree data, so `jax.vmap` over it trains several
+configurations in one compiled call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from lmpc_jax import policy
+from lmpc_jax.tracks import sample_tracks
+
+
+@dataclasses.dataclass(frozen=True)
+class ARSConfig:
+    """Static ARS settings (shapes and lengths)."""
+
+    n_directions: int = 16
+    """N, antithetic perturbation directions per iteration"""
+    tracks_per_direction: int = 2
+    """tracks (each with its own start) every direction is rolled out on"""
+    episode_seconds: float = 10.0
+    """episode length (s); 10 s = the paper's 10,000 steps of 1 ms"""
+    normalize_observations: bool = True
+    """running mean/std normalisation of observations (ARS V2)"""
+    preserve_policy: bool = True
+    """when the statistics change, re-express M and a0 so that the physical policy
+    a = a0 + K (s - mu) is unchanged (the update still happens in whitened space);
+    False is plain ARS V2, where a change of statistics changes the policy"""
+
+    def __post_init__(self):
+        if not isinstance(self.n_directions, int) or self.n_directions < 1:
+            raise ValueError(f"n_directions={self.n_directions!r} must be an integer >= 1")
+        if not isinstance(self.tracks_per_direction, int) or self.tracks_per_direction < 1:
+            raise ValueError(
+                f"tracks_per_direction={self.tracks_per_direction!r} must be an integer >= 1")
+        if not (self.episode_seconds > 0 and self.episode_seconds <= 600):
+            raise ValueError(f"episode_seconds={self.episode_seconds!r} must be in (0, 600] s")
+
+
+@struct.dataclass
+class ARSHyper:
+    """Hyperparameters as data (vmappable): learning rate, exploration noise, top-b share."""
+
+    lr: jax.Array
+    noise: jax.Array
+    top_frac: jax.Array
+
+    @classmethod
+    def create(cls, lr=0.03, noise=0.04, top_frac=0.5):
+        for name, v, lo, hi in (("lr", lr, 0.0, 10.0), ("noise", noise, 0.0, 10.0),
+                                ("top_frac", top_frac, 0.0, 1.0)):
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                fv = None
+            if fv is not None and not (lo < fv <= hi):
+                raise ValueError(f"{name}={v!r} is out of range; allowed: {lo:g} < {name} <= {hi:g}")
+        return cls(jnp.asarray(lr, jnp.float32), jnp.asarray(noise, jnp.float32),
+                   jnp.asarray(top_frac, jnp.float32))
+
+
+@struct.dataclass
+class ObsStats:
+    """Running observation statistics: count, mean (n,), sum of squared deviations (n,)."""
+
+    count: jax.Array
+    mean: jax.Array
+    m2: jax.Array
+
+    def std(self, floor):
+        return jnp.maximum(jnp.sqrt(self.m2 / jnp.maximum(self.count, 1.0)), floor)
+
+
+@struct.dataclass
+class ARSState:
+    params: dict
+    obs_stats: ObsStats
+    opt_state: optax.OptState
+    key: jax.Array
+    iteration: jax.Array
+
+
+def make_optimizer(lr):
+    return optax.inject_hyperparams(optax.sgd)(learning_rate=lr)
+
+
+def merge_stats(stats: ObsStats, n, s1, s2, center) -> ObsStats:
+    """Chan's parallel update with a batch given as sums of (x - center) and squares."""
+    n = n.astype(jnp.float32)
+    safe_n = jnp.maximum(n, 1.0)
+    batch_mean = center + s1 / safe_n
+    batch_m2 = jnp.maximum(s2 - s1 * s1 / safe_n, 0.0)
+    total = stats.count + n
+    delta = batch_mean - stats.mean
+    mean = stats.mean + delta * n / jnp.maximum(total, 1.0)
+    m2 = stats.m2 + batch_m2 + delta * delta * stats.count * n / jnp.maximum(total, 1.0)
+    keep = n > 0
+    return ObsStats(count=jnp.where(keep, total, stats.count),
+                    mean=jnp.where(keep, mean, stats.mean), m2=jnp.where(keep, m2, stats.m2))
+
+
+def renormalise(params, mu, sigma, preserve: bool):
+    """Set new normalisation statistics; with `preserve`, keep a(s) unchanged."""
+    if not preserve:
+        return {**params, "mu": mu, "sigma": sigma}
+    K = policy.physical_gains(params)
+    new = {**params, "a0": params["a0"] + K @ (mu - params["mu"]), "mu": mu, "sigma": sigma}
+    return policy.with_gains(new, K)
+
+
+def rollout(env, params, track, key, n_steps: int):
+    """One episode of the linear policy: per-rollout sums only (memory is O(1) in length).
+
+    Returns dict: ret, fell (bool), distance (m), alive steps, obs sums about params['mu'].
+    """
+    state = env.reset(key, track)
+    n_obs = state.obs.shape[-1]
+
+    def body(carry, _):
+        st, acc = carry
+        alive = acc["alive"]
+        obs = st.obs
+        new = env.policy_step(st, params)
+        fell_now = new.done > 0
+        r = jnp.where(alive, new.reward, 0.0)
+        dev = jnp.where(alive, obs - params["mu"], 0.0)
+        acc = {
+            "ret": acc["ret"] + r,
+            "alive": alive & ~fell_now,
+            "steps": acc["steps"] + alive.astype(jnp.int32),
+            "s1": acc["s1"] + dev,
+            "s2": acc["s2"] + dev * dev,
+            "distance": jnp.where(alive, new.metrics["distance"], acc["distance"]),
+        }
+        # a fallen robot is frozen: its (possibly non-finite) state is never used again
+        st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
+        return (st, acc), None
+
+    acc0 = {"ret": jnp.zeros(()), "alive": jnp.ones((), bool), "steps": jnp.zeros((), jnp.int32),
+            "s1": jnp.zeros(n_obs), "s2": jnp.zeros(n_obs), "distance": jnp.zeros(())}
+    (_, acc), _ = jax.lax.scan(body, (state, acc0), None, length=n_steps)
+    finite = jnp.isfinite(acc["ret"])
+    return {"ret": jnp.where(finite, acc["ret"], 0.0), "fell": ~acc["alive"],
+            "distance": jnp.where(jnp.isfinite(acc["distance"]), acc["distance"], 0.0),
+            "steps": acc["steps"], "s1": jnp.where(jnp.isfinite(acc["s1"]), acc["s1"], 0.0),
+            "s2": jnp.where(jnp.isfinite(acc["s2"]), acc["s2"], 0.0)}
+
+
+def batched_rollouts(env, params_batch, tracks, keys, n_steps):
+    """vmap of `rollout` over a flat batch: params (R, ...), tracks (R, ...), keys (R,)."""
+    return jax.vmap(lambda p, t, k: rollout(env, p, t, k, n_steps))(params_batch, tracks, keys)
+
+
+def n_episode_steps(env, cfg: ARSConfig) -> int:
+    return max(1, int(round(cfg.episode_seconds / env.dt)))
+
+
+def init_state(params, key, lr) -> ARSState:
+    """ARS state from (numpy or jax) policy params."""
+    params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
+    n = params["mu"].shape[0]
+    stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
+    opt_state = make_optimizer(lr).init(params["M"])
+    return ARSState(params=params, obs_stats=stats, opt_state=opt_state, key=key,
+                    iteration=jnp.zeros((), jnp.int32))
+
+
+def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState,
+              hyper: ARSHyper):
+    """One ARS iteration: sample, roll out, rank, update M, update observation stats.
+
+    Returns (new_state, metrics dict of scalars).
+    """
+    N, T = cfg.n_directions, cfg.tracks_per_direction
+    n_steps = n_episode_steps(env, cfg)
+    params = state.params
+    M = params["M"]
+    key, k_dir, k_trk, k_rst = jax.random.split(state.key, 4)
+    deltas = jax.random.normal(k_dir, (N,) + M.shape)
+    # tracks and reset keys: row k for direction k (shared by +/-), row N for the mean policy
+    tracks = sample_tracks(k_trk, pool, (N + 1, T), start_range)
+    rkeys = jax.random.split(k_rst, (N + 1) * T).reshape(N + 1, T, -1)
+
+    Ms = jnp.concatenate([M + hyper.noise * deltas, M - hyper.noise * deltas, M[None]], 0)
+    which = jnp.concatenate([jnp.arange(N), jnp.arange(N), jnp.array([N])])  # (2N+1,)
+    R = (2 * N + 1) * T
+    Ms_flat = jnp.repeat(Ms, T, axis=0)
+    rows = jnp.repeat(which, T)
+    cols = jnp.tile(jnp.arange(T), 2 * N + 1)
+    trk_flat = jax.tree_util.tree_map(lambda a: a[rows, cols], tracks)
+    keys_flat = rkeys[rows, cols]
+    pb = {k: jnp.broadcast_to(v, (R,) + v.shape) for k, v in params.items() if k != "M"}
+    pb["M"] = Ms_flat
+    out = batched_rollouts(env, pb, trk_flat, keys_flat, n_steps)
+
+    ret = out["ret"].reshape(2 * N + 1, T).mean(axis=1)
+    r_plus, r_minus, r_mean = ret[:N], ret[N:2 * N], ret[2 * N]
+    b = jnp.clip(jnp.round(hyper.top_frac * N), 1, N)
+    score = jnp.maximum(r_plus, r_minus)
+    rank = jnp.argsort(jnp.argsort(-score))
+    sel = (rank < b).astype(jnp.float32)
+    sel_r = jnp.concatenate([r_plus * sel, r_minus * sel])
+    mean_sel = jnp.sum(sel_r) / (2 * b)
+    var_sel = jnp.sum(jnp.concatenate([sel, sel]) * (sel_r - mean_sel) ** 2) / (2 * b)
+    sigma_r = jnp.maximum(jnp.sqrt(var_sel), 1e-6)
+    step = jnp.tensordot(sel * (r_plus - r_minus), deltas, axes=1) / (b * sigma_r)
+    ok = jnp.all(jnp.isfinite(step))
+    step = jnp.where(ok, step, 0.0)
+    opt = make_optimizer(hyper.lr)
+    opt_state = state.opt_state
+    opt_state = opt_state._replace(hyperparams={**opt_state.hyperparams, "learning_rate": hyper.lr})
+    updates, new_opt_state = opt.update(-step, opt_state, M)
+    new_M = optax.apply_updates(M, updates)
+    new_M = jnp.where(jnp.all(jnp.isfinite(new_M)), new_M, M)
+
+    stats = state.obs_stats
+    if cfg.normalize_observations:
+        n_vis = jnp.sum(out["steps"])
+        stats = merge_stats(stats, n_vis, jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0),
+                            params["mu"])
+        new_mu, new_sigma = stats.mean, stats.std(std_floor)
+    else:
+        new_mu, new_sigma = params["mu"], params["sigma"]
+    new_params = renormalise({**params, "M": new_M}, new_mu, new_sigma, cfg.preserve_policy)
+    new_state = ARSState(params=new_params, obs_stats=stats, opt_state=new_opt_state, key=key,
+                         iteration=state.iteration + 1)
+    fell = out["fell"].reshape(2 * N + 1, T)
+    dist = out["distance"].reshape(2 * N + 1, T)
+    metrics = {
+        "reward_mean": jnp.mean(ret[:2 * N]),
+        "reward_max": jnp.max(ret[:2 * N]),
+        "reward_policy": r_mean,
+        "distance_policy": jnp.mean(dist[2 * N]),
+        "distance_mean": jnp.mean(dist[:2 * N]),
+        "falls_policy": jnp.mean(fell[2 * N].astype(jnp.float32)),
+        "falls_perturbed": jnp.mean(fell[:2 * N].astype(jnp.float32)),
+        "sigma_r": sigma_r,
+        "update_norm": jnp.linalg.norm(updates),
+        "env_steps": jnp.sum(out["steps"]),
+    }
+    return new_state, metrics
+
+
+def collect_stats(env, params, pool, start_range, key, n_rollouts: int, n_steps: int):
+    """Observation statistics from rollouts of `params` (to warm-start normalisation)."""
+    k1, k2 = jax.random.split(key)
+    tracks = sample_tracks(k1, pool, (n_rollouts,), start_range)
+    keys = jax.random.split(k2, n_rollouts)
+    pb = {k: jnp.broadcast_to(v, (n_rollouts,) + v.shape) for k, v in params.items()}
+    out = batched_rollouts(env, pb, tracks, keys, n_steps)
+    n = params["mu"].shape[0]
+    stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
+    return merge_stats(stats, jnp.sum(out["steps"]), jnp.sum(out["s1"], 0),
+                       jnp.sum(out["s2"], 0), params["mu"]), out

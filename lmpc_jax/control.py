@@ -1,0 +1,73 @@
+"""One control step, written once against the array API (numpy on a robot, jax in training).
+
+observation -> normalise -> a = M s -> semi-ellipse at each leg's phase -> foot targets ->
+inverse kinematics -> joint targets q*. The joint PD law tau = kp (q* - q) - kd qdot is
+applied by the actuators at every physics substep (see `pd_torque`).
+
+Controller state (dict): phase (gait clock in [0, 1)) and support_pitch / support_roll
+(rad), the support-plane estimate.
+"""
+
+from __future__ import annotations
+
+from lmpc_jax import gait, policy
+from lmpc_jax._xp import namespace
+
+
+#: a foot is in contact when its clearance above the terrain is below this (m)
+CONTACT_CLEARANCE = 0.005
+
+
+def initial_state(n_legs: int, xp=None):
+    """Controller state at the start of an episode: phase 0, flat support, feet down."""
+    if xp is None:
+        import numpy as xp
+    zero = xp.asarray(0.0)
+    return {"phase": zero, "support_pitch": zero, "support_roll": zero,
+            "contact": xp.ones((n_legs,), dtype=bool)}
+
+
+def foot_contacts(robot, track_bp, foot_pos):
+    """Contact switches from the feet's positions (..., n_legs, 3) over the track: bool."""
+    from lmpc_jax import terrain
+
+    ground = terrain.height(track_bp, foot_pos[..., 0])
+    return foot_pos[..., 2] - robot.foot_radius - ground < CONTACT_CLEARANCE
+
+
+def perceive(robot, ctrl_state, s, dt: float):
+    """Refresh the support-plane estimate from the sensors and form the observation.
+
+    Returns (new_ctrl_state, obs (n,)). dt: control period (s).
+    """
+    touchdown = gait.touchdowns(ctrl_state["phase"], robot.gait.frequency, dt, robot.n_legs)
+    ctrl_state = robot.support_update(ctrl_state, s, touchdown)
+    return ctrl_state, robot.observe(s, ctrl_state)
+
+
+def actuate(robot, action, ctrl_state, s, dt: float):
+    """Joint targets q* for `action` at the current phase; advance the phase clock.
+
+    Returns (joint_targets (nu,), new_ctrl_state).
+    """
+    phase = ctrl_state["phase"]
+    targets = robot.joint_targets(action, phase, s)
+    return targets, {**ctrl_state, "phase": gait.advance(phase, robot.gait.frequency, dt)}
+
+
+def control_step(robot, params, ctrl_state, s, dt: float):
+    """One control step: perceive, a = policy(obs), actuate.
+
+    Returns (joint_targets, new_ctrl_state, obs, action). s: the robot's sensors
+    (robot.sensors(qpos, qvel, contact)); dt: control period (s).
+    """
+    ctrl_state, obs = perceive(robot, ctrl_state, s, dt)
+    action = policy.act(params, obs)
+    targets, ctrl_state = actuate(robot, action, ctrl_state, s, dt)
+    return targets, ctrl_state, obs, action
+
+
+def pd_torque(q_target, q, qdot, kp, kd, limit):
+    """Joint PD law (N m): clip(kp (q* - q) - kd qdot, -limit, limit)."""
+    xp = namespace(q_target, q, qdot)
+    return xp.clip(kp * (q_target - q) - kd * qdot, -limit, limit)

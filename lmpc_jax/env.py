@@ -1,0 +1,138 @@
+"""The JAX environment: pure `reset(key, track) -> State` and `step(State, action) -> State`.
+
+MJX physics substeps under one control step: the support patches follow the feet, the
+actuators apply the joint PD law, optional pushes act on the torso. `State` is brax's
+`State` (pipeline_state = mjx.Data), so the environment also serves brax's trainers
+(see `BraxEnv`).
+
+The environment's action is the policy's action (step length, shifts...); the gait, IK
+and PD live inside the step, as on the robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import State
+from mujoco import mjx
+
+from lmpc_jax import control, terrain
+from lmpc_jax.reward import reward_and_done
+
+#: padded number of pushes an episode can carry
+MAX_PUSHES = 4
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LmpcEnv:
+    """A robot on a batch-able terrain track, simulated in MJX."""
+
+    robot: object
+    model: mujoco.MjModel
+    mjx_model: object
+    foot_sites: np.ndarray
+    patch_mocap: np.ndarray
+    torso_body: int
+    dt: float  #: control period (s)
+
+    @classmethod
+    def create(cls, robot, model: mujoco.MjModel | None = None):
+        model = robot.load_model() if model is None else model
+        foot_sites = np.array(
+            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites])
+        patch = np.array([
+            model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)]
+            for n in robot.patch_bodies])
+        torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        return cls(robot=robot, model=model, mjx_model=mjx.put_model(model),
+                   foot_sites=foot_sites, patch_mocap=patch, torso_body=int(torso),
+                   dt=robot.control_dt(model))
+
+    # -- physics ------------------------------------------------------------------
+    def _place_patches(self, d, track):
+        foot_x = d.site_xpos[self.foot_sites, 0]
+        pos, quat = terrain.patch_pose(track, foot_x)
+        return d.replace(mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
+                         mocap_quat=d.mocap_quat.at[self.patch_mocap].set(quat))
+
+    def _push(self, d, pushes):
+        t = d.time
+        active = (t >= pushes[:, 0]) & (t < pushes[:, 0] + pushes[:, 3])
+        f = jnp.sum(jnp.where(active[:, None], pushes[:, 1:3], 0.0), axis=0)
+        xfrc = d.xfrc_applied.at[self.torso_body, :2].set(f)
+        return d.replace(xfrc_applied=xfrc)
+
+    def _sensors(self, d, track):
+        contact = control.foot_contacts(self.robot, track, d.site_xpos[self.foot_sites])
+        return self.robot.sensors(d.qpos, d.qvel, contact)
+
+    # -- API ----------------------------------------------------------------------
+    def reset(self, key, track, pushes=None) -> State:
+        """Start of an episode on `track` (breakpoint dict of jax arrays).
+
+        The robot stands at x = 0 at phase 0. `key` perturbs the joints slightly
+        (+-0.01 rad), so that episodes from the same track still differ.
+        """
+        robot = self.robot
+        track = jax.tree_util.tree_map(jnp.asarray, track)
+        z0 = terrain.height(track, jnp.asarray(0.0))
+        s0 = terrain.slope_at(track, jnp.asarray(0.0))
+        qpos = robot.initial_qpos(jnp.asarray(0.0), z0, s0)
+        noise = jax.random.uniform(key, (qpos.shape[0] - 3,), minval=-0.01, maxval=0.01)
+        n_root = self.model.nq - self.model.nu
+        qpos = qpos.at[n_root:].add(noise[: self.model.nu])
+        d = mjx.make_data(self.mjx_model)
+        d = d.replace(qpos=qpos)
+        d = mjx.forward(self.mjx_model, d)
+        d = self._place_patches(d, track)
+        d = mjx.forward(self.mjx_model, d)
+        if pushes is None:
+            pushes = jnp.zeros((MAX_PUSHES, 4)).at[:, 0].set(jnp.inf)
+        ctrl = control.initial_state(robot.n_legs, xp=jnp)
+        ctrl, obs = control.perceive(robot, ctrl, self._sensors(d, track), self.dt)
+        pose = robot.torso_pose(d.qpos, d.qvel)
+        zero = jnp.zeros(())
+        return State(
+            pipeline_state=d, obs=obs, reward=zero, done=zero,
+            metrics={"distance": zero, "fell": zero},
+            info={"ctrl": ctrl, "track": track, "pushes": pushes, "x_start": pose["x"],
+                  "steps": jnp.zeros((), jnp.int32)},
+        )
+
+    def step(self, state: State, action) -> State:
+        """One control step with the policy's action (m,)."""
+        robot, info = self.robot, state.info
+        d0 = state.pipeline_state
+        track = info["track"]
+        s = self._sensors(d0, track)
+        targets, ctrl = control.actuate(robot, action, info["ctrl"], s, self.dt)
+        d = d0.replace(ctrl=targets)
+
+        def substep(d, _):
+            d = self._place_patches(d, track)
+            d = self._push(d, info["pushes"])
+            return mjx.step(self.mjx_model, d), None
+
+        d, _ = jax.lax.scan(substep, d, None, length=robot.n_substeps)
+        ctrl, obs = control.perceive(robot, ctrl, self._sensors(d, track), self.dt)
+        pose0 = robot.torso_pose(d0.qpos, d0.qvel)
+        pose = robot.torso_pose(d.qpos, d.qvel)
+        reward, done = reward_and_done(robot, pose0, pose, track)
+        finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        done = done | ~finite
+        reward = jnp.where(finite, reward, 0.0)
+        distance = jnp.where(finite, pose["x"] - info["x_start"], state.metrics["distance"])
+        metrics = {"distance": distance, "fell": done.astype(jnp.float32)}
+        info = {**info, "ctrl": ctrl, "steps": info["steps"] + 1}
+        return state.replace(pipeline_state=d, obs=obs, reward=reward,
+                             done=done.astype(jnp.float32), metrics=metrics, info=info)
+
+    def policy_step(self, state: State, params) -> State:
+        """One control step with the linear policy `params` acting on the observation."""
+        from lmpc_jax import policy
+
+        return self.step(state, policy.act(params, state.obs))
+

@@ -1,0 +1,191 @@
+"""The exported policy format: JSON (self-describing) plus a .npz of named arrays.
+
+Never pickled. `load_policy` validates everything (format version, robot, shapes, finite
+values) and raises `PolicyFileError` with one clear line otherwise. numpy only.
+
+The policy, in the orientation stored here (rows: actions, columns: observations):
+
+    a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high)
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+FORMAT = "lmpc-policy"
+FORMAT_VERSION = 1
+ORIENTATION = ("a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high); M has one row per "
+               "action and one column per observation")
+ARRAYS = ("M", "mu", "sigma", "a0", "scale", "low", "high")
+
+
+class PolicyFileError(ValueError):
+    """A policy file that cannot be used: missing, unreadable, malformed or mismatched."""
+
+
+@dataclass
+class PolicyFile:
+    robot: str
+    name: str
+    params: dict  # numpy arrays: M, mu, sigma, a0, scale, low, high
+    meta: dict
+
+
+def to_document(robot, params, name: str, meta: dict | None = None, model=None) -> dict:
+    """The JSON document of a policy (params: numpy or jax arrays)."""
+    from lmpc_jax import __version__
+    from lmpc_jax.policy import physical_gains
+
+    p = {k: np.asarray(params[k], np.float64) for k in ARRAYS}
+    model = robot.load_model() if model is None else model
+    kp = float(model.actuator_gainprm[0, 0])
+    kd = float(-model.actuator_biasprm[0, 2])
+    doc = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "name": name,
+        "robot": robot.name,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "lmpc_jax_version": __version__,
+        "policy": {
+            "orientation": ORIENTATION,
+            "M": p["M"].tolist(),
+            "physical_gains": physical_gains(p).tolist(),
+        },
+        "observation": {
+            "names": list(robot.obs_names), "units": list(robot.obs_units),
+            "mean": p["mu"].tolist(), "std": p["sigma"].tolist(),
+        },
+        "action": {
+            "names": list(robot.act_names), "units": list(robot.act_units),
+            "nominal": p["a0"].tolist(), "scale": p["scale"].tolist(),
+            "low": p["low"].tolist(), "high": p["high"].tolist(),
+        },
+        "gait": {
+            "frequency_hz": robot.gait.frequency,
+            "hip_height_m": robot.gait.hip_height,
+            "swing_height_m": robot.gait.swing_height,
+            "physics_dt_s": float(model.opt.timestep),
+            "n_substeps": robot.n_substeps,
+            "control_dt_s": robot.control_dt(model),
+            "legs_phase_offset": 0.5,
+        },
+        "joints": {
+            "names": list(robot.joint_names),
+            "kp_nm_per_rad": kp, "kd_nms_per_rad": kd,
+            "torque_limit_nm": float(model.actuator_forcerange[0, 1]),
+        },
+        "meta": meta or {},
+    }
+    return doc
+
+
+def save_policy(path: str, robot, params, name: str | None = None, meta: dict | None = None,
+                model=None) -> tuple[str, str]:
+    """Write `path` (.json) and its .npz twin atomically. Returns both paths."""
+    path = str(path)
+    if not path.endswith(".json"):
+        path += ".json"
+    name = name or os.path.splitext(os.path.basename(path))[0]
+    doc = to_document(robot, params, name, meta, model)
+    validate_document(doc, source=path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    npz = path[:-5] + ".npz"
+    tmp_json, tmp_npz = path + ".tmp", npz + ".tmp.npz"
+    with open(tmp_json, "w") as f:
+        json.dump(doc, f, indent=2)
+        f.write("\n")
+    np.savez(tmp_npz, **{k: np.asarray(params[k], np.float64) for k in ARRAYS})
+    os.replace(tmp_json, path)
+    os.replace(tmp_npz, npz)
+    return path, npz
+
+
+def _array(doc, where, key, shape, source):
+    try:
+        a = np.asarray(where[key], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        raise PolicyFileError(f"{source}: field {key!r} is missing or not numeric") from None
+    if a.shape != shape:
+        raise PolicyFileError(f"{source}: {key!r} has shape {a.shape}, expected {shape} for "
+                              f"robot {doc.get('robot')!r}")
+    if not np.all(np.isfinite(a)):
+        raise PolicyFileError(f"{source}: {key!r} contains non-finite values")
+    return a
+
+
+def validate_document(doc, source: str = "policy") -> PolicyFile:
+    """Check a policy document; returns the parsed PolicyFile or raises PolicyFileError."""
+    from lmpc_jax.robots import ROBOTS, get_robot
+
+    if not isinstance(doc, dict):
+        raise PolicyFileError(f"{source}: not a JSON object")
+    if doc.get("format") != FORMAT:
+        raise PolicyFileError(f"{source}: format {doc.get('format')!r} is not {FORMAT!r}")
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise PolicyFileError(f"{source}: format_version {doc.get('format_version')!r} is not "
+                              f"supported; this lmpc-jax reads version {FORMAT_VERSION}")
+    robot_name = doc.get("robot")
+    if robot_name not in ROBOTS:
+        raise PolicyFileError(f"{source}: robot {robot_name!r} is unknown; "
+                              f"known: {', '.join(ROBOTS)}")
+    robot = get_robot(robot_name)
+    m, n = robot.n_act, robot.n_obs
+    try:
+        pol, obs, act = doc["policy"], doc["observation"], doc["action"]
+    except (KeyError, TypeError):
+        raise PolicyFileError(f"{source}: needs 'policy', 'observation' and 'action'") from None
+    if list(obs.get("names", [])) != list(robot.obs_names):
+        raise PolicyFileError(f"{source}: observation names {obs.get('names')!r} do not match "
+                              f"robot {robot_name!r}: {list(robot.obs_names)!r}")
+    if list(act.get("names", [])) != list(robot.act_names):
+        raise PolicyFileError(f"{source}: action names {act.get('names')!r} do not match "
+                              f"robot {robot_name!r}: {list(robot.act_names)!r}")
+    params = {
+        "M": _array(doc, pol, "M", (m, n), source),
+        "mu": _array(doc, obs, "mean", (n,), source),
+        "sigma": _array(doc, obs, "std", (n,), source),
+        "a0": _array(doc, act, "nominal", (m,), source),
+        "scale": _array(doc, act, "scale", (m,), source),
+        "low": _array(doc, act, "low", (m,), source),
+        "high": _array(doc, act, "high", (m,), source),
+    }
+    if np.any(params["sigma"] <= 0):
+        raise PolicyFileError(f"{source}: observation std must be > 0, got {params['sigma']}")
+    if np.any(params["scale"] <= 0):
+        raise PolicyFileError(f"{source}: action scale must be > 0, got {params['scale']}")
+    if np.any(params["low"] > params["high"]):
+        raise PolicyFileError(f"{source}: action low {params['low']} exceeds high {params['high']}")
+    gait = doc.get("gait", {})
+    expected = {"frequency_hz": robot.gait.frequency, "hip_height_m": robot.gait.hip_height,
+                "swing_height_m": robot.gait.swing_height}
+    for key, val in expected.items():
+        got = gait.get(key)
+        if not isinstance(got, (int, float)) or not math.isclose(got, val, rel_tol=1e-9):
+            raise PolicyFileError(f"{source}: gait {key}={got!r} differs from this lmpc-jax's "
+                                  f"{robot_name} gait ({val!r})")
+    return PolicyFile(robot=robot_name, name=str(doc.get("name", "")), params=params,
+                      meta=doc.get("meta", {}))
+
+
+def load_policy(path: str) -> PolicyFile:
+    """Load and validate an exported policy (.json; a .npz path loads its .json twin)."""
+    path = str(path)
+    if path.endswith(".npz"):
+        path = path[:-4] + ".json"
+    if not os.path.exists(path):
+        raise PolicyFileError(f"policy file {path!r} does not exist")
+    try:
+        with open(path) as f:
+            doc = json.load(f)
+    except (OSError, UnicodeDecodeError) as e:
+        raise PolicyFileError(f"policy file {path!r} cannot be read: {e}") from None
+    except json.JSONDecodeError as e:
+        raise PolicyFileError(f"policy file {path!r} is not valid JSON: {e}") from None
+    return validate_document(doc, source=path)

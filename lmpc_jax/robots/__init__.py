@@ -1,0 +1,18 @@
+"""Robot descriptions: a robot is data (model file, joint map, kinematics, gait, seed gains)."""
+
+from __future__ import annotations
+
+ROBOTS = ("rabbit",)
+
+
+class UnknownRobotError(ValueError):
+    pass
+
+
+def get_robot(name: str):
+    """The RobotSpec named `name` (one of ROBOTS)."""
+    if name == "rabbit":
+        from lmpc_jax.robots.rabbit import RABBIT
+
+        return RABBIT
+    raise UnknownRobotError(f"unknown robot {name!r}; choose one of: {', '.join(ROBOTS)}")

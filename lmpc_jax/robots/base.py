@@ -1,0 +1,97 @@
+"""What every robot description provides: a frozen dataclass of constants and callables."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from importlib import resources
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Gait:
+    """Constants of the semi-elliptical gait (Sec. III-C)."""
+
+    frequency: float  #: gait cycles per second (Hz)
+    hip_height: float  #: h_d, desired hip height above the support (m)
+    swing_height: float  #: h_sf, peak swing-foot lift (m)
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """The paper's reward: Gaussian kernels exp(-w x^2) plus W * forward progress."""
+
+    roll: float
+    pitch: float
+    yaw: float
+    height: float
+    velocity: float
+    progress: float  #: W, per metre of torso travel along +x
+    nominal_velocity: float  #: v_nx (m/s)
+
+
+@dataclasses.dataclass(frozen=True)
+class Termination:
+    max_abs_pitch: float  #: rad
+    max_abs_roll: float  #: rad
+    min_height: float  #: hip height above the terrain (m)
+    max_height: float  #: m
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RobotSpec:
+    """A robot: model file, joint map, observation/action spaces, gait, seed, reward."""
+
+    name: str
+    model_file: str  #: file name in the package's mjcf data
+    obs_names: tuple[str, ...]
+    obs_units: tuple[str, ...]
+    act_names: tuple[str, ...]
+    act_units: tuple[str, ...]
+    joint_names: tuple[str, ...]  #: actuated joints, in actuator order
+    foot_sites: tuple[str, ...]
+    patch_bodies: tuple[str, ...]  #: mocap support patches, one per foot site
+    n_substeps: int  #: physics steps per control step
+    gait: Gait
+    nominal_action: np.ndarray  #: a0 (m,), added to M s
+    action_scale: np.ndarray  #: unit of the policy's output per action (m,): a = a0 + scale * M s
+    action_low: np.ndarray  #: (m,)
+    action_high: np.ndarray  #: (m,)
+    seed_gains: np.ndarray  #: K (m, n) in physical units: a = a0 + K s
+    obs_scale: np.ndarray  #: prior std of each observation (n,)
+    obs_std_floor: np.ndarray  #: smallest std used to normalise (n,)
+    reward: RewardWeights
+    termination: Termination
+    initial_height: float  #: hip height above the terrain at reset (m)
+    foot_radius: float  #: contact sphere radius of the feet (m)
+    sensors: Callable  #: (qpos, qvel, contact) -> dict of sensor arrays
+    observe: Callable  #: (sensors, ctrl_state) -> obs (n,)
+    joint_targets: Callable  #: (action, phase, sensors) -> q* (nu,)
+    support_update: Callable  #: (ctrl_state, sensors, touchdown) -> ctrl_state
+    torso_pose: Callable  #: (qpos, qvel) -> dict(x, y, z, roll, pitch, yaw, vx)
+    initial_qpos: Callable  #: (x, z_ground, slope) -> qpos (nq,)
+    kinematics: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_obs(self) -> int:
+        return len(self.obs_names)
+
+    @property
+    def n_act(self) -> int:
+        return len(self.act_names)
+
+    @property
+    def n_legs(self) -> int:
+        return len(self.foot_sites)
+
+    def model_path(self) -> str:
+        return str(resources.files("lmpc_jax.mjcf").joinpath(self.model_file))
+
+    def load_model(self):
+        import mujoco
+
+        return mujoco.MjModel.from_xml_path(self.model_path())
+
+    def control_dt(self, model) -> float:
+        return float(model.opt.timestep) * self.n_substeps

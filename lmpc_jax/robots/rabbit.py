@@ -1,0 +1,154 @@
+"""Rabbit: the planar five-link biped. Policy 3x3: (pitch, pitch rate, support pitch) ->
+(step length, x-shift, z-shift); one ellipse, the legs half a cycle apart."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lmpc_jax import gait, kinematics
+from lmpc_jax._xp import namespace
+from lmpc_jax.robots.base import Gait, RewardWeights, RobotSpec, Termination
+
+THIGH = 0.40  # m
+SHIN = 0.40  # m
+GAIT = Gait(frequency=2.0, hip_height=0.72, swing_height=0.08)
+#: largest slope estimate accepted from foot contacts (rad)
+MAX_SUPPORT_PITCH = math.radians(30.0)
+#: the two contacts must be this far apart along x for a slope estimate (m)
+MIN_CONTACT_SPACING = 0.04
+#: fraction of the torso pitch by which the ellipse frame is kept level: 1 = gravity-aligned
+#: hip frame, 0 = torso frame. Below 1 the stance hips also push the torso upright.
+LEVEL_FRACTION = 0.9
+
+
+def sensors(qpos, qvel, contact):
+    """What the robot measures: torso pitch and rate (IMU), joint angles (encoders), foot
+    contact switches (bool, (..., 2))."""
+    return {"pitch": qpos[..., 2], "pitch_rate": qvel[..., 2], "q": qpos[..., 3:7],
+            "contact": contact}
+
+
+def observe(s, ctrl_state):
+    """s = (torso pitch (rad), pitch rate (rad/s), support-plane pitch (rad))."""
+    xp = namespace(s["pitch"], ctrl_state["support_pitch"])
+    return xp.stack([s["pitch"], s["pitch_rate"], ctrl_state["support_pitch"]], axis=-1)
+
+
+def foot_targets(action, phase):
+    """Foot targets (x, z) of both legs in the gravity-aligned hip frame, (..., 2) each."""
+    xp = namespace(action, phase)
+    phases = gait.leg_phases(phase, 2)
+    step_length = action[..., 0:1]
+    x, z = gait.ellipse(phases, step_length, GAIT.hip_height, GAIT.swing_height)
+    xb, _, zb = gait.transform(x, z, xp.zeros_like(x), action[..., 1:2], 0.0, action[..., 2:3])
+    return xb, zb
+
+
+def joint_targets(action, phase, s):
+    """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right knee.
+
+    The ellipse lives in a gravity-aligned frame at the hip; it is rotated into the torso
+    frame by the measured pitch before the 2R inverse kinematics.
+    """
+    xp = namespace(action, phase, s["pitch"])
+    xb, zb = foot_targets(action, phase)
+    pitch = s["pitch"][..., None]
+    xt, zt = kinematics.rotate_pitch(xb, zb, -LEVEL_FRACTION * pitch)
+    q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
+    return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
+
+
+def feet_in_gravity_frame(s):
+    """Both feet (x, z) relative to the hip in the gravity-aligned frame, (..., 2) each."""
+    q = s["q"]
+    x, z = kinematics.fk_2r(q[..., 0::2], q[..., 1::2], THIGH, SHIN)
+    return kinematics.rotate_pitch(x, z, s["pitch"][..., None])
+
+
+def support_update(ctrl_state, s, touchdown):
+    """Support-plane pitch from forward kinematics of the last two foot contacts.
+
+    When double support begins (a foot lands while the other is still on the ground), the
+    slope of the line joining the two contact points, in the gravity frame, is the
+    support-plane pitch (positive uphill). Kept when the feet are too close along x to
+    tell (stepping in place) and between double supports.
+    """
+    xp = namespace(s["q"], ctrl_state["support_pitch"])
+    both = xp.all(s["contact"], axis=-1)
+    touchdown = both & ~xp.all(ctrl_state["contact"], axis=-1)
+    x, z = feet_in_gravity_frame(s)
+    dx = x[..., 0] - x[..., 1]
+    dz = z[..., 0] - z[..., 1]
+    ok = xp.abs(dx) > MIN_CONTACT_SPACING
+    estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
+    estimate = xp.clip(estimate, -MAX_SUPPORT_PITCH, MAX_SUPPORT_PITCH)
+    update = touchdown & ok
+    new = xp.where(update, estimate, ctrl_state["support_pitch"])
+    return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
+
+
+def torso_pose(qpos, qvel):
+    """Hip position (m), torso angles (rad) and forward velocity (m/s) from the root joints."""
+    xp = namespace(qpos)
+    zero = xp.zeros_like(qpos[..., 0])
+    return {
+        "x": qpos[..., 0], "y": zero, "z": qpos[..., 1],
+        "roll": zero, "pitch": qpos[..., 2], "yaw": zero,
+        "vx": qvel[..., 0], "vy": zero,
+    }
+
+
+def initial_qpos(x, z_ground, slope, step_length=0.1):
+    """Standing at phase 0 (left foot ahead) with both feet on a plane of the given slope."""
+    xp = namespace(x, z_ground, slope)
+    h = GAIT.hip_height
+    fx = xp.stack([0.5 * step_length * xp.ones_like(x), -0.5 * step_length * xp.ones_like(x)], -1)
+    fz = -h + fx * xp.tan(slope)[..., None]
+    q_hip, q_knee = kinematics.ik_2r(fx, fz, THIGH, SHIN)
+    zero = xp.zeros_like(x)
+    return xp.stack([x, z_ground + h, zero, q_hip[..., 0], q_knee[..., 0], q_hip[..., 1],
+                     q_knee[..., 1]], axis=-1)
+
+
+RABBIT = RobotSpec(
+    name="rabbit",
+    model_file="rabbit.xml",
+    obs_names=("torso_pitch", "torso_pitch_rate", "support_pitch"),
+    obs_units=("rad", "rad/s", "rad"),
+    act_names=("step_length", "x_shift", "z_shift"),
+    act_units=("m", "m", "m"),
+    joint_names=("left_hip", "left_knee", "right_hip", "right_knee"),
+    foot_sites=("left_foot", "right_foot"),
+    patch_bodies=("left_patch", "right_patch"),
+    n_substeps=5,
+    gait=GAIT,
+    nominal_action=np.array([0.10, 0.0, 0.0]),
+    # exploration is isotropic in these units: 4 cm of step length, 2 cm of shift
+    action_scale=np.array([0.04, 0.02, 0.02]),
+    action_low=np.array([-0.5, -0.2, -0.12]),
+    action_high=np.array([0.5, 0.2, 0.12]),
+    # eqs. 1 and 4: l = l0 + K_l theta + K_ldot theta_dot; x' = K_x (theta - alpha) + ...;
+    # z' = K_z alpha. Columns: pitch, pitch rate, support pitch.
+    seed_gains=np.array([
+        [1.20, 0.05, 0.0],
+        [0.00, 0.00, 0.0],
+        [0.00, 0.00, 0.0],
+    ]),
+    obs_scale=np.array([0.1, 0.5, 0.15]),
+    obs_std_floor=np.array([0.01, 0.05, 0.02]),
+    reward=RewardWeights(roll=45.0, pitch=45.0, yaw=35.0, height=200.0, velocity=5.0,
+                         progress=100.0, nominal_velocity=0.6),
+    termination=Termination(max_abs_pitch=math.radians(35.0), max_abs_roll=math.radians(30.0),
+                            min_height=0.45, max_height=1.0),
+    initial_height=GAIT.hip_height,
+    foot_radius=0.02,
+    sensors=sensors,
+    observe=observe,
+    joint_targets=joint_targets,
+    support_update=support_update,
+    torso_pose=torso_pose,
+    initial_qpos=initial_qpos,
+    kinematics={"thigh": THIGH, "shin": SHIN},
+)

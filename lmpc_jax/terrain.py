@@ -1,0 +1,199 @@
+"""Terrain tracks: piecewise-planar slopes along x, as arrays the controller and physics share.
+
+A track is a sequence of segments ``(slope_deg, length_m)`` starting at x = 0, z = 0, flat
+before x = 0 and after the last segment. Positive slopes rise in +x (incline).
+
+Contact model: each foot touches its own *support patch*, a plane geom on a mocap body
+that is placed, every physics substep, on the track's tangent plane under that foot.
+For point feet on a piecewise-planar track this is the track itself (up to the foot
+radius at a kink), costs one plane contact per foot whatever the track's length, and
+lets one compiled model simulate any number of different tracks at once: a track is
+data (breakpoint arrays), not model geometry. Rendering models add the track's boxes
+as visual-only geoms (`add_track_visual`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from lmpc_jax._xp import namespace
+
+#: largest slope a track may have (deg); beyond this the support-plane model and the
+#: gait constants are meaningless (and a 45 deg face is a wall for these robots).
+MAX_SLOPE_DEG = 35.0
+#: largest total length of a track's segments (m).
+MAX_TRACK_LENGTH_M = 1000.0
+#: most segments a track may have.
+MAX_SEGMENTS = 64
+
+
+class TrackSpecError(ValueError):
+    """A malformed or out-of-range track specification."""
+
+
+@dataclass(frozen=True)
+class Track:
+    """A terrain track: segments of (slope_deg, length_m) from x = 0; flat beyond."""
+
+    segments: tuple[tuple[float, float], ...]
+
+    def __post_init__(self):
+        validate_segments(self.segments)
+
+    @property
+    def length(self) -> float:
+        return float(sum(L for _, L in self.segments))
+
+    def spec(self) -> str:
+        return ",".join(f"{s:g}:{L:g}" for s, L in self.segments)
+
+
+def validate_segments(segments) -> None:
+    if len(segments) == 0:
+        raise TrackSpecError("a track needs at least one segment 'slope_deg:length_m'")
+    if len(segments) > MAX_SEGMENTS:
+        raise TrackSpecError(f"a track has at most {MAX_SEGMENTS} segments, got {len(segments)}")
+    total = 0.0
+    for i, seg in enumerate(segments):
+        if len(seg) != 2:
+            raise TrackSpecError(f"segment {i} must be (slope_deg, length_m), got {seg!r}")
+        s, L = float(seg[0]), float(seg[1])
+        if not math.isfinite(s) or abs(s) > MAX_SLOPE_DEG:
+            raise TrackSpecError(
+                f"segment {i}: slope {seg[0]!r} deg is not allowed; use a finite slope "
+                f"within +-{MAX_SLOPE_DEG:g} deg"
+            )
+        if not math.isfinite(L) or L <= 0:
+            raise TrackSpecError(
+                f"segment {i}: length {seg[1]!r} m is not allowed; use a finite length > 0"
+            )
+        total += L
+    if total > MAX_TRACK_LENGTH_M:
+        raise TrackSpecError(
+            f"track length {total:g} m exceeds the maximum of {MAX_TRACK_LENGTH_M:g} m"
+        )
+
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_SEG_RE = re.compile(rf"^\s*({_NUM})\s*:\s*({_NUM})\s*$")
+
+
+def parse_track(spec: str) -> Track:
+    """Parse ``"0:2,13:4,0:3,-13:4,0:3"`` (slope_deg:length_m, comma-separated)."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise TrackSpecError(
+            f"track spec {spec!r} is empty; expected 'slope_deg:length_m,...' e.g. '0:2,13:4,0:3'"
+        )
+    segments = []
+    for i, part in enumerate(spec.split(",")):
+        m = _SEG_RE.match(part)
+        if m is None:
+            raise TrackSpecError(
+                f"track segment {i} {part!r} is malformed; expected 'slope_deg:length_m' "
+                "with numbers, e.g. '13:4'"
+            )
+        segments.append((float(m.group(1)), float(m.group(2))))
+    return Track(tuple(segments))
+
+
+def breakpoints(track: Track, n_segments: int | None = None) -> dict[str, np.ndarray]:
+    """Breakpoint arrays of a track, padded with zero-length flat segments.
+
+    Returns ``{"x": (K+1,), "z": (K+1,), "slope": (K,)}`` in metres and radians.
+    """
+    segs = list(track.segments)
+    k = len(segs) if n_segments is None else n_segments
+    if k < len(segs):
+        raise TrackSpecError(f"track has {len(segs)} segments, more than the {k} allowed here")
+    x = [0.0]
+    z = [0.0]
+    slope = []
+    for s_deg, L in segs:
+        a = math.radians(s_deg)
+        x.append(x[-1] + L * math.cos(a))
+        z.append(z[-1] + L * math.sin(a))
+        slope.append(a)
+    while len(slope) < k:
+        x.append(x[-1])
+        z.append(z[-1])
+        slope.append(0.0)
+    return {
+        "x": np.asarray(x, np.float64),
+        "z": np.asarray(z, np.float64),
+        "slope": np.asarray(slope, np.float64),
+    }
+
+
+def stack_tracks(tracks, n_segments: int | None = None) -> dict[str, np.ndarray]:
+    """Breakpoints of several tracks padded to a common segment count, stacked on axis 0."""
+    k = max(len(t.segments) for t in tracks) if n_segments is None else n_segments
+    bps = [breakpoints(t, k) for t in tracks]
+    return {name: np.stack([b[name] for b in bps]) for name in bps[0]}
+
+
+def height(track_bp, x):
+    """Terrain height z (m) at horizontal position x (m); flat outside the segments."""
+    xp = namespace(track_bp["x"], x)
+    return xp.interp(x, track_bp["x"], track_bp["z"])
+
+
+def slope_at(track_bp, x):
+    """Slope (rad, positive uphill in +x) of the segment under x; 0 outside the track."""
+    xp = namespace(track_bp["x"], x)
+    xb = track_bp["x"]
+    i = xp.searchsorted(xb, x, side="right") - 1  # -1 before the track, K after it
+    k = track_bp["slope"].shape[-1]
+    inside = (i >= 0) & (i < k)
+    s = xp.take(track_bp["slope"], xp.clip(i, 0, k - 1))
+    return xp.where(inside, s, 0.0)
+
+
+def patch_pose(track_bp, x):
+    """Pose of the support plane under horizontal position x.
+
+    Returns ``(pos, quat)``: pos (..., 3) a point of the terrain at x, quat (..., 4) the
+    (w, x, y, z) rotation about y that tilts a z-up plane to the local slope.
+    """
+    xp = namespace(track_bp["x"], x)
+    z = height(track_bp, x)
+    a = slope_at(track_bp, x)
+    zeros = xp.zeros_like(z)
+    pos = xp.stack([x, zeros, z], axis=-1)
+    # rising in +x is a rotation of -a about +y
+    quat = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
+    return pos, quat
+
+
+def add_track_visual(spec, track: Track, thickness: float = 0.4, width: float = 1.2,
+                     before: float = 5.0, after: float = 20.0) -> None:
+    """Add the track's segments to an MjSpec as visual-only boxes (no collisions)."""
+    import mujoco
+
+    bp = breakpoints(track)
+    xs, zs = list(bp["x"]), list(bp["z"])
+    pieces = [(xs[0] - before, zs[0], xs[0], zs[0])]
+    pieces += [(xs[i], zs[i], xs[i + 1], zs[i + 1]) for i in range(len(xs) - 1)]
+    pieces.append((xs[-1], zs[-1], xs[-1] + after, zs[-1]))
+    for j, (x0, z0, x1, z1) in enumerate(pieces):
+        length = math.hypot(x1 - x0, z1 - z0)
+        if length <= 0:
+            continue
+        a = math.atan2(z1 - z0, x1 - x0)
+        n = (-math.sin(a), math.cos(a))  # upward normal of the segment
+        cx = (x0 + x1) / 2 - n[0] * thickness / 2
+        cz = (z0 + z1) / 2 - n[1] * thickness / 2
+        shade = 0.45 + 0.25 * min(abs(a) / math.radians(20), 1.0)
+        spec.worldbody.add_geom(
+            name=f"track_{j}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[length / 2, width / 2, thickness / 2],
+            pos=[cx, 0.0, cz],
+            quat=[math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0],
+            contype=0,
+            conaffinity=0,
+            rgba=[shade, 0.55, 0.45, 1.0],
+        )

@@ -1,0 +1,239 @@
+"""The training loop: ARS iterations with progress, metrics, checkpoints and export.
+
+Each run writes under its run folder: config.json, metrics.jsonl and metrics.csv (one
+row per iteration), checkpoints/ (orbax), policy.json/.npz (the exported policy).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from lmpc_jax.ars import ARSConfig
+from lmpc_jax.tracks import TrackConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """ARS training of a linear policy from the seed, on tracks of inclines and declines."""
+
+    robot: str = "rabbit"
+    """robot to train: rabbit"""
+    iterations: int = 40
+    """ARS iterations"""
+    lr: float = 0.03
+    """ARS learning rate (beta)"""
+    noise: float = 0.04
+    """ARS exploration noise (nu), in whitened units"""
+    top_frac: float = 0.5
+    """share of directions kept for the update (b / N)"""
+    ars: ARSConfig = ARSConfig()
+    tracks: TrackConfig = TrackConfig()
+    seed: int = 0
+    """PRNG seed of the run"""
+    run_dir: str = "runs/rabbit_slopes"
+    """folder of this run (config, metrics, checkpoints, exported policy)"""
+    checkpoint_every: int = 5
+    """iterations between checkpoints (the last one is always saved)"""
+    resume: bool = False
+    """continue the run in run_dir from its newest checkpoint"""
+    export: str | None = None
+    """also export the final policy to this path (e.g. policies/rabbit_slopes.json)"""
+    warmup_rollouts: int = 16
+    """seed rollouts that initialise the observation statistics"""
+    progress: bool = True
+    """show a progress bar"""
+    tensorboard: bool = False
+    """also log metrics to TensorBoard (needs tensorboardX)"""
+
+    def validate(self):
+        from lmpc_jax.robots import get_robot
+
+        get_robot(self.robot)
+        if not isinstance(self.iterations, int) or self.iterations < 0:
+            raise ValueError(f"iterations={self.iterations!r} must be an integer >= 0")
+        for name in ("lr", "noise"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 10):
+                raise ValueError(f"{name}={v!r} must be a finite number in (0, 10]")
+        if not (0 < self.top_frac <= 1):
+            raise ValueError(f"top_frac={self.top_frac!r} must be in (0, 1]")
+        if self.checkpoint_every < 1:
+            raise ValueError(f"checkpoint_every={self.checkpoint_every!r} must be >= 1")
+        if self.warmup_rollouts < 1:
+            raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
+
+
+def _to_jsonable(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [_to_jsonable(x) for x in obj]
+    return obj
+
+
+class MetricsLog:
+    """Append-only JSONL + CSV metrics; on resume, rows past the checkpoint are dropped."""
+
+    def __init__(self, run_dir: str, resume_from: int | None):
+        self.jsonl = os.path.join(run_dir, "metrics.jsonl")
+        self.csv = os.path.join(run_dir, "metrics.csv")
+        rows = []
+        if resume_from is not None and os.path.exists(self.jsonl):
+            with open(self.jsonl) as f:
+                for line in f:
+                    try:
+                        row = json.loads(line)
+                    except json.JSONDecodeError:
+                        break  # a torn last line from a killed run
+                    if row.get("iteration", 0) <= resume_from:
+                        rows.append(row)
+        self.rows = rows
+        self._rewrite()
+
+    def _rewrite(self):
+        with open(self.jsonl, "w") as f:
+            for r in self.rows:
+                f.write(json.dumps(r) + "\n")
+        self._write_csv()
+
+    def _write_csv(self):
+        if not self.rows:
+            open(self.csv, "w").close()
+            return
+        keys = list(self.rows[0].keys())
+        tmp = self.csv + ".tmp"
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(self.rows)
+        os.replace(tmp, self.csv)
+
+    def append(self, row: dict):
+        self.rows.append(row)
+        with open(self.jsonl, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        self._write_csv()
+
+
+def seed_state(env, robot, cfg: TrainConfig, pool, key):
+    """The seed policy with observation statistics from its own rollouts, as ARSState."""
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars, policy
+
+    seed = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(robot))
+    k_stats, k_state = jax.random.split(key)
+    n_steps = ars.n_episode_steps(env, cfg.ars)
+    stats_fn = jax.jit(functools.partial(
+        ars.collect_stats, env, pool=pool, start_range=cfg.tracks.start_range_m,
+        n_rollouts=cfg.warmup_rollouts, n_steps=n_steps))
+    stats, _ = stats_fn(seed, key=k_stats)
+    floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
+    params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
+    state = ars.init_state(params, k_state, cfg.lr)
+    return state.replace(obs_stats=stats)
+
+
+def train(cfg: TrainConfig, log=print):
+    """Run (or resume) a training. Returns (final ARSState, path of the exported policy)."""
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars, checkpoint, policy_file, tracks
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.robots import get_robot
+
+    cfg.validate()
+    robot = get_robot(cfg.robot)
+    env = LmpcEnv.create(robot)
+    pool = tracks.track_pool(cfg.tracks)
+    hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
+    os.makedirs(cfg.run_dir, exist_ok=True)
+    ckpt_dir = os.path.join(cfg.run_dir, "checkpoints")
+    with open(os.path.join(cfg.run_dir, "config.json"), "w") as f:
+        json.dump(_to_jsonable(cfg), f, indent=2)
+
+    key = jax.random.PRNGKey(cfg.seed)
+    t0 = time.time()
+    state = seed_state(env, robot, cfg, pool, key)
+    start = 0
+    if cfg.resume:
+        restored, step = checkpoint.restore(ckpt_dir, state, log=log)
+        if restored is None:
+            log(f"no checkpoint in {ckpt_dir}: starting from the seed")
+        else:
+            state, start = restored, int(step)
+            log(f"resumed {cfg.run_dir} at iteration {start}")
+    elif checkpoint.latest_step(ckpt_dir) is not None:
+        raise FileExistsError(f"run_dir {cfg.run_dir!r} already holds checkpoints; pass --resume "
+                              "to continue it or choose another --run-dir")
+    metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
+    floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
+    step_fn = jax.jit(functools.partial(ars.iteration, env, cfg.ars, pool,
+                                        cfg.tracks.start_range_m, floor))
+    writer = None
+    if cfg.tensorboard:
+        from tensorboardX import SummaryWriter
+
+        writer = SummaryWriter(os.path.join(cfg.run_dir, "tb"))
+    bar = None
+    if cfg.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.iterations, initial=start, desc=f"ARS {robot.name}", unit="it")
+    wall = float(metrics_log.rows[-1]["wall_s"]) if metrics_log.rows else 0.0
+    t_setup = time.time() - t0
+    for it in range(start, cfg.iterations):
+        t = time.time()
+        state, m = step_fn(state, hyper)
+        m = {k: float(v) for k, v in jax.device_get(m).items()}
+        dt = time.time() - t
+        wall += dt
+        row = {"iteration": it + 1, "wall_s": round(wall, 3), "iter_s": round(dt, 3),
+               **{k: round(v, 5) for k, v in m.items()},
+               "env_steps_per_s": round(m["env_steps"] / dt, 1),
+               "physics_steps_per_s": round(m["env_steps"] * robot.n_substeps / dt, 1)}
+        metrics_log.append(row)
+        if writer is not None:
+            for k, v in row.items():
+                writer.add_scalar(k, v, it + 1)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(R=f"{m['reward_policy']:.0f}", d=f"{m['distance_policy']:.2f}",
+                            falls=f"{m['falls_policy']:.2f}", sps=f"{row['env_steps_per_s']:.0f}")
+        else:
+            log(f"iter {it + 1}: reward {m['reward_policy']:.1f} distance "
+                f"{m['distance_policy']:.2f} m falls {m['falls_policy']:.2f} "
+                f"({row['env_steps_per_s']:.0f} env-steps/s)")
+        if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations:
+            checkpoint.save(ckpt_dir, state)
+    if bar is not None:
+        bar.close()
+    if writer is not None:
+        writer.close()
+    if cfg.iterations == 0 or start == cfg.iterations:
+        checkpoint.save(ckpt_dir, state)
+    params = jax.tree_util.tree_map(np.asarray, state.params)
+    meta = {"iterations": int(state.iteration), "seed": cfg.seed, "lr": cfg.lr,
+            "noise": cfg.noise, "top_frac": cfg.top_frac,
+            "n_directions": cfg.ars.n_directions,
+            "tracks_per_direction": cfg.ars.tracks_per_direction,
+            "episode_seconds": cfg.ars.episode_seconds,
+            "training_slopes_deg": list(cfg.tracks.slopes_deg),
+            "train_wall_s": round(wall, 1), "setup_s": round(t_setup, 1),
+            "run_dir": cfg.run_dir}
+    path, _ = policy_file.save_policy(os.path.join(cfg.run_dir, "policy.json"), robot, params,
+                                      name=os.path.basename(os.path.normpath(cfg.run_dir)),
+                                      meta=meta, model=env.model)
+    if cfg.export:
+        path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
+    return state, path

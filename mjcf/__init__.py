@@ -1,0 +1,1 @@
+"""MJCF models shipped with lmpc-jax (package data: lmpc_jax.mjcf)."""

@@ -1,0 +1,1 @@
+"""Trained policies shipped with lmpc-jax (package data: lmpc_jax.policies)."""
