@@ -50,7 +50,8 @@ class ARSConfig:
             raise ValueError(f"n_directions={self.n_directions!r} must be an integer >= 1")
         if not isinstance(self.tracks_per_direction, int) or self.tracks_per_direction < 1:
             raise ValueError(
-                f"tracks_per_direction={self.tracks_per_direction!r} must be an integer >= 1")
+                f"tracks_per_direction={self.tracks_per_direction!r} must be an integer >= 1"
+            )
         if not (self.episode_seconds > 0 and self.episode_seconds <= 600):
             raise ValueError(f"episode_seconds={self.episode_seconds!r} must be in (0, 600] s")
 
@@ -65,16 +66,24 @@ class ARSHyper:
 
     @classmethod
     def create(cls, lr=0.03, noise=0.04, top_frac=0.5):
-        for name, v, lo, hi in (("lr", lr, 0.0, 10.0), ("noise", noise, 0.0, 10.0),
-                                ("top_frac", top_frac, 0.0, 1.0)):
+        for name, v, lo, hi in (
+            ("lr", lr, 0.0, 10.0),
+            ("noise", noise, 0.0, 10.0),
+            ("top_frac", top_frac, 0.0, 1.0),
+        ):
             try:
                 fv = float(v)
             except (TypeError, ValueError):
                 fv = None
             if fv is not None and not (lo < fv <= hi):
-                raise ValueError(f"{name}={v!r} is out of range; allowed: {lo:g} < {name} <= {hi:g}")
-        return cls(jnp.asarray(lr, jnp.float32), jnp.asarray(noise, jnp.float32),
-                   jnp.asarray(top_frac, jnp.float32))
+                raise ValueError(
+                    f"{name}={v!r} is out of range; allowed: {lo:g} < {name} <= {hi:g}"
+                )
+        return cls(
+            jnp.asarray(lr, jnp.float32),
+            jnp.asarray(noise, jnp.float32),
+            jnp.asarray(top_frac, jnp.float32),
+        )
 
 
 @struct.dataclass
@@ -113,8 +122,11 @@ def merge_stats(stats: ObsStats, n, s1, s2, center) -> ObsStats:
     mean = stats.mean + delta * n / jnp.maximum(total, 1.0)
     m2 = stats.m2 + batch_m2 + delta * delta * stats.count * n / jnp.maximum(total, 1.0)
     keep = n > 0
-    return ObsStats(count=jnp.where(keep, total, stats.count),
-                    mean=jnp.where(keep, mean, stats.mean), m2=jnp.where(keep, m2, stats.m2))
+    return ObsStats(
+        count=jnp.where(keep, total, stats.count),
+        mean=jnp.where(keep, mean, stats.mean),
+        m2=jnp.where(keep, m2, stats.m2),
+    )
 
 
 def renormalise(params, mu, sigma, preserve: bool):
@@ -154,14 +166,24 @@ def rollout(env, params, track, key, n_steps: int):
         st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
         return (st, acc), None
 
-    acc0 = {"ret": jnp.zeros(()), "alive": jnp.ones((), bool), "steps": jnp.zeros((), jnp.int32),
-            "s1": jnp.zeros(n_obs), "s2": jnp.zeros(n_obs), "distance": jnp.zeros(())}
+    acc0 = {
+        "ret": jnp.zeros(()),
+        "alive": jnp.ones((), bool),
+        "steps": jnp.zeros((), jnp.int32),
+        "s1": jnp.zeros(n_obs),
+        "s2": jnp.zeros(n_obs),
+        "distance": jnp.zeros(()),
+    }
     (_, acc), _ = jax.lax.scan(body, (state, acc0), None, length=n_steps)
     finite = jnp.isfinite(acc["ret"])
-    return {"ret": jnp.where(finite, acc["ret"], 0.0), "fell": ~acc["alive"],
-            "distance": jnp.where(jnp.isfinite(acc["distance"]), acc["distance"], 0.0),
-            "steps": acc["steps"], "s1": jnp.where(jnp.isfinite(acc["s1"]), acc["s1"], 0.0),
-            "s2": jnp.where(jnp.isfinite(acc["s2"]), acc["s2"], 0.0)}
+    return {
+        "ret": jnp.where(finite, acc["ret"], 0.0),
+        "fell": ~acc["alive"],
+        "distance": jnp.where(jnp.isfinite(acc["distance"]), acc["distance"], 0.0),
+        "steps": acc["steps"],
+        "s1": jnp.where(jnp.isfinite(acc["s1"]), acc["s1"], 0.0),
+        "s2": jnp.where(jnp.isfinite(acc["s2"]), acc["s2"], 0.0),
+    }
 
 
 def batched_rollouts(env, params_batch, tracks, keys, n_steps):
@@ -179,12 +201,16 @@ def init_state(params, key, lr) -> ARSState:
     n = params["mu"].shape[0]
     stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
     opt_state = make_optimizer(lr).init(params["M"])
-    return ARSState(params=params, obs_stats=stats, opt_state=opt_state, key=key,
-                    iteration=jnp.zeros((), jnp.int32))
+    return ARSState(
+        params=params,
+        obs_stats=stats,
+        opt_state=opt_state,
+        key=key,
+        iteration=jnp.zeros((), jnp.int32),
+    )
 
 
-def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState,
-              hyper: ARSHyper):
+def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState, hyper: ARSHyper):
     """One ARS iteration: sample, roll out, rank, update M, update observation stats.
 
     Returns (new_state, metrics dict of scalars).
@@ -212,7 +238,7 @@ def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState
     out = batched_rollouts(env, pb, trk_flat, keys_flat, n_steps)
 
     ret = out["ret"].reshape(2 * N + 1, T).mean(axis=1)
-    r_plus, r_minus, r_mean = ret[:N], ret[N:2 * N], ret[2 * N]
+    r_plus, r_minus, r_mean = ret[:N], ret[N : 2 * N], ret[2 * N]
     b = jnp.clip(jnp.round(hyper.top_frac * N), 1, N)
     score = jnp.maximum(r_plus, r_minus)
     rank = jnp.argsort(jnp.argsort(-score))
@@ -234,24 +260,30 @@ def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState
     stats = state.obs_stats
     if cfg.normalize_observations:
         n_vis = jnp.sum(out["steps"])
-        stats = merge_stats(stats, n_vis, jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0),
-                            params["mu"])
+        stats = merge_stats(
+            stats, n_vis, jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0), params["mu"]
+        )
         new_mu, new_sigma = stats.mean, stats.std(std_floor)
     else:
         new_mu, new_sigma = params["mu"], params["sigma"]
     new_params = renormalise({**params, "M": new_M}, new_mu, new_sigma, cfg.preserve_policy)
-    new_state = ARSState(params=new_params, obs_stats=stats, opt_state=new_opt_state, key=key,
-                         iteration=state.iteration + 1)
+    new_state = ARSState(
+        params=new_params,
+        obs_stats=stats,
+        opt_state=new_opt_state,
+        key=key,
+        iteration=state.iteration + 1,
+    )
     fell = out["fell"].reshape(2 * N + 1, T)
     dist = out["distance"].reshape(2 * N + 1, T)
     metrics = {
-        "reward_mean": jnp.mean(ret[:2 * N]),
-        "reward_max": jnp.max(ret[:2 * N]),
+        "reward_mean": jnp.mean(ret[: 2 * N]),
+        "reward_max": jnp.max(ret[: 2 * N]),
         "reward_policy": r_mean,
         "distance_policy": jnp.mean(dist[2 * N]),
-        "distance_mean": jnp.mean(dist[:2 * N]),
+        "distance_mean": jnp.mean(dist[: 2 * N]),
         "falls_policy": jnp.mean(fell[2 * N].astype(jnp.float32)),
-        "falls_perturbed": jnp.mean(fell[:2 * N].astype(jnp.float32)),
+        "falls_perturbed": jnp.mean(fell[: 2 * N].astype(jnp.float32)),
         "sigma_r": sigma_r,
         "update_norm": jnp.linalg.norm(updates),
         "env_steps": jnp.sum(out["steps"]),
@@ -268,5 +300,6 @@ def collect_stats(env, params, pool, start_range, key, n_rollouts: int, n_steps:
     out = batched_rollouts(env, pb, tracks, keys, n_steps)
     n = params["mu"].shape[0]
     stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
-    return merge_stats(stats, jnp.sum(out["steps"]), jnp.sum(out["s1"], 0),
-                       jnp.sum(out["s2"], 0), params["mu"]), out
+    return merge_stats(
+        stats, jnp.sum(out["steps"]), jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0), params["mu"]
+    ), out

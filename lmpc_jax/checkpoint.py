@@ -19,14 +19,20 @@ def _manager(directory: str, max_to_keep: int = 3):
     import orbax.checkpoint as ocp
 
     os.makedirs(directory, exist_ok=True)
-    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
-                                           enable_async_checkpointing=False)
+    options = ocp.CheckpointManagerOptions(
+        max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False
+    )
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
 def _tree(state):
-    return {"params": state.params, "obs_stats": state.obs_stats, "opt_state": state.opt_state,
-            "key": state.key, "iteration": state.iteration}
+    return {
+        "params": state.params,
+        "obs_stats": state.obs_stats,
+        "opt_state": state.opt_state,
+        "key": state.key,
+        "iteration": state.iteration,
+    }
 
 
 def save(directory: str, state, max_to_keep: int = 3) -> int:
@@ -66,25 +72,37 @@ def restore(directory: str, template, log=print):
     mgr = _manager(directory)
     steps = sorted(mgr.all_steps(), reverse=True)
     abstract = jax.tree_util.tree_map(
-        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), _tree(template))
+        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), _tree(template)
+    )
     try:
         for step in steps:
             try:
                 tree = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
             except Exception as e:  # damaged or incomplete step: fall back to the previous one
                 logging.debug("checkpoint %s failed: %r", step, e)
-                log(f"checkpoint step {step} in {directory} is damaged ({type(e).__name__}); "
-                    "using the previous one")
+                log(
+                    f"checkpoint step {step} in {directory} is damaged ({type(e).__name__}); "
+                    "using the previous one"
+                )
                 continue
             leaves = jax.tree_util.tree_leaves(tree)
-            if not all(np.all(np.isfinite(np.asarray(x))) for x in leaves
-                       if np.asarray(x).dtype.kind == "f"):
-                log(f"checkpoint step {step} in {directory} holds non-finite values; "
-                    "using the previous one")
+            if not all(
+                np.all(np.isfinite(np.asarray(x)))
+                for x in leaves
+                if np.asarray(x).dtype.kind == "f"
+            ):
+                log(
+                    f"checkpoint step {step} in {directory} holds non-finite values; "
+                    "using the previous one"
+                )
                 continue
-            state = ARSState(params=tree["params"], obs_stats=tree["obs_stats"],
-                             opt_state=tree["opt_state"], key=tree["key"],
-                             iteration=tree["iteration"])
+            state = ARSState(
+                params=tree["params"],
+                obs_stats=tree["obs_stats"],
+                opt_state=tree["opt_state"],
+                key=tree["key"],
+                iteration=tree["iteration"],
+            )
             state = jax.tree_util.tree_map(jax.numpy.asarray, state)
             return state, step
     finally:

@@ -13,7 +13,6 @@ from __future__ import annotations
 from lmpc_jax import gait, policy
 from lmpc_jax._xp import namespace
 
-
 #: a foot is in contact when its clearance above the terrain is below this (m)
 CONTACT_CLEARANCE = 0.005
 
@@ -23,8 +22,12 @@ def initial_state(n_legs: int, xp=None):
     if xp is None:
         import numpy as xp
     zero = xp.asarray(0.0)
-    return {"phase": zero, "support_pitch": zero, "support_roll": zero,
-            "contact": xp.ones((n_legs,), dtype=bool)}
+    return {
+        "phase": zero,
+        "support_pitch": zero,
+        "support_roll": zero,
+        "contact": xp.ones((n_legs,), dtype=bool),
+    }
 
 
 def foot_contacts(robot, track_bp, foot_pos):

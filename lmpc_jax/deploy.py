@@ -38,7 +38,9 @@ class Result:
 
     def summary(self) -> dict:
         return {
-            "robot": self.robot, "backend": self.backend, "fell": bool(self.fell),
+            "robot": self.robot,
+            "backend": self.backend,
+            "fell": bool(self.fell),
             "time_s": round(float(self.time_s), 4),
             "distance_m": round(float(self.distance_m), 4),
             "mean_speed_mps": round(float(self.mean_speed_mps), 4),
@@ -67,9 +69,13 @@ class Runner:
         self.model = robot.load_model() if model is None else model
         self.dt = robot.control_dt(self.model)
         m = self.model
-        self.foot_sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
-        self.patch_mocap = [m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)]
-                            for n in robot.patch_bodies]
+        self.foot_sites = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites
+        ]
+        self.patch_mocap = [
+            m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)]
+            for n in robot.patch_bodies
+        ]
         self.torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
 
     @classmethod
@@ -77,11 +83,13 @@ class Runner:
         pol = load_policy(path)
         return cls(get_robot(pol.robot), pol.params)
 
-    def reset(self, data, track_bp):
+    def reset(self, data, track_bp, joint_noise=None):
         mujoco.mj_resetData(self.model, data)
         z0 = float(terrain.height(track_bp, np.asarray(0.0)))
         slope0 = float(terrain.slope_at(track_bp, np.asarray(0.0)))
         data.qpos[:] = self.robot.initial_qpos(np.asarray(0.0), np.asarray(z0), np.asarray(slope0))
+        if joint_noise is not None:
+            data.qpos[self.model.nq - self.model.nu :] += np.asarray(joint_noise)
         self.place_patches(data, track_bp)
         mujoco.mj_forward(self.model, data)
         self.place_patches(data, track_bp)
@@ -92,27 +100,52 @@ class Runner:
         data.mocap_pos[self.patch_mocap] = pos
         data.mocap_quat[self.patch_mocap] = quat
 
-    def run(self, track, seconds: float, pushes: tuple[Push, ...] = (), record: bool = False,
-            stop_on_fall: bool = True) -> Result:
+    def run(
+        self,
+        track,
+        seconds: float,
+        pushes: tuple[Push, ...] = (),
+        record: bool = False,
+        stop_on_fall: bool = True,
+        joint_noise=None,
+    ) -> Result:
         """Simulate `seconds` of walking on `track` (Track or spec string)."""
         if isinstance(track, str):
             track = terrain.parse_track(track)
         bp = terrain.breakpoints(track)
         m, robot = self.model, self.robot
         data = mujoco.MjData(m)
-        self.reset(data, bp)
+        self.reset(data, bp, joint_noise)
         cstate = control.initial_state(robot.n_legs, xp=np)
         n_ctrl = int(round(seconds / self.dt))
         x_start = float(robot.torso_pose(data.qpos, data.qvel)["x"])
         max_pitch = max_roll = max_y = 0.0
         fell, t_end = False, 0.0
-        trace = {k: [] for k in ("t", "x", "z", "pitch", "roll", "yaw", "ground", "support_pitch",
-                                 "action", "obs")} if record else {}
+        trace = (
+            {
+                k: []
+                for k in (
+                    "t",
+                    "x",
+                    "z",
+                    "pitch",
+                    "roll",
+                    "yaw",
+                    "ground",
+                    "support_pitch",
+                    "action",
+                    "obs",
+                )
+            }
+            if record
+            else {}
+        )
         for k in range(n_ctrl):
             contact = control.foot_contacts(robot, bp, data.site_xpos[self.foot_sites])
             s = robot.sensors(data.qpos, data.qvel, contact)
-            targets, cstate, obs, action = control.control_step(robot, self.params, cstate, s,
-                                                                self.dt)
+            targets, cstate, obs, action = control.control_step(
+                robot, self.params, cstate, s, self.dt
+            )
             data.ctrl[:] = targets
             for _ in range(robot.n_substeps):
                 self.place_patches(data, bp)
@@ -143,8 +176,14 @@ class Runner:
         x_end = float(pose["x"]) if math.isfinite(float(pose["x"])) else x_start
         dist = x_end - x_start
         return Result(
-            robot=robot.name, backend="mujoco", fell=fell, time_s=t_end, distance_m=dist,
+            robot=robot.name,
+            backend="mujoco",
+            fell=fell,
+            time_s=t_end,
+            distance_m=dist,
             mean_speed_mps=dist / t_end if t_end > 0 else 0.0,
-            max_abs_pitch_deg=math.degrees(max_pitch), max_abs_roll_deg=math.degrees(max_roll),
-            max_abs_y_m=max_y, trace=trace,
+            max_abs_pitch_deg=math.degrees(max_pitch),
+            max_abs_roll_deg=math.degrees(max_roll),
+            max_abs_y_m=max_y,
+            trace=trace,
         )

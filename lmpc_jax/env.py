@@ -12,6 +12,7 @@ and PD live inside the step, as on the robot.
 from __future__ import annotations
 
 import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -42,21 +43,33 @@ class LmpcEnv:
     def create(cls, robot, model: mujoco.MjModel | None = None):
         model = robot.load_model() if model is None else model
         foot_sites = np.array(
-            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites])
-        patch = np.array([
-            model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)]
-            for n in robot.patch_bodies])
+            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
+        )
+        patch = np.array(
+            [
+                model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)]
+                for n in robot.patch_bodies
+            ]
+        )
         torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-        return cls(robot=robot, model=model, mjx_model=mjx.put_model(model),
-                   foot_sites=foot_sites, patch_mocap=patch, torso_body=int(torso),
-                   dt=robot.control_dt(model))
+        return cls(
+            robot=robot,
+            model=model,
+            mjx_model=mjx.put_model(model),
+            foot_sites=foot_sites,
+            patch_mocap=patch,
+            torso_body=int(torso),
+            dt=robot.control_dt(model),
+        )
 
     # -- physics ------------------------------------------------------------------
     def _place_patches(self, d, track):
         foot_x = d.site_xpos[self.foot_sites, 0]
         pos, quat = terrain.patch_pose(track, foot_x)
-        return d.replace(mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
-                         mocap_quat=d.mocap_quat.at[self.patch_mocap].set(quat))
+        return d.replace(
+            mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
+            mocap_quat=d.mocap_quat.at[self.patch_mocap].set(quat),
+        )
 
     def _push(self, d, pushes):
         t = d.time
@@ -70,20 +83,22 @@ class LmpcEnv:
         return self.robot.sensors(d.qpos, d.qvel, contact)
 
     # -- API ----------------------------------------------------------------------
-    def reset(self, key, track, pushes=None) -> State:
+    def reset(self, key, track, pushes=None, joint_noise=None) -> State:
         """Start of an episode on `track` (breakpoint dict of jax arrays).
 
         The robot stands at x = 0 at phase 0. `key` perturbs the joints slightly
-        (+-0.01 rad), so that episodes from the same track still differ.
+        (uniform +-0.01 rad) unless `joint_noise` (nu,) gives the offsets. `pushes`:
+        (MAX_PUSHES, 4) rows of (t, fx, fy, dur), unused rows with t = inf.
         """
         robot = self.robot
         track = jax.tree_util.tree_map(jnp.asarray, track)
         z0 = terrain.height(track, jnp.asarray(0.0))
         s0 = terrain.slope_at(track, jnp.asarray(0.0))
         qpos = robot.initial_qpos(jnp.asarray(0.0), z0, s0)
-        noise = jax.random.uniform(key, (qpos.shape[0] - 3,), minval=-0.01, maxval=0.01)
-        n_root = self.model.nq - self.model.nu
-        qpos = qpos.at[n_root:].add(noise[: self.model.nu])
+        nu = self.model.nu
+        if joint_noise is None:
+            joint_noise = jax.random.uniform(key, (nu,), minval=-0.01, maxval=0.01)
+        qpos = qpos.at[self.model.nq - nu :].add(jnp.asarray(joint_noise))
         d = mjx.make_data(self.mjx_model)
         d = d.replace(qpos=qpos)
         d = mjx.forward(self.mjx_model, d)
@@ -96,10 +111,18 @@ class LmpcEnv:
         pose = robot.torso_pose(d.qpos, d.qvel)
         zero = jnp.zeros(())
         return State(
-            pipeline_state=d, obs=obs, reward=zero, done=zero,
+            pipeline_state=d,
+            obs=obs,
+            reward=zero,
+            done=zero,
             metrics={"distance": zero, "fell": zero},
-            info={"ctrl": ctrl, "track": track, "pushes": pushes, "x_start": pose["x"],
-                  "steps": jnp.zeros((), jnp.int32)},
+            info={
+                "ctrl": ctrl,
+                "track": track,
+                "pushes": pushes,
+                "x_start": pose["x"],
+                "steps": jnp.zeros((), jnp.int32),
+            },
         )
 
     def step(self, state: State, action) -> State:
@@ -127,12 +150,17 @@ class LmpcEnv:
         distance = jnp.where(finite, pose["x"] - info["x_start"], state.metrics["distance"])
         metrics = {"distance": distance, "fell": done.astype(jnp.float32)}
         info = {**info, "ctrl": ctrl, "steps": info["steps"] + 1}
-        return state.replace(pipeline_state=d, obs=obs, reward=reward,
-                             done=done.astype(jnp.float32), metrics=metrics, info=info)
+        return state.replace(
+            pipeline_state=d,
+            obs=obs,
+            reward=reward,
+            done=done.astype(jnp.float32),
+            metrics=metrics,
+            info=info,
+        )
 
     def policy_step(self, state: State, params) -> State:
         """One control step with the linear policy `params` acting on the observation."""
         from lmpc_jax import policy
 
         return self.step(state, policy.act(params, state.obs))
-

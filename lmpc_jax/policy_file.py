@@ -20,8 +20,10 @@ import numpy as np
 
 FORMAT = "lmpc-policy"
 FORMAT_VERSION = 1
-ORIENTATION = ("a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high); M has one row per "
-               "action and one column per observation")
+ORIENTATION = (
+    "a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high); M has one row per "
+    "action and one column per observation"
+)
 ARRAYS = ("M", "mu", "sigma", "a0", "scale", "low", "high")
 
 
@@ -59,13 +61,18 @@ def to_document(robot, params, name: str, meta: dict | None = None, model=None) 
             "physical_gains": physical_gains(p).tolist(),
         },
         "observation": {
-            "names": list(robot.obs_names), "units": list(robot.obs_units),
-            "mean": p["mu"].tolist(), "std": p["sigma"].tolist(),
+            "names": list(robot.obs_names),
+            "units": list(robot.obs_units),
+            "mean": p["mu"].tolist(),
+            "std": p["sigma"].tolist(),
         },
         "action": {
-            "names": list(robot.act_names), "units": list(robot.act_units),
-            "nominal": p["a0"].tolist(), "scale": p["scale"].tolist(),
-            "low": p["low"].tolist(), "high": p["high"].tolist(),
+            "names": list(robot.act_names),
+            "units": list(robot.act_units),
+            "nominal": p["a0"].tolist(),
+            "scale": p["scale"].tolist(),
+            "low": p["low"].tolist(),
+            "high": p["high"].tolist(),
         },
         "gait": {
             "frequency_hz": robot.gait.frequency,
@@ -78,7 +85,8 @@ def to_document(robot, params, name: str, meta: dict | None = None, model=None) 
         },
         "joints": {
             "names": list(robot.joint_names),
-            "kp_nm_per_rad": kp, "kd_nms_per_rad": kd,
+            "kp_nm_per_rad": kp,
+            "kd_nms_per_rad": kd,
             "torque_limit_nm": float(model.actuator_forcerange[0, 1]),
         },
         "meta": meta or {},
@@ -86,8 +94,9 @@ def to_document(robot, params, name: str, meta: dict | None = None, model=None) 
     return doc
 
 
-def save_policy(path: str, robot, params, name: str | None = None, meta: dict | None = None,
-                model=None) -> tuple[str, str]:
+def save_policy(
+    path: str, robot, params, name: str | None = None, meta: dict | None = None, model=None
+) -> tuple[str, str]:
     """Write `path` (.json) and its .npz twin atomically. Returns both paths."""
     path = str(path)
     if not path.endswith(".json"):
@@ -113,8 +122,10 @@ def _array(doc, where, key, shape, source):
     except (KeyError, TypeError, ValueError):
         raise PolicyFileError(f"{source}: field {key!r} is missing or not numeric") from None
     if a.shape != shape:
-        raise PolicyFileError(f"{source}: {key!r} has shape {a.shape}, expected {shape} for "
-                              f"robot {doc.get('robot')!r}")
+        raise PolicyFileError(
+            f"{source}: {key!r} has shape {a.shape}, expected {shape} for "
+            f"robot {doc.get('robot')!r}"
+        )
     if not np.all(np.isfinite(a)):
         raise PolicyFileError(f"{source}: {key!r} contains non-finite values")
     return a
@@ -129,12 +140,15 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
     if doc.get("format") != FORMAT:
         raise PolicyFileError(f"{source}: format {doc.get('format')!r} is not {FORMAT!r}")
     if doc.get("format_version") != FORMAT_VERSION:
-        raise PolicyFileError(f"{source}: format_version {doc.get('format_version')!r} is not "
-                              f"supported; this lmpc-jax reads version {FORMAT_VERSION}")
+        raise PolicyFileError(
+            f"{source}: format_version {doc.get('format_version')!r} is not "
+            f"supported; this lmpc-jax reads version {FORMAT_VERSION}"
+        )
     robot_name = doc.get("robot")
     if robot_name not in ROBOTS:
-        raise PolicyFileError(f"{source}: robot {robot_name!r} is unknown; "
-                              f"known: {', '.join(ROBOTS)}")
+        raise PolicyFileError(
+            f"{source}: robot {robot_name!r} is unknown; known: {', '.join(ROBOTS)}"
+        )
     robot = get_robot(robot_name)
     m, n = robot.n_act, robot.n_obs
     try:
@@ -142,11 +156,15 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
     except (KeyError, TypeError):
         raise PolicyFileError(f"{source}: needs 'policy', 'observation' and 'action'") from None
     if list(obs.get("names", [])) != list(robot.obs_names):
-        raise PolicyFileError(f"{source}: observation names {obs.get('names')!r} do not match "
-                              f"robot {robot_name!r}: {list(robot.obs_names)!r}")
+        raise PolicyFileError(
+            f"{source}: observation names {obs.get('names')!r} do not match "
+            f"robot {robot_name!r}: {list(robot.obs_names)!r}"
+        )
     if list(act.get("names", [])) != list(robot.act_names):
-        raise PolicyFileError(f"{source}: action names {act.get('names')!r} do not match "
-                              f"robot {robot_name!r}: {list(robot.act_names)!r}")
+        raise PolicyFileError(
+            f"{source}: action names {act.get('names')!r} do not match "
+            f"robot {robot_name!r}: {list(robot.act_names)!r}"
+        )
     params = {
         "M": _array(doc, pol, "M", (m, n), source),
         "mu": _array(doc, obs, "mean", (n,), source),
@@ -163,15 +181,21 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
     if np.any(params["low"] > params["high"]):
         raise PolicyFileError(f"{source}: action low {params['low']} exceeds high {params['high']}")
     gait = doc.get("gait", {})
-    expected = {"frequency_hz": robot.gait.frequency, "hip_height_m": robot.gait.hip_height,
-                "swing_height_m": robot.gait.swing_height}
+    expected = {
+        "frequency_hz": robot.gait.frequency,
+        "hip_height_m": robot.gait.hip_height,
+        "swing_height_m": robot.gait.swing_height,
+    }
     for key, val in expected.items():
         got = gait.get(key)
         if not isinstance(got, (int, float)) or not math.isclose(got, val, rel_tol=1e-9):
-            raise PolicyFileError(f"{source}: gait {key}={got!r} differs from this lmpc-jax's "
-                                  f"{robot_name} gait ({val!r})")
-    return PolicyFile(robot=robot_name, name=str(doc.get("name", "")), params=params,
-                      meta=doc.get("meta", {}))
+            raise PolicyFileError(
+                f"{source}: gait {key}={got!r} differs from this lmpc-jax's "
+                f"{robot_name} gait ({val!r})"
+            )
+    return PolicyFile(
+        robot=robot_name, name=str(doc.get("name", "")), params=params, meta=doc.get("meta", {})
+    )
 
 
 def load_policy(path: str) -> PolicyFile:

@@ -21,11 +21,18 @@ def reward_and_done(robot, pose_before, pose, track):
     xp = namespace(pose["x"])
     w, term = robot.reward, robot.termination
     h = pose["z"] - terrain.height(track, pose["x"])
-    r = (gaussian(w.roll, pose["roll"]) + gaussian(w.pitch, pose["pitch"])
-         + gaussian(w.yaw, pose["yaw"])
-         + gaussian(w.height, h - robot.gait.hip_height)
-         + gaussian(w.velocity, pose["vx"] - w.nominal_velocity)
-         + w.progress * (pose["x"] - pose_before["x"]))
-    done = ((xp.abs(pose["pitch"]) > term.max_abs_pitch) | (xp.abs(pose["roll"]) > term.max_abs_roll)
-            | (h < term.min_height) | (h > term.max_height))
+    r = (
+        gaussian(w.roll, pose["roll"])
+        + gaussian(w.pitch, pose["pitch"])
+        + gaussian(w.yaw, pose["yaw"])
+        + gaussian(w.height, h - robot.gait.hip_height)
+        + gaussian(w.velocity, pose["vx"] - w.nominal_velocity)
+        + w.progress * (pose["x"] - pose_before["x"])
+    )
+    done = (
+        (xp.abs(pose["pitch"]) > term.max_abs_pitch)
+        | (xp.abs(pose["roll"]) > term.max_abs_roll)
+        | (h < term.min_height)
+        | (h > term.max_height)
+    )
     return r, done

@@ -50,13 +50,16 @@ _KEYS = {"t", "fx", "fy", "dur"}
 def parse_push(spec: str) -> Push:
     """Parse ``"t=2.0,fx=10,fy=0,dur=0.25"``; t is required, the rest default to 0, 0, 0.25."""
     if not isinstance(spec, str) or not spec.strip():
-        raise PushSpecError(f"push spec {spec!r} is empty; expected e.g. 't=2.0,fx=10,fy=0,dur=0.25'")
+        raise PushSpecError(
+            f"push spec {spec!r} is empty; expected e.g. 't=2.0,fx=10,fy=0,dur=0.25'"
+        )
     values = {}
     for part in spec.split(","):
         m = re.match(r"^\s*(\w+)\s*=\s*(\S+)\s*$", part)
         if m is None:
-            raise PushSpecError(f"push field {part!r} is malformed; expected key=value with keys "
-                                "t, fx, fy, dur")
+            raise PushSpecError(
+                f"push field {part!r} is malformed; expected key=value with keys t, fx, fy, dur"
+            )
         key, val = m.group(1), m.group(2)
         if key not in _KEYS:
             raise PushSpecError(f"push key {key!r} is unknown; allowed: t, fx, fy, dur")

@@ -168,8 +168,14 @@ def patch_pose(track_bp, x):
     return pos, quat
 
 
-def add_track_visual(spec, track: Track, thickness: float = 0.4, width: float = 1.2,
-                     before: float = 5.0, after: float = 20.0) -> None:
+def add_track_visual(
+    spec,
+    track: Track,
+    thickness: float = 0.4,
+    width: float = 1.2,
+    before: float = 5.0,
+    after: float = 20.0,
+) -> None:
     """Add the track's segments to an MjSpec as visual-only boxes (no collisions)."""
     import mujoco
 

@@ -36,7 +36,9 @@ class TrackConfig:
     def __post_init__(self):
         for s in self.slopes_deg:
             if not np.isfinite(s) or not 0 <= abs(s) <= terrain.MAX_SLOPE_DEG:
-                raise ValueError(f"training slope {s!r} deg must be within 0..{terrain.MAX_SLOPE_DEG:g}")
+                raise ValueError(
+                    f"training slope {s!r} deg must be within 0..{terrain.MAX_SLOPE_DEG:g}"
+                )
         if not self.slopes_deg and not self.include_flat:
             raise ValueError("training needs at least one slope in slopes_deg or include_flat=True")
         for name in ("slope_length_m", "plateau_length_m"):
@@ -59,8 +61,17 @@ def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
                 l1 = rng.uniform(*cfg.slope_length_m)
                 lp = rng.uniform(*cfg.plateau_length_m)
                 l2 = rng.uniform(*cfg.slope_length_m)
-                tracks.append(terrain.Track((
-                    (0.0, cfg.run_up_m), (sign * s, l1), (0.0, lp), (-sign * s, l2), (0.0, 20.0))))
+                tracks.append(
+                    terrain.Track(
+                        (
+                            (0.0, cfg.run_up_m),
+                            (sign * s, l1),
+                            (0.0, lp),
+                            (-sign * s, l2),
+                            (0.0, 20.0),
+                        )
+                    )
+                )
     if cfg.include_flat:
         tracks.append(terrain.Track(((0.0, 50.0),)))
     return tracks

@@ -133,9 +133,16 @@ def seed_state(env, robot, cfg: TrainConfig, pool, key):
     seed = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(robot))
     k_stats, k_state = jax.random.split(key)
     n_steps = ars.n_episode_steps(env, cfg.ars)
-    stats_fn = jax.jit(functools.partial(
-        ars.collect_stats, env, pool=pool, start_range=cfg.tracks.start_range_m,
-        n_rollouts=cfg.warmup_rollouts, n_steps=n_steps))
+    stats_fn = jax.jit(
+        functools.partial(
+            ars.collect_stats,
+            env,
+            pool=pool,
+            start_range=cfg.tracks.start_range_m,
+            n_rollouts=cfg.warmup_rollouts,
+            n_steps=n_steps,
+        )
+    )
     stats, _ = stats_fn(seed, key=k_stats)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
@@ -174,12 +181,15 @@ def train(cfg: TrainConfig, log=print):
             state, start = restored, int(step)
             log(f"resumed {cfg.run_dir} at iteration {start}")
     elif checkpoint.latest_step(ckpt_dir) is not None:
-        raise FileExistsError(f"run_dir {cfg.run_dir!r} already holds checkpoints; pass --resume "
-                              "to continue it or choose another --run-dir")
+        raise FileExistsError(
+            f"run_dir {cfg.run_dir!r} already holds checkpoints; pass --resume "
+            "to continue it or choose another --run-dir"
+        )
     metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
-    step_fn = jax.jit(functools.partial(ars.iteration, env, cfg.ars, pool,
-                                        cfg.tracks.start_range_m, floor))
+    step_fn = jax.jit(
+        functools.partial(ars.iteration, env, cfg.ars, pool, cfg.tracks.start_range_m, floor)
+    )
     writer = None
     if cfg.tensorboard:
         from tensorboardX import SummaryWriter
@@ -198,22 +208,32 @@ def train(cfg: TrainConfig, log=print):
         m = {k: float(v) for k, v in jax.device_get(m).items()}
         dt = time.time() - t
         wall += dt
-        row = {"iteration": it + 1, "wall_s": round(wall, 3), "iter_s": round(dt, 3),
-               **{k: round(v, 5) for k, v in m.items()},
-               "env_steps_per_s": round(m["env_steps"] / dt, 1),
-               "physics_steps_per_s": round(m["env_steps"] * robot.n_substeps / dt, 1)}
+        row = {
+            "iteration": it + 1,
+            "wall_s": round(wall, 3),
+            "iter_s": round(dt, 3),
+            **{k: round(v, 5) for k, v in m.items()},
+            "env_steps_per_s": round(m["env_steps"] / dt, 1),
+            "physics_steps_per_s": round(m["env_steps"] * robot.n_substeps / dt, 1),
+        }
         metrics_log.append(row)
         if writer is not None:
             for k, v in row.items():
                 writer.add_scalar(k, v, it + 1)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(R=f"{m['reward_policy']:.0f}", d=f"{m['distance_policy']:.2f}",
-                            falls=f"{m['falls_policy']:.2f}", sps=f"{row['env_steps_per_s']:.0f}")
+            bar.set_postfix(
+                R=f"{m['reward_policy']:.0f}",
+                d=f"{m['distance_policy']:.2f}",
+                falls=f"{m['falls_policy']:.2f}",
+                sps=f"{row['env_steps_per_s']:.0f}",
+            )
         else:
-            log(f"iter {it + 1}: reward {m['reward_policy']:.1f} distance "
+            log(
+                f"iter {it + 1}: reward {m['reward_policy']:.1f} distance "
                 f"{m['distance_policy']:.2f} m falls {m['falls_policy']:.2f} "
-                f"({row['env_steps_per_s']:.0f} env-steps/s)")
+                f"({row['env_steps_per_s']:.0f} env-steps/s)"
+            )
         if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations:
             checkpoint.save(ckpt_dir, state)
     if bar is not None:
@@ -223,17 +243,37 @@ def train(cfg: TrainConfig, log=print):
     if cfg.iterations == 0 or start == cfg.iterations:
         checkpoint.save(ckpt_dir, state)
     params = jax.tree_util.tree_map(np.asarray, state.params)
-    meta = {"iterations": int(state.iteration), "seed": cfg.seed, "lr": cfg.lr,
-            "noise": cfg.noise, "top_frac": cfg.top_frac,
-            "n_directions": cfg.ars.n_directions,
-            "tracks_per_direction": cfg.ars.tracks_per_direction,
-            "episode_seconds": cfg.ars.episode_seconds,
-            "training_slopes_deg": list(cfg.tracks.slopes_deg),
-            "train_wall_s": round(wall, 1), "setup_s": round(t_setup, 1),
-            "run_dir": cfg.run_dir}
-    path, _ = policy_file.save_policy(os.path.join(cfg.run_dir, "policy.json"), robot, params,
-                                      name=os.path.basename(os.path.normpath(cfg.run_dir)),
-                                      meta=meta, model=env.model)
+    meta = {
+        "iterations": int(state.iteration),
+        "seed": cfg.seed,
+        "lr": cfg.lr,
+        "noise": cfg.noise,
+        "top_frac": cfg.top_frac,
+        "n_directions": cfg.ars.n_directions,
+        "tracks_per_direction": cfg.ars.tracks_per_direction,
+        "episode_seconds": cfg.ars.episode_seconds,
+        "training_slopes_deg": list(cfg.tracks.slopes_deg),
+        "train_wall_s": round(wall, 1),
+        "setup_s": round(t_setup, 1),
+        "run_dir": cfg.run_dir,
+    }
+    path, _ = policy_file.save_policy(
+        os.path.join(cfg.run_dir, "policy.json"),
+        robot,
+        params,
+        name=os.path.basename(os.path.normpath(cfg.run_dir)),
+        meta=meta,
+        model=env.model,
+    )
     if cfg.export:
         path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
     return state, path
+
+
+def seed_state_template(robot, lr):
+    """An ARSState with the structure of a training state (for restoring checkpoints)."""
+    import jax
+
+    from lmpc_jax import ars, policy
+
+    return ars.init_state(policy.seed_params(robot), jax.random.PRNGKey(0), lr)

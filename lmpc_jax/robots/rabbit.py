@@ -26,8 +26,12 @@ LEVEL_FRACTION = 0.9
 def sensors(qpos, qvel, contact):
     """What the robot measures: torso pitch and rate (IMU), joint angles (encoders), foot
     contact switches (bool, (..., 2))."""
-    return {"pitch": qpos[..., 2], "pitch_rate": qvel[..., 2], "q": qpos[..., 3:7],
-            "contact": contact}
+    return {
+        "pitch": qpos[..., 2],
+        "pitch_rate": qvel[..., 2],
+        "q": qpos[..., 3:7],
+        "contact": contact,
+    }
 
 
 def observe(s, ctrl_state):
@@ -94,9 +98,14 @@ def torso_pose(qpos, qvel):
     xp = namespace(qpos)
     zero = xp.zeros_like(qpos[..., 0])
     return {
-        "x": qpos[..., 0], "y": zero, "z": qpos[..., 1],
-        "roll": zero, "pitch": qpos[..., 2], "yaw": zero,
-        "vx": qvel[..., 0], "vy": zero,
+        "x": qpos[..., 0],
+        "y": zero,
+        "z": qpos[..., 1],
+        "roll": zero,
+        "pitch": qpos[..., 2],
+        "yaw": zero,
+        "vx": qvel[..., 0],
+        "vy": zero,
     }
 
 
@@ -108,8 +117,10 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
     fz = -h + fx * xp.tan(slope)[..., None]
     q_hip, q_knee = kinematics.ik_2r(fx, fz, THIGH, SHIN)
     zero = xp.zeros_like(x)
-    return xp.stack([x, z_ground + h, zero, q_hip[..., 0], q_knee[..., 0], q_hip[..., 1],
-                     q_knee[..., 1]], axis=-1)
+    return xp.stack(
+        [x, z_ground + h, zero, q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]],
+        axis=-1,
+    )
 
 
 RABBIT = RobotSpec(
@@ -131,17 +142,30 @@ RABBIT = RobotSpec(
     action_high=np.array([0.5, 0.2, 0.12]),
     # eqs. 1 and 4: l = l0 + K_l theta + K_ldot theta_dot; x' = K_x (theta - alpha) + ...;
     # z' = K_z alpha. Columns: pitch, pitch rate, support pitch.
-    seed_gains=np.array([
-        [1.20, 0.05, 0.0],
-        [0.00, 0.00, 0.0],
-        [0.00, 0.00, 0.0],
-    ]),
+    seed_gains=np.array(
+        [
+            [1.20, 0.05, 0.0],
+            [0.00, 0.00, 0.0],
+            [0.00, 0.00, 0.0],
+        ]
+    ),
     obs_scale=np.array([0.1, 0.5, 0.15]),
     obs_std_floor=np.array([0.01, 0.05, 0.02]),
-    reward=RewardWeights(roll=45.0, pitch=45.0, yaw=35.0, height=200.0, velocity=5.0,
-                         progress=100.0, nominal_velocity=0.6),
-    termination=Termination(max_abs_pitch=math.radians(35.0), max_abs_roll=math.radians(30.0),
-                            min_height=0.45, max_height=1.0),
+    reward=RewardWeights(
+        roll=45.0,
+        pitch=45.0,
+        yaw=35.0,
+        height=200.0,
+        velocity=5.0,
+        progress=100.0,
+        nominal_velocity=0.6,
+    ),
+    termination=Termination(
+        max_abs_pitch=math.radians(35.0),
+        max_abs_roll=math.radians(30.0),
+        min_height=0.45,
+        max_height=1.0,
+    ),
     initial_height=GAIT.hip_height,
     foot_radius=0.02,
     sensors=sensors,
