@@ -138,12 +138,13 @@ def renormalise(params, mu, sigma, preserve: bool):
     return policy.with_gains(new, K)
 
 
-def rollout(env, params, track, key, n_steps: int):
+def rollout(env, params, track, joint_noise, n_steps: int):
     """One episode of the linear policy: per-rollout sums only (memory is O(1) in length).
 
-    Returns dict: ret, fell (bool), distance (m), alive steps, obs sums about params['mu'].
+    joint_noise (nu,): initial joint offsets (rad). Returns dict: ret, fell (bool),
+    distance (m), alive steps, obs sums s1, s2 about params['mu'].
     """
-    state = env.reset(key, track)
+    state = env.reset(jax.random.PRNGKey(0), track, joint_noise=joint_noise)
     n_obs = state.obs.shape[-1]
 
     def body(carry, _):
@@ -186,9 +187,31 @@ def rollout(env, params, track, key, n_steps: int):
     }
 
 
-def batched_rollouts(env, params_batch, tracks, keys, n_steps):
-    """vmap of `rollout` over a flat batch: params (R, ...), tracks (R, ...), keys (R,)."""
-    return jax.vmap(lambda p, t, k: rollout(env, p, t, k, n_steps))(params_batch, tracks, keys)
+def batched_rollouts(env, params_batch, tracks, joint_noise, n_steps):
+    """vmap of `rollout` over a flat batch: params (R, ...), tracks (R, ...), noise (R, nu).
+
+    With several devices the batch is sharded over them (padded to a multiple of their
+    count); results are identical to one device's.
+    """
+    n_dev = jax.device_count()
+    R = joint_noise.shape[0]
+    fn = jax.vmap(lambda p, t, z: rollout(env, p, t, z, n_steps))
+    if n_dev == 1:
+        return fn(params_batch, tracks, joint_noise)
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    pad = (-R) % n_dev
+    mesh = jax.make_mesh((n_dev,), ("rollouts",), axis_types=(jax.sharding.AxisType.Auto,))
+    sharding = NamedSharding(mesh, PartitionSpec("rollouts"))
+
+    def prep(x):
+        if pad:
+            x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0)
+        return jax.lax.with_sharding_constraint(x, sharding)
+
+    args = jax.tree_util.tree_map(prep, (params_batch, tracks, joint_noise))
+    out = fn(*args)
+    return jax.tree_util.tree_map(lambda x: x[:R], out)
 
 
 def n_episode_steps(env, cfg: ARSConfig) -> int:
@@ -210,33 +233,43 @@ def init_state(params, key, lr) -> ARSState:
     )
 
 
-def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState, hyper: ARSHyper):
-    """One ARS iteration: sample, roll out, rank, update M, update observation stats.
+#: initial joint offsets of training episodes: uniform in +-JOINT_NOISE rad
+JOINT_NOISE = 0.01
 
-    Returns (new_state, metrics dict of scalars).
+
+def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSHyper):
+    """Sample an iteration's directions, tracks and initial states.
+
+    Returns (key, deltas (N, m, n), flat batch of R = (2N+1) T rollouts: params, tracks,
+    joint noise (R, nu)). Rollout order: +delta_0..N-1 (T tracks each), -delta_0..N-1,
+    then the unperturbed M; a direction's +/- share tracks and initial states.
     """
     N, T = cfg.n_directions, cfg.tracks_per_direction
-    n_steps = n_episode_steps(env, cfg)
     params = state.params
     M = params["M"]
     key, k_dir, k_trk, k_rst = jax.random.split(state.key, 4)
     deltas = jax.random.normal(k_dir, (N,) + M.shape)
-    # tracks and reset keys: row k for direction k (shared by +/-), row N for the mean policy
     tracks = sample_tracks(k_trk, pool, (N + 1, T), start_range)
-    rkeys = jax.random.split(k_rst, (N + 1) * T).reshape(N + 1, T, -1)
-
+    noise = jax.random.uniform(k_rst, (N + 1, T, nu), minval=-JOINT_NOISE, maxval=JOINT_NOISE)
     Ms = jnp.concatenate([M + hyper.noise * deltas, M - hyper.noise * deltas, M[None]], 0)
     which = jnp.concatenate([jnp.arange(N), jnp.arange(N), jnp.array([N])])  # (2N+1,)
     R = (2 * N + 1) * T
-    Ms_flat = jnp.repeat(Ms, T, axis=0)
     rows = jnp.repeat(which, T)
     cols = jnp.tile(jnp.arange(T), 2 * N + 1)
     trk_flat = jax.tree_util.tree_map(lambda a: a[rows, cols], tracks)
-    keys_flat = rkeys[rows, cols]
     pb = {k: jnp.broadcast_to(v, (R,) + v.shape) for k, v in params.items() if k != "M"}
-    pb["M"] = Ms_flat
-    out = batched_rollouts(env, pb, trk_flat, keys_flat, n_steps)
+    pb["M"] = jnp.repeat(Ms, T, axis=0)
+    return key, deltas, pb, trk_flat, noise[rows, cols]
 
+
+def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, key, deltas, out):
+    """The ARS update from the rollouts' sums `out` (each (R, ...)), then the statistics.
+
+    Returns (new_state, metrics dict of scalars).
+    """
+    N, T = cfg.n_directions, cfg.tracks_per_direction
+    params = state.params
+    M = params["M"]
     ret = out["ret"].reshape(2 * N + 1, T).mean(axis=1)
     r_plus, r_minus, r_mean = ret[:N], ret[N : 2 * N], ret[2 * N]
     b = jnp.clip(jnp.round(hyper.top_frac * N), 1, N)
@@ -291,15 +324,32 @@ def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState
     return new_state, metrics
 
 
-def collect_stats(env, params, pool, start_range, key, n_rollouts: int, n_steps: int):
-    """Observation statistics from rollouts of `params` (to warm-start normalisation)."""
+def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState, hyper: ARSHyper):
+    """One ARS iteration (jit it whole): ask, rollouts vmapped and scanned in MJX, tell.
+
+    Returns (new_state, metrics dict of scalars).
+    """
+    key, deltas, pb, trk, noise = ask(cfg, pool, start_range, env.nu, state, hyper)
+    out = batched_rollouts(env, pb, trk, noise, n_episode_steps(env, cfg))
+    return tell(cfg, std_floor, state, hyper, key, deltas, out)
+
+
+def warmup_batch(params, key, pool, start_range, n_rollouts: int, nu: int):
+    """A batch of episodes of one policy (to warm-start the observation statistics).
+
+    Returns (params (R, ...), tracks (R, ...), joint noise (R, nu)).
+    """
     k1, k2 = jax.random.split(key)
     tracks = sample_tracks(k1, pool, (n_rollouts,), start_range)
-    keys = jax.random.split(k2, n_rollouts)
+    noise = jax.random.uniform(k2, (n_rollouts, nu), minval=-JOINT_NOISE, maxval=JOINT_NOISE)
     pb = {k: jnp.broadcast_to(v, (n_rollouts,) + v.shape) for k, v in params.items()}
-    out = batched_rollouts(env, pb, tracks, keys, n_steps)
-    n = params["mu"].shape[0]
-    stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
+    return pb, tracks, noise
+
+
+def stats_of(out, center) -> ObsStats:
+    """Observation statistics of a batch of rollouts' sums (taken about `center`)."""
+    n = center.shape[0]
+    stats = ObsStats(count=jnp.zeros(()), mean=center, m2=jnp.zeros(n))
     return merge_stats(
-        stats, jnp.sum(out["steps"]), jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0), params["mu"]
-    ), out
+        stats, jnp.sum(out["steps"]), jnp.sum(out["s1"], 0), jnp.sum(out["s2"], 0), center
+    )

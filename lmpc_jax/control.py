@@ -38,6 +38,41 @@ def foot_contacts(robot, track_bp, foot_pos):
     return foot_pos[..., 2] - robot.foot_radius - ground < CONTACT_CLEARANCE
 
 
+def terrain_reading(robot, track_bp, qpos, qvel, foot_pos):
+    """What a robot with terrain perception reads from the track (rad): the support plane's
+    pitch and roll under the torso, and under each foot (..., n_legs). Tracks run along x,
+    so their roll is 0."""
+    from lmpc_jax import terrain
+
+    xp = namespace(qpos, foot_pos)
+    x = robot.torso_pose(qpos, qvel)["x"]
+    pitch = terrain.slope_at(track_bp, x)
+    foot_pitch = terrain.slope_at(track_bp, foot_pos[..., 0])
+    return {
+        "pitch": pitch,
+        "roll": xp.zeros_like(pitch),
+        "foot_pitch": foot_pitch,
+        "foot_roll": xp.zeros_like(foot_pitch),
+    }
+
+
+def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
+    """The robot's sensors (robot.sensors) from the physics state, the same in both backends:
+    foot contact switches, and the terrain reading for robots with `terrain_sensing`."""
+    contact = foot_contacts(robot, track_bp, foot_pos)
+    if not robot.terrain_sensing:
+        return robot.sensors(qpos, qvel, contact)
+    terrain_in = terrain_reading(robot, track_bp, qpos, qvel, foot_pos)
+    return robot.sensors(qpos, qvel, contact, terrain=terrain_in)
+
+
+def gain_scale(robot, ctrl_state, s):
+    """Factor (nu,) on the actuators' kp and kd for the coming control step, or None."""
+    if robot.actuator_gain_scale is None:
+        return None
+    return robot.actuator_gain_scale(ctrl_state["phase"], s)
+
+
 def perceive(robot, ctrl_state, s, dt: float):
     """Refresh the support-plane estimate from the sensors and form the observation.
 
@@ -54,7 +89,8 @@ def actuate(robot, action, ctrl_state, s, dt: float):
     Returns (joint_targets (nu,), new_ctrl_state).
     """
     phase = ctrl_state["phase"]
-    targets = robot.joint_targets(action, phase, s)
+    # the controller's own state (support-plane estimate) is visible to the gait as s["ctrl"]
+    targets = robot.joint_targets(action, phase, {**s, "ctrl": ctrl_state})
     return targets, {**ctrl_state, "phase": gait.advance(phase, robot.gait.frequency, dt)}
 
 

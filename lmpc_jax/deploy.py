@@ -77,6 +77,19 @@ class Runner:
             for n in robot.patch_bodies
         ]
         self.torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self._kp = m.actuator_gainprm[:, 0].copy()
+        self._bias = m.actuator_biasprm[:, 1:3].copy()
+
+    def set_gain_scale(self, scale):
+        """Multiply the actuators' kp and kd by `scale` (nu,) (None: nominal gains)."""
+        m = self.model
+        if scale is None:
+            m.actuator_gainprm[:, 0] = self._kp
+            m.actuator_biasprm[:, 1:3] = self._bias
+            return
+        scale = np.asarray(scale, np.float64)
+        m.actuator_gainprm[:, 0] = self._kp * scale
+        m.actuator_biasprm[:, 1:3] = self._bias * scale[:, None]
 
     @classmethod
     def from_file(cls, path: str):
@@ -108,8 +121,14 @@ class Runner:
         record: bool = False,
         stop_on_fall: bool = True,
         joint_noise=None,
+        controller=None,
     ) -> Result:
-        """Simulate `seconds` of walking on `track` (Track or spec string)."""
+        """Simulate `seconds` of walking on `track` (Track or spec string).
+
+        controller: replaces `control.control_step` (same signature and return value),
+        e.g. a compiled C controller (`lmpc_jax.codegen_c.CController`); None = numpy.
+        """
+        step = control.control_step if controller is None else controller
         if isinstance(track, str):
             track = terrain.parse_track(track)
         bp = terrain.breakpoints(track)
@@ -141,11 +160,12 @@ class Runner:
             else {}
         )
         for k in range(n_ctrl):
-            contact = control.foot_contacts(robot, bp, data.site_xpos[self.foot_sites])
-            s = robot.sensors(data.qpos, data.qvel, contact)
-            targets, cstate, obs, action = control.control_step(
-                robot, self.params, cstate, s, self.dt
+            s = control.read_sensors(
+                robot, bp, data.qpos, data.qvel, data.site_xpos[self.foot_sites]
             )
+            if robot.actuator_gain_scale is not None:
+                self.set_gain_scale(control.gain_scale(robot, cstate, s))
+            targets, cstate, obs, action = step(robot, self.params, cstate, s, self.dt)
             data.ctrl[:] = targets
             for _ in range(robot.n_substeps):
                 self.place_patches(data, bp)
@@ -172,6 +192,8 @@ class Runner:
                 fell = True
                 if stop_on_fall:
                     break
+        if robot.actuator_gain_scale is not None:
+            self.set_gain_scale(None)
         pose = robot.torso_pose(data.qpos, data.qvel)
         x_end = float(pose["x"]) if math.isfinite(float(pose["x"])) else x_start
         dist = x_end - x_start

@@ -62,6 +62,11 @@ class LmpcEnv:
             dt=robot.control_dt(model),
         )
 
+    @property
+    def nu(self) -> int:
+        """Number of actuated joints."""
+        return int(self.model.nu)
+
     # -- physics ------------------------------------------------------------------
     def _place_patches(self, d, track):
         foot_x = d.site_xpos[self.foot_sites, 0]
@@ -79,8 +84,16 @@ class LmpcEnv:
         return d.replace(xfrc_applied=xfrc)
 
     def _sensors(self, d, track):
-        contact = control.foot_contacts(self.robot, track, d.site_xpos[self.foot_sites])
-        return self.robot.sensors(d.qpos, d.qvel, contact)
+        return control.read_sensors(self.robot, track, d.qpos, d.qvel, d.site_xpos[self.foot_sites])
+
+    def _model_with_gains(self, scale):
+        """The MJX model with the actuators' kp and kd multiplied by `scale` (nu,)."""
+        m = self.mjx_model
+        if scale is None:
+            return m
+        gain = m.actuator_gainprm.at[:, 0].multiply(scale)
+        bias = m.actuator_biasprm.at[:, 1].multiply(scale).at[:, 2].multiply(scale)
+        return m.replace(actuator_gainprm=gain, actuator_biasprm=bias)
 
     # -- API ----------------------------------------------------------------------
     def reset(self, key, track, pushes=None, joint_noise=None) -> State:
@@ -121,7 +134,7 @@ class LmpcEnv:
                 "track": track,
                 "pushes": pushes,
                 "x_start": pose["x"],
-                "steps": jnp.zeros((), jnp.int32),
+                "ctrl_steps": jnp.zeros((), jnp.int32),
             },
         )
 
@@ -131,13 +144,14 @@ class LmpcEnv:
         d0 = state.pipeline_state
         track = info["track"]
         s = self._sensors(d0, track)
+        model = self._model_with_gains(control.gain_scale(robot, info["ctrl"], s))
         targets, ctrl = control.actuate(robot, action, info["ctrl"], s, self.dt)
         d = d0.replace(ctrl=targets)
 
         def substep(d, _):
             d = self._place_patches(d, track)
             d = self._push(d, info["pushes"])
-            return mjx.step(self.mjx_model, d), None
+            return mjx.step(model, d), None
 
         d, _ = jax.lax.scan(substep, d, None, length=robot.n_substeps)
         ctrl, obs = control.perceive(robot, ctrl, self._sensors(d, track), self.dt)
@@ -148,8 +162,8 @@ class LmpcEnv:
         done = done | ~finite
         reward = jnp.where(finite, reward, 0.0)
         distance = jnp.where(finite, pose["x"] - info["x_start"], state.metrics["distance"])
-        metrics = {"distance": distance, "fell": done.astype(jnp.float32)}
-        info = {**info, "ctrl": ctrl, "steps": info["steps"] + 1}
+        metrics = {**state.metrics, "distance": distance, "fell": done.astype(jnp.float32)}
+        info = {**info, "ctrl": ctrl, "ctrl_steps": info["ctrl_steps"] + 1}
         return state.replace(
             pipeline_state=d,
             obs=obs,

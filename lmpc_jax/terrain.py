@@ -135,21 +135,55 @@ def stack_tracks(tracks, n_segments: int | None = None) -> dict[str, np.ndarray]
     return {name: np.stack([b[name] for b in bps]) for name in bps[0]}
 
 
-def height(track_bp, x):
-    """Terrain height z (m) at horizontal position x (m); flat outside the segments."""
+def _segment(track_bp, x):
+    """Index of the segment under x: -1 before the track, K after it; broadcasts a batch.
+
+    The track's leading (batch) dims must match x's leading dims; x may have extra
+    trailing dims (e.g. one entry per foot).
+    """
     xp = namespace(track_bp["x"], x)
-    return xp.interp(x, track_bp["x"], track_bp["z"])
+    xb = track_bp["x"]
+    x = xp.asarray(x)
+    extra = x.ndim - (xb.ndim - 1)
+    xb_e = xb.reshape(xb.shape[:-1] + (1,) * extra + xb.shape[-1:])
+    return xp.sum((x[..., None] >= xb_e).astype(xp.int32), axis=-1) - 1, xb_e, extra
+
+
+def _gather(arr, idx, extra, xp):
+    arr_e = arr.reshape(arr.shape[:-1] + (1,) * extra + arr.shape[-1:])
+    arr_e = xp.broadcast_to(arr_e, idx.shape + arr.shape[-1:])
+    return xp.take_along_axis(arr_e, idx[..., None], axis=-1)[..., 0]
+
+
+def height(track_bp, x):
+    """Terrain height z (m) at horizontal position x (m); flat outside the segments.
+
+    Works on one track (breakpoints (K+1,)) or a batch ((B, K+1) with x of (B, ...)).
+    """
+    xp = namespace(track_bp["x"], x)
+    x = xp.asarray(x)
+    i, _, extra = _segment(track_bp, x)
+    k = track_bp["slope"].shape[-1]
+    ic = xp.clip(i, 0, k - 1)
+    x0 = _gather(track_bp["x"], ic, extra, xp)
+    x1 = _gather(track_bp["x"], ic + 1, extra, xp)
+    z0 = _gather(track_bp["z"], ic, extra, xp)
+    z1 = _gather(track_bp["z"], ic + 1, extra, xp)
+    span = x1 - x0
+    inside = z0 + (x - x0) * (z1 - z0) / xp.where(span > 0, span, 1.0)
+    z_first = _gather(track_bp["z"], xp.zeros_like(i), extra, xp)
+    z_last = _gather(track_bp["z"], xp.full_like(i, k), extra, xp)
+    return xp.where(i < 0, z_first, xp.where(i >= k, z_last, inside))
 
 
 def slope_at(track_bp, x):
     """Slope (rad, positive uphill in +x) of the segment under x; 0 outside the track."""
     xp = namespace(track_bp["x"], x)
-    xb = track_bp["x"]
-    i = xp.searchsorted(xb, x, side="right") - 1  # -1 before the track, K after it
+    x = xp.asarray(x)
+    i, _, extra = _segment(track_bp, x)
     k = track_bp["slope"].shape[-1]
-    inside = (i >= 0) & (i < k)
-    s = xp.take(track_bp["slope"], xp.clip(i, 0, k - 1))
-    return xp.where(inside, s, 0.0)
+    s = _gather(track_bp["slope"], xp.clip(i, 0, k - 1), extra, xp)
+    return xp.where((i >= 0) & (i < k), s, 0.0)
 
 
 def patch_pose(track_bp, x):

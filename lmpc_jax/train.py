@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from lmpc_jax.ars import ARSConfig
+from lmpc_jax.rollout import resolve_backend
 from lmpc_jax.tracks import TrackConfig
 
 
@@ -38,6 +39,9 @@ class TrainConfig:
     tracks: TrackConfig = TrackConfig()
     seed: int = 0
     """PRNG seed of the run"""
+    backend: str = "auto"
+    """rollout backend: mjx (MJX, jitted whole iteration), mujoco (MuJoCo C on all CPU
+    cores driving the numpy controller), auto (mujoco on a CPU-only machine, else mjx)"""
     run_dir: str = "runs/rabbit_slopes"
     """folder of this run (config, metrics, checkpoints, exported policy)"""
     checkpoint_every: int = 5
@@ -67,6 +71,12 @@ class TrainConfig:
             raise ValueError(f"top_frac={self.top_frac!r} must be in (0, 1]")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every={self.checkpoint_every!r} must be >= 1")
+        from lmpc_jax.rollout import BACKENDS
+
+        if self.backend not in BACKENDS:
+            raise ValueError(
+                f"backend={self.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
+            )
         if self.warmup_rollouts < 1:
             raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
 
@@ -123,8 +133,46 @@ class MetricsLog:
         self._write_csv()
 
 
-def seed_state(env, robot, cfg: TrainConfig, pool, key):
-    """The seed policy with observation statistics from its own rollouts, as ARSState."""
+def make_iteration(env, cfg: TrainConfig, pool, floor, backend: str):
+    """The ARS iteration function (state, hyper) -> (state, metrics) for a backend.
+
+    mjx: the whole iteration is one jitted function. mujoco: the jitted `ask`, the
+    rollouts in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling and update.
+    """
+    import jax
+
+    from lmpc_jax import ars
+
+    if backend == "mjx":
+        return jax.jit(
+            functools.partial(ars.iteration, env, cfg.ars, pool, cfg.tracks.start_range_m, floor)
+        )
+    from lmpc_jax.rollout.cpu import CpuRollouts
+
+    cpu = CpuRollouts(env.robot, env.model)
+    ask = jax.jit(functools.partial(ars.ask, cfg.ars, pool, cfg.tracks.start_range_m, env.nu))
+    tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
+    n_steps = ars.n_episode_steps(env, cfg.ars)
+
+    def step(state, hyper):
+        key, deltas, pb, trk, noise = ask(state, hyper)
+        pb, trk, noise = jax.device_get((pb, trk, noise))
+        out = cpu.run(pb, trk, noise, n_steps)
+        out = {
+            k: jax.numpy.asarray(v, jax.numpy.float32 if v.dtype.kind == "f" else None)
+            for k, v in out.items()
+        }
+        return tell(state, hyper, key, deltas, out)
+
+    return step
+
+
+def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
+    """The seed policy with observation statistics from its own rollouts, as ARSState.
+
+    The statistics come from `cfg.warmup_rollouts` episodes of the seed on the chosen
+    backend; the seed is then re-expressed in those units (its actions are unchanged).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -133,17 +181,25 @@ def seed_state(env, robot, cfg: TrainConfig, pool, key):
     seed = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(robot))
     k_stats, k_state = jax.random.split(key)
     n_steps = ars.n_episode_steps(env, cfg.ars)
-    stats_fn = jax.jit(
+    n = cfg.warmup_rollouts
+    sample = jax.jit(
         functools.partial(
-            ars.collect_stats,
-            env,
+            ars.warmup_batch,
             pool=pool,
+            nu=env.nu,
             start_range=cfg.tracks.start_range_m,
-            n_rollouts=cfg.warmup_rollouts,
-            n_steps=n_steps,
+            n_rollouts=n,
         )
     )
-    stats, _ = stats_fn(seed, key=k_stats)
+    pb, trk, noise = sample(seed, k_stats)
+    if backend == "mjx":
+        out = jax.jit(functools.partial(ars.batched_rollouts, env, n_steps=n_steps))(pb, trk, noise)
+    else:
+        from lmpc_jax.rollout.cpu import CpuRollouts
+
+        out = CpuRollouts(robot, env.model).run(*jax.device_get((pb, trk, noise)), n_steps)
+        out = {k: jnp.asarray(v) for k, v in out.items()}
+    stats = ars.stats_of(out, seed["mu"])
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
     state = ars.init_state(params, k_state, cfg.lr)
@@ -171,7 +227,8 @@ def train(cfg: TrainConfig, log=print):
 
     key = jax.random.PRNGKey(cfg.seed)
     t0 = time.time()
-    state = seed_state(env, robot, cfg, pool, key)
+    backend = resolve_backend(cfg.backend)
+    state = seed_state(env, robot, cfg, pool, key, backend)
     start = 0
     if cfg.resume:
         restored, step = checkpoint.restore(ckpt_dir, state, log=log)
@@ -187,9 +244,7 @@ def train(cfg: TrainConfig, log=print):
         )
     metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
-    step_fn = jax.jit(
-        functools.partial(ars.iteration, env, cfg.ars, pool, cfg.tracks.start_range_m, floor)
-    )
+    step_fn = make_iteration(env, cfg, pool, floor, backend)
     writer = None
     if cfg.tensorboard:
         from tensorboardX import SummaryWriter
@@ -202,6 +257,10 @@ def train(cfg: TrainConfig, log=print):
         bar = tqdm(total=cfg.iterations, initial=start, desc=f"ARS {robot.name}", unit="it")
     wall = float(metrics_log.rows[-1]["wall_s"]) if metrics_log.rows else 0.0
     t_setup = time.time() - t0
+    log(
+        f"training {robot.name} on the {backend} backend ({jax.default_backend()} JAX, "
+        f"{jax.device_count()} device(s))"
+    )
     for it in range(start, cfg.iterations):
         t = time.time()
         state, m = step_fn(state, hyper)

@@ -12,12 +12,13 @@ class ToyEnv:
     """Observations cycle through fixed states; reward = -|a(s) - K* s|^2."""
 
     dt = 0.01
+    nu = 1
 
     def __init__(self):
         self.K_star = jnp.array([[0.5, -0.2], [0.1, 0.3]])
         self.states = jnp.array([[1.0, 0.0], [0.0, 1.0], [0.7, -0.7], [-0.5, 0.2]])
 
-    def reset(self, key, track):
+    def reset(self, key, track, joint_noise=None):
         z = jnp.zeros(())
         return State(
             pipeline_state=jnp.zeros((), jnp.int32),

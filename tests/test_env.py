@@ -21,11 +21,11 @@ def test_batched_rollout_has_no_nan(env):
     pool = tracks.track_pool(tracks.TrackConfig())
     n = 6
     trk = tracks.sample_tracks(jax.random.PRNGKey(0), pool, (n,), (-1.0, 1.0))
-    keys = jax.random.split(jax.random.PRNGKey(1), n)
+    noise = jax.random.uniform(jax.random.PRNGKey(1), (n, env.nu), minval=-0.01, maxval=0.01)
     p = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
     pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in p.items()}
     pb["M"] = pb["M"] + 0.3 * jax.random.normal(jax.random.PRNGKey(2), pb["M"].shape)
-    out = jax.jit(lambda pb, t, k: ars.batched_rollouts(env, pb, t, k, 150))(pb, trk, keys)
+    out = jax.jit(lambda pb, t, z: ars.batched_rollouts(env, pb, t, z, 150))(pb, trk, noise)
     for name, v in out.items():
         assert np.all(np.isfinite(np.asarray(v))), name
     assert np.all(np.asarray(out["steps"]) > 0)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-ROBOTS = ("rabbit",)
+ROBOTS = ("rabbit", "digit")
 
 
 class UnknownRobotError(ValueError):
@@ -15,4 +15,8 @@ def get_robot(name: str):
         from lmpc_jax.robots.rabbit import RABBIT
 
         return RABBIT
+    if name == "digit":
+        from lmpc_jax.robots.digit import DIGIT
+
+        return DIGIT
     raise UnknownRobotError(f"unknown robot {name!r}; choose one of: {', '.join(ROBOTS)}")

@@ -65,13 +65,20 @@ class RobotSpec:
     termination: Termination
     initial_height: float  #: hip height above the terrain at reset (m)
     foot_radius: float  #: contact sphere radius of the feet (m)
-    sensors: Callable  #: (qpos, qvel, contact) -> dict of sensor arrays
+    sensors: Callable  #: (qpos, qvel, contact[, terrain]) -> dict of sensor arrays
     observe: Callable  #: (sensors, ctrl_state) -> obs (n,)
     joint_targets: Callable  #: (action, phase, sensors) -> q* (nu,)
     support_update: Callable  #: (ctrl_state, sensors, touchdown) -> ctrl_state
-    torso_pose: Callable  #: (qpos, qvel) -> dict(x, y, z, roll, pitch, yaw, vx)
+    torso_pose: Callable  #: (qpos, qvel) -> dict(x, y, z, roll, pitch, yaw, vx, vy)
     initial_qpos: Callable  #: (x, z_ground, slope) -> qpos (nq,)
     kinematics: dict = dataclasses.field(default_factory=dict)
+    #: True: `sensors` also takes `terrain=` (control.terrain_reading: the track's slope
+    #: under the torso and under each foot), for robots that read the support plane from
+    #: the terrain (perception) instead of estimating it from foot contacts.
+    terrain_sensing: bool = False
+    #: optional (phase, sensors) -> (nu,) factor on the actuators' PD gains kp and kd for
+    #: the coming control step (e.g. nearly passive ankles at touchdown); None: fixed gains.
+    actuator_gain_scale: Callable | None = None
 
     @property
     def n_obs(self) -> int:

@@ -21,6 +21,10 @@ MIN_CONTACT_SPACING = 0.04
 #: fraction of the torso pitch by which the ellipse frame is kept level: 1 = gravity-aligned
 #: hip frame, 0 = torso frame. Below 1 the stance hips also push the torso upright.
 LEVEL_FRACTION = 0.9
+#: share of the estimated support slope by which the ellipse is sheared to follow it
+#: (z += SLOPE_FOLLOW * x * tan(alpha)): the swing foot clears an incline's rise and the
+#: stance keeps its height above a slope. 0 = the paper's flat ellipse (shifts only).
+SLOPE_FOLLOW = 0.5
 
 
 def sensors(qpos, qvel, contact):
@@ -53,11 +57,14 @@ def foot_targets(action, phase):
 def joint_targets(action, phase, s):
     """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right knee.
 
-    The ellipse lives in a gravity-aligned frame at the hip; it is rotated into the torso
-    frame by the measured pitch before the 2R inverse kinematics.
+    The ellipse lives in a gravity-aligned frame at the hip, sheared by SLOPE_FOLLOW of the
+    estimated support slope (s["ctrl"]["support_pitch"], when given); it is rotated into
+    the torso frame by LEVEL_FRACTION of the measured pitch before the 2R inverse kinematics.
     """
     xp = namespace(action, phase, s["pitch"])
     xb, zb = foot_targets(action, phase)
+    if "ctrl" in s:
+        zb = zb + SLOPE_FOLLOW * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
     pitch = s["pitch"][..., None]
     xt, zt = kinematics.rotate_pitch(xb, zb, -LEVEL_FRACTION * pitch)
     q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)

@@ -1,0 +1,177 @@
+"""Train the Digit-like biped on inclines and declines from the seed, export, and check it.
+
+    python -m experiments.digit_slopes [--train.iterations 30 --train.run-dir runs/digit ...]
+
+Trains the 80-parameter policy with ARS from the seed (eqs. 1-4) on tracks of +-7, 11 and
+13 deg with plateaus (kept modest: Digit in MJX on a CPU is slow), exports the final policy
+to `--train.export` (default policies/digit_slopes.json) and walks it on the acceptance
+tracks in both backends, printing distance, lateral drift and torso oscillation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+
+import numpy as np
+
+from lmpc_jax.ars import ARSConfig
+from lmpc_jax.tracks import TrackConfig
+from lmpc_jax.train import TrainConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class DigitSlopes:
+    """Configuration of the Digit slope experiment."""
+
+    train: TrainConfig = TrainConfig(
+        robot="digit",
+        iterations=30,
+        run_dir="runs/digit_slopes",
+        export="policies/digit_slopes.json",
+        ars=ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=7.0),
+        tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
+        warmup_rollouts=8,
+    )
+    check_seconds: float = 20.0
+    """length of each acceptance walk (s)"""
+    check: bool = True
+    """walk the exported policy on the acceptance tracks after training"""
+    backends: tuple[str, ...] = ("mujoco", "mjx")
+    """backends of the acceptance walks"""
+
+
+def acceptance_tracks(slopes=(7, 11, 13)):
+    """Incline-plateau-decline (and decline-first) tracks of the paper's slopes."""
+    out = []
+    for s in slopes:
+        for sign in (1, -1):
+            out.append(f"0:1,{sign * s}:3,0:2,{-sign * s}:3,0:3")
+    return out
+
+
+def _summary(track, backend, fell, t, distance, max_y, roll, pitch, dt, settle=1.0):
+    """Walk metrics; roll, pitch: per-step traces (rad) of the alive steps."""
+    roll, pitch = np.asarray(roll), np.asarray(pitch)
+    after = (np.arange(len(roll)) + 1) * dt > settle
+
+    def peak(a):
+        return round(math.degrees(float(np.max(np.abs(a[after])))), 2) if after.any() else None
+
+    return {
+        "track": track,
+        "backend": backend,
+        "fell": bool(fell),
+        "time_s": round(float(t), 3),
+        "distance_m": round(float(distance), 3),
+        "max_abs_y_m": round(float(max_y), 3),
+        "max_abs_roll_deg_after_1s": peak(roll),
+        "max_abs_pitch_deg_after_1s": peak(pitch),
+    }
+
+
+def walk(robot, params, track: str, seconds: float, backend: str = "mujoco") -> dict:
+    """Walk `seconds` on `track` from standing at x = 0: fell, time, distance, lateral drift
+    (largest |y|, m) and the largest torso roll and pitch after the first second (deg)."""
+    if backend == "mujoco":
+        from lmpc_jax.deploy import Runner
+
+        runner = Runner(robot, params)
+        r = runner.run(track, seconds, record=True)
+        tr = r.trace
+        return _summary(
+            track,
+            backend,
+            r.fell,
+            r.time_s,
+            r.distance_m,
+            r.max_abs_y_m,
+            tr["roll"],
+            tr["pitch"],
+            runner.dt,
+        )
+    return _walk_mjx(robot, params, track, seconds)
+
+
+def _walk_mjx(robot, params, track, seconds):
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import terrain
+    from lmpc_jax.env import LmpcEnv
+
+    env = LmpcEnv.create(robot)
+    bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(terrain.parse_track(track)))
+    p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
+    n = int(round(seconds / env.dt))
+
+    @jax.jit
+    def episode(p, bp):
+        st = env.reset(jax.random.PRNGKey(0), bp, joint_noise=jnp.zeros(env.model.nu))
+        x0 = robot.torso_pose(st.pipeline_state.qpos, st.pipeline_state.qvel)["x"]
+
+        def body(carry, _):
+            st, alive = carry
+            new = env.policy_step(st, p)
+            pose = robot.torso_pose(new.pipeline_state.qpos, new.pipeline_state.qvel)
+            out = (alive, pose["x"] - x0, pose["y"], pose["roll"], pose["pitch"])
+            st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
+            return (st, alive & (new.done == 0)), out
+
+        (_, alive), trace = jax.lax.scan(body, (st, jnp.ones((), bool)), None, length=n)
+        return alive, trace
+
+    alive, (ok, x, y, roll, pitch) = jax.device_get(episode(p, bp))
+    k = int(np.asarray(ok, bool).sum())
+    x, y = np.asarray(x)[:k], np.asarray(y)[:k]
+    return _summary(
+        track,
+        "mjx",
+        not bool(alive),
+        k * env.dt,
+        x[-1] if k else 0.0,
+        np.max(np.abs(y)) if k else 0.0,
+        np.asarray(roll)[:k],
+        np.asarray(pitch)[:k],
+        env.dt,
+    )
+
+
+def run(cfg: DigitSlopes):
+    from lmpc_jax.policy_file import load_policy
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.train import train
+
+    _, path = train(cfg.train)
+    print(f"exported {path}")
+    if not cfg.check:
+        return []
+    pol = load_policy(path)
+    robot = get_robot(pol.robot)
+    rows = []
+    for spec in acceptance_tracks():
+        for backend in cfg.backends:
+            rows.append(walk(robot, pol.params, spec, cfg.check_seconds, backend))
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def main(argv=None):
+    import tyro
+
+    from lmpc_jax.cli import EXIT_BAD_INPUT
+
+    cfg = tyro.cli(DigitSlopes, args=argv)
+    try:
+        cfg.train.validate()
+    except ValueError as e:
+        print(f"digit_slopes: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    run(cfg)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

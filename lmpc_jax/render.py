@@ -1,0 +1,524 @@
+"""See it walk: offscreen video (MP4 or GIF) and the interactive viewer of a CPU-runtime
+episode (`deploy.Runner`, MuJoCo C physics, numpy controller).
+
+The episode is the runtime's own `Runner.run`; a subclass only watches the physics state
+where `Runner` places the support patches (every substep), so the video shows exactly the
+episode that `lmpc evaluate --backend mujoco` measures. The model is the robot's MJCF with
+the track added as visual-only boxes (`terrain.add_track_visual`): that changes no physics.
+
+Headless OpenGL: `choose_gl_backend` probes EGL, then OSMesa, each in a subprocess
+(MuJoCo fixes its GL backend when it is imported, and a failed probe must not poison
+this process), and sets MUJOCO_GL before the renderer is made.
+
+MP4 needs an ffmpeg executable: the one inside the `imageio-ffmpeg` wheel
+(`pip install 'lmpc-jax[render]'`) or a system ffmpeg. GIF needs only Pillow.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: OpenGL backends tried for offscreen rendering, in order
+HEADLESS_BACKENDS = ("egl", "osmesa")
+#: the Debian packages that provide each backend
+GL_PACKAGES = {"egl": "libegl1 libgl1-mesa-dri", "osmesa": "libosmesa6"}
+VIDEO_EXTENSIONS = (".mp4", ".gif")
+MAX_SIZE = 4096  # pixels; MuJoCo's offscreen buffer is sized to the request
+#: pushes are drawn with this length per newton (m/N), capped at PUSH_ARROW_MAX (m)
+PUSH_ARROW_M_PER_N = 0.02
+PUSH_ARROW_MAX = 1.2
+
+_PROBE = "import mujoco\nc = mujoco.GLContext(16, 16)\nc.make_current()\nc.free()\n"
+_chosen_backend: str | None = None
+#: MUJOCO_GL values MuJoCo accepts (the platform-specific ones included)
+_KNOWN_GL = ("egl", "osmesa", "glfw", "glx", "cgl", "wgl", "enable", "enabled", "on", "true", "1")
+
+
+class RenderUnavailableError(RuntimeError):
+    """No OpenGL backend (or no video encoder) is usable on this machine."""
+
+
+def _probe_backend(name: str, timeout: float = 60.0) -> bool:
+    """True if a fresh Python can make a MuJoCo GL context with MUJOCO_GL=name."""
+    env = {**os.environ, "MUJOCO_GL": name, "PYOPENGL_PLATFORM": name}
+    try:
+        r = subprocess.run(
+            [sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=timeout
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return r.returncode == 0
+
+
+def _apply_backend(name: str) -> None:
+    """Make MuJoCo in this process use backend `name` (reloading its GL module if MuJoCo
+    was imported earlier with another backend)."""
+    os.environ["MUJOCO_GL"] = name
+    if name in HEADLESS_BACKENDS:
+        os.environ.setdefault("PYOPENGL_PLATFORM", name)
+    mod = sys.modules.get("mujoco.rendering.classic.gl_context")
+    if mod is not None and getattr(mod, "_MUJOCO_GL", None) != name:
+        try:
+            importlib.reload(mod)
+        except Exception as e:  # e.g. an invalid MUJOCO_GL value
+            raise RenderUnavailableError(f"MUJOCO_GL={name!r} cannot be used: {e}") from None
+
+
+def choose_gl_backend() -> str:
+    """The OpenGL backend for offscreen rendering: MUJOCO_GL if set, else the first of
+    EGL, OSMesa that works here. Raises RenderUnavailableError naming what to install."""
+    global _chosen_backend
+    if _chosen_backend is not None:
+        return _chosen_backend
+    given = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if given and given not in _KNOWN_GL:
+        raise RenderUnavailableError(
+            f"MUJOCO_GL={given!r} is not a MuJoCo GL backend; use egl or osmesa, or unset it"
+        )
+    if given:
+        _apply_backend(given)
+        _chosen_backend = given
+        return given
+    for name in HEADLESS_BACKENDS:
+        if _probe_backend(name):
+            _apply_backend(name)
+            _chosen_backend = name
+            return name
+    raise RenderUnavailableError(
+        "no headless OpenGL for MuJoCo: install EGL (Debian: apt-get install "
+        f"{GL_PACKAGES['egl']}) or OSMesa (Debian: apt-get install {GL_PACKAGES['osmesa']})"
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# The episode
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class Episode:
+    """Physics states sampled at the frame times of one episode.
+
+    t (F,) s; qpos (F, nq); mocap_pos (F, n_mocap, 3); mocap_quat (F, n_mocap, 4);
+    result: the runtime's deploy.Result of the same episode.
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+    result: object = None
+    meta: dict = field(default_factory=dict)
+
+
+def render_model(robot, track, width: int = 640, height: int = 360):
+    """The robot's MuJoCo model with the track drawn (visual only) and an offscreen buffer
+    of at least width x height pixels."""
+    import mujoco
+
+    from lmpc_jax import terrain
+
+    spec = mujoco.MjSpec.from_file(robot.model_path())
+    terrain.add_track_visual(spec, track)
+    # a sky instead of MuJoCo's black background (textures do not touch the physics)
+    spec.add_texture(
+        name="lmpc_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.55, 0.7, 0.9],
+        rgb2=[0.95, 0.97, 1.0],
+        width=64,
+        height=64,
+    )
+    spec.visual.global_.offwidth = max(int(width), int(spec.visual.global_.offwidth))
+    spec.visual.global_.offheight = max(int(height), int(spec.visual.global_.offheight))
+    return spec.compile()
+
+
+def _sampling_runner(robot, params, model, frame_dt: float, on_sample=None):
+    """A deploy.Runner that records the state at every frame time (and calls on_sample)."""
+    from lmpc_jax import deploy
+
+    class SamplingRunner(deploy.Runner):
+        # place_patches runs before every physics substep with the live MjData: the one
+        # place where the runtime's own loop shows its state, so it is watched, not copied.
+        def place_patches(self, data, track_bp):
+            super().place_patches(data, track_bp)
+            sample = (
+                float(data.time),
+                data.qpos.copy(),
+                data.mocap_pos.copy(),
+                data.mocap_quat.copy(),
+            )
+            if self.samples and abs(self.samples[-1][0] - sample[0]) < 1e-12:
+                # the same instant again (reset places the patches twice): keep the newest
+                self.samples[-1] = sample
+            elif data.time + 1e-9 >= self.next_t:
+                self.samples.append(sample)
+                self.next_t = data.time + frame_dt - 1e-9
+            else:
+                return
+            if on_sample is not None:
+                on_sample(self.model, data)
+
+    runner = SamplingRunner(robot, params, model=model)
+    runner.samples = []
+    runner.next_t = 0.0
+    return runner
+
+
+def record_episode(
+    robot,
+    params,
+    track,
+    seconds: float,
+    pushes=(),
+    fps: float = 25.0,
+    model=None,
+    joint_noise=None,
+) -> Episode:
+    """Run the CPU runtime's episode and sample its state at `fps` frames per second
+    (the state before each physics step at or after every frame time). joint_noise:
+    initial joint offsets (rad, (nu,)) as in `Runner.run`."""
+    from lmpc_jax import terrain
+
+    if isinstance(track, str):
+        track = terrain.parse_track(track)
+    model = render_model(robot, track) if model is None else model
+    runner = _sampling_runner(robot, params, model, 1.0 / fps)
+    result = runner.run(track, seconds, pushes=tuple(pushes), joint_noise=joint_noise)
+    ordered = runner.samples
+    return Episode(
+        t=np.array([s[0] for s in ordered]),
+        qpos=np.stack([s[1] for s in ordered]),
+        mocap_pos=np.stack([s[2] for s in ordered]),
+        mocap_quat=np.stack([s[3] for s in ordered]),
+        result=result,
+        meta={"fps": fps, "track": track.spec(), "seconds": seconds},
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Frames
+# ---------------------------------------------------------------------------------------
+
+
+def _add_arrow(scene, start, end, rgba=(0.95, 0.1, 0.05, 1.0), width=0.04) -> None:
+    """Append an arrow geom from `start` to `end` (world, m) to an MjvScene."""
+    import mujoco
+
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(
+        g,
+        mujoco.mjtGeom.mjGEOM_ARROW,
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3).ravel(),
+        np.asarray(rgba, np.float32),
+    )
+    mujoco.mjv_connector(
+        g, mujoco.mjtGeom.mjGEOM_ARROW, width, np.asarray(start, float), np.asarray(end, float)
+    )
+    scene.ngeom += 1
+
+
+def push_arrow(force_xy, point) -> tuple[np.ndarray, np.ndarray] | None:
+    """(start, end) of the arrow drawn for a horizontal force (N) acting at `point` (m):
+    a force vector, its tail at the point of application, along the force, length
+    PUSH_ARROW_M_PER_N per newton up to PUSH_ARROW_MAX; None for no force."""
+    f = np.array([force_xy[0], force_xy[1], 0.0])
+    mag = float(np.linalg.norm(f))
+    if mag <= 0:
+        return None
+    length = min(PUSH_ARROW_M_PER_N * mag, PUSH_ARROW_MAX)
+    start = np.asarray(point, float)
+    return start, start + f / mag * length
+
+
+def overlay_text(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    """The frame (H, W, 3) uint8 with `lines` written in its top-left corner."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    size = max(8, img.height // 24)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: fixed-size bitmap font
+        font = ImageFont.load_default()
+    pad, step = size // 2, int(size * 1.3)
+    width = max(draw.textlength(s, font=font) for s in lines) if lines else 0
+    draw.rectangle([0, 0, width + 2 * pad, pad * 2 + step * len(lines)], fill=(0, 0, 0, 140))
+    for i, s in enumerate(lines):
+        draw.text((pad, pad + i * step), s, fill=(255, 255, 255, 255), font=font)
+    return np.asarray(img)
+
+
+class FrameRenderer:
+    """Renders an Episode's frames: camera following the torso from the side, push arrows
+    while pushes act, time and local slope in the corner."""
+
+    def __init__(self, robot, model, track, pushes=(), width: int = 640, height: int = 360):
+        import mujoco
+
+        from lmpc_jax import terrain
+
+        for name, v in (("width", width), ("height", height)):
+            if not 16 <= int(v) <= MAX_SIZE:
+                raise ValueError(f"--{name} {v!r} must be in [16, {MAX_SIZE}] pixels")
+        choose_gl_backend()
+        self.robot, self.model = robot, model
+        self.bp = terrain.breakpoints(track)
+        self.pushes = tuple(pushes)
+        self.data = mujoco.MjData(model)
+        try:
+            self.renderer = mujoco.Renderer(model, height=int(height), width=int(width))
+        except Exception as e:  # GL libraries present but unusable
+            backend = os.environ.get("MUJOCO_GL", "?")
+            raise RenderUnavailableError(
+                f"MuJoCo cannot render with MUJOCO_GL={backend} ({type(e).__name__}: "
+                f"{str(e).splitlines()[0] if str(e) else ''}); install "
+                f"{GL_PACKAGES.get(backend, GL_PACKAGES['egl'])} (Debian)"
+            ) from None
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.distance = 3.2
+        self.camera.azimuth = 90.0  # looking along +y: the robot walks left to right
+        self.camera.elevation = -8.0
+        self.torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def sample(self, ep: Episode, i: int, note: str = "") -> np.ndarray:
+        """Frame of the episode's i-th sample."""
+        return self.frame(ep.t[i], ep.qpos[i], ep.mocap_pos[i], ep.mocap_quat[i], note)
+
+    def frame(self, t: float, qpos, mocap_pos, mocap_quat, note: str = "") -> np.ndarray:
+        """One RGB frame (H, W, 3) uint8 of the state at time t (s)."""
+        import mujoco
+
+        from lmpc_jax import terrain
+        from lmpc_jax.scenario import push_force
+
+        d = self.data
+        d.qpos[:] = qpos
+        d.mocap_pos[:] = mocap_pos
+        d.mocap_quat[:] = mocap_quat
+        d.time = t
+        mujoco.mj_forward(self.model, d)
+        pose = self.robot.torso_pose(d.qpos, np.zeros(self.model.nv))
+        x = float(pose["x"])
+        self.camera.lookat[:] = [x, 0.0, float(pose["z"]) - 0.15]
+        self.renderer.update_scene(d, camera=self.camera)
+        force = push_force(self.pushes, t)
+        arrow = push_arrow(force[:2], d.xipos[self.torso])
+        if arrow is not None:
+            _add_arrow(self.renderer.scene, *arrow)
+        rgb = self.renderer.render()
+        slope = math.degrees(float(terrain.slope_at(self.bp, np.asarray(x))))
+        lines = [f"t = {t:5.2f} s", f"slope {slope:+5.1f} deg"]
+        if arrow is not None:
+            lines.append(f"push {np.hypot(force[0], force[1]):.0f} N")
+        if note:
+            lines.append(note)
+        return overlay_text(rgb, lines)
+
+
+# ---------------------------------------------------------------------------------------
+# Video files
+# ---------------------------------------------------------------------------------------
+
+
+def find_ffmpeg() -> str | None:
+    """An ffmpeg executable: imageio-ffmpeg's bundled one, else ffmpeg on PATH."""
+    try:
+        import imageio_ffmpeg
+
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:  # not installed, or its binary is missing for this platform
+        return shutil.which("ffmpeg")
+
+
+class _Mp4Writer:
+    """Streams RGB frames to ffmpeg (H.264, yuv420p: plays everywhere)."""
+
+    def __init__(self, path: str, width: int, height: int, fps: float):
+        exe = find_ffmpeg()
+        if exe is None:
+            raise RenderUnavailableError(
+                "MP4 needs ffmpeg: pip install 'lmpc-jax[render]' (imageio-ffmpeg) or "
+                "apt-get install ffmpeg; or write a .gif"
+            )
+        self.path = path
+        cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
+        cmd += ["-s", f"{width}x{height}", "-r", f"{fps:g}", "-i", "-"]
+        # yuv420p needs even sizes
+        cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-pix_fmt", "yuv420p"]
+        cmd += ["-crf", "23", "-movflags", "+faststart", path]
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+
+    def write(self, frame: np.ndarray) -> None:
+        self.proc.stdin.write(np.ascontiguousarray(frame, np.uint8).tobytes())
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        err = self.proc.stderr.read().decode(errors="replace")
+        if self.proc.wait() != 0:
+            raise RuntimeError(f"ffmpeg failed writing {self.path}: {err.strip()[:300]}")
+
+
+class _GifWriter:
+    """Collects frames as palette images (1 byte per pixel) and writes an animated GIF."""
+
+    def __init__(self, path: str, fps: float):
+        self.path, self.frames = path, []
+        # GIF delays are in hundredths of a second
+        self.duration_ms = 10 * max(2, round(100.0 / fps))
+
+    def write(self, frame: np.ndarray) -> None:
+        from PIL import Image
+
+        self.frames.append(Image.fromarray(frame).quantize(colors=255))
+
+    def close(self) -> None:
+        if not self.frames:
+            raise RuntimeError("no frames to write")
+        first, rest = self.frames[0], self.frames[1:]
+        first.save(
+            self.path,
+            save_all=True,
+            append_images=rest,
+            duration=self.duration_ms,
+            loop=0,
+            optimize=False,
+        )
+
+
+def _check_out(path: str) -> str:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in VIDEO_EXTENSIONS:
+        raise ValueError(f"--out {path!r} must end with {' or '.join(VIDEO_EXTENSIONS)}")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"--out folder {folder!r} does not exist")
+    return ext
+
+
+def render_video(
+    robot,
+    params,
+    track,
+    seconds: float,
+    out: str,
+    pushes=(),
+    fps: float = 25.0,
+    width: int = 640,
+    height: int = 360,
+    joint_noise=None,
+) -> dict:
+    """Render the CPU runtime's episode to `out` (.mp4 or .gif). Returns a summary: the
+    path, frames, backend and the episode's metrics. joint_noise: as in `Runner.run`."""
+    from lmpc_jax import terrain
+
+    ext = _check_out(out)
+    if not (1.0 <= float(fps) <= 120.0):
+        raise ValueError(f"--fps {fps!r} must be in [1, 120]")
+    if isinstance(track, str):
+        track = terrain.parse_track(track)
+    backend = choose_gl_backend()
+    model = render_model(robot, track, width, height)
+    fr = FrameRenderer(robot, model, track, pushes, width, height)
+    ep = record_episode(robot, params, track, seconds, pushes, fps, model, joint_noise)
+    writer = _Mp4Writer(out, width, height, fps) if ext == ".mp4" else _GifWriter(out, fps)
+    n = 0
+    try:
+        for i in range(len(ep.t)):
+            writer.write(fr.sample(ep, i))
+            n += 1
+        if ep.result.fell:  # hold the last picture for a second, saying so
+            still = fr.sample(ep, len(ep.t) - 1, f"fell at {ep.result.time_s:.2f} s")
+            for _ in range(int(round(fps))):
+                writer.write(still)
+                n += 1
+    finally:
+        writer.close()
+        fr.close()
+    return {"out": out, "frames": n, "fps": fps, "gl": backend, **ep.result.summary()}
+
+
+# ---------------------------------------------------------------------------------------
+# Interactive viewer
+# ---------------------------------------------------------------------------------------
+
+
+def has_display() -> bool:
+    """Whether a desktop session is reachable (X11 or Wayland; always on macOS/Windows)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class _ViewerClosedError(Exception):
+    pass
+
+
+def view(robot, params, track, seconds: float, pushes=(), realtime: float = 1.0):
+    """Show the CPU runtime's episode in MuJoCo's interactive viewer (needs a desktop).
+
+    Runs `Runner.run` and syncs the viewer at every control step, paced to `realtime`
+    times wall-clock speed. Returns the episode's metrics (up to closing the window).
+    """
+    from lmpc_jax import terrain
+
+    if not has_display():
+        raise RenderUnavailableError(
+            "lmpc view needs a desktop (no DISPLAY or WAYLAND_DISPLAY is set); on a headless "
+            "machine use: lmpc render POLICY.json --track SPEC --out walk.mp4"
+        )
+    if os.environ.get("MUJOCO_GL", "").lower() in HEADLESS_BACKENDS:
+        raise RenderUnavailableError(
+            f"lmpc view needs a window, but MUJOCO_GL={os.environ['MUJOCO_GL']} is headless; "
+            "unset MUJOCO_GL"
+        )
+    import mujoco.viewer
+
+    if isinstance(track, str):
+        track = terrain.parse_track(track)
+    model = render_model(robot, track)
+    state = {"handle": None, "wall0": None}
+    dt = robot.control_dt(model)
+
+    def on_sample(m, d):
+        h = state["handle"]
+        if h is None:
+            h = state["handle"] = mujoco.viewer.launch_passive(m, d)
+            state["wall0"] = time.perf_counter() - d.time / realtime
+        if not h.is_running():
+            raise _ViewerClosedError
+        h.sync()
+        lag = d.time / realtime - (time.perf_counter() - state["wall0"])
+        if lag > 0:
+            time.sleep(lag)
+
+    runner = _sampling_runner(robot, params, model, dt, on_sample)
+    try:
+        result = runner.run(track, seconds, pushes=tuple(pushes))
+        summary = result.summary()
+    except _ViewerClosedError:
+        summary = {"closed_at_s": round(float(runner.samples[-1][0]), 3)}
+    finally:
+        if state["handle"] is not None:
+            state["handle"].close()
+    return summary

@@ -1,0 +1,343 @@
+"""Digit-like 3D biped (mjcf/digit.xml, built from published figures; not Agility's model).
+
+Policy 10x8 = 80 parameters: (torso roll, pitch, yaw, their rates (gyro), support-plane roll
+and pitch) -> per leg (step length, steering angle, x-, y-, z-shift); each leg has its own
+ellipse, the legs half a cycle apart. The support plane is read from the terrain (the
+paper reads it from the simulator for Digit), see `control.terrain_reading`.
+
+Leg IK (the paper's Sec. II-A, solved in closed form for this model): hip yaw held at 0;
+the ankle target relative to the hip is a virtual leg of roll (hip roll, from the lateral
+offset), and of length and pitch in the rolled sagittal plane, solved by the 2R IK of
+`kinematics.ik_2r`. Ankle regulation: the ankle pitch and roll targets keep the foot
+parallel to the support plane under it; the ankle PD gains drop to 7.5 % around touchdown
+(`actuator_gain_scale`) so the foot lands nearly passive.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lmpc_jax import gait, kinematics
+from lmpc_jax._xp import namespace
+from lmpc_jax.robots.base import Gait, RewardWeights, RobotSpec, Termination
+
+THIGH = 0.60  #: hip -> knee (the tarsus joint of the real leg), m
+SHIN = 0.41  #: knee -> ankle (tarsus), m
+HIP_OFFSET = 0.091  #: lateral offset of each hip from the pelvis centre, m
+ANKLE_HEIGHT = 0.05  #: ankle axis above the sole, m
+GAIT = Gait(frequency=1.8, hip_height=0.92, swing_height=0.10)
+#: fraction of the torso roll and pitch by which the ellipse frame is kept level
+LEVEL_FRACTION = 1.0
+#: share of that levelling the ankle targets follow (1: the feet stay parallel to the
+#: support plane whatever the torso does; below 1 the ankles also right the torso)
+ANKLE_LEVEL = 1.0
+#: fraction of the support pitch by which the ellipse is tilted along the slope
+ELLIPSE_TILT = 0.0
+#: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
+PASSIVE_ANKLE_GAIN = 0.075
+#: the ankles are nearly passive for leg phases in [1 - before, 1) and [0, after)
+PASSIVE_BEFORE, PASSIVE_AFTER = 0.04, 0.08
+N_PER_LEG = 5  #: step length, steering, x-, y-, z-shift
+JOINTS_PER_LEG = 6  #: hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll
+ANKLES = np.array([4, 5, 10, 11])
+
+
+def quat_to_rpy(q):
+    """Roll, pitch, yaw (rad, ZYX Euler: R = Rz(yaw) Ry(pitch) Rx(roll)) of (w, x, y, z)."""
+    xp = namespace(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = xp.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = xp.arcsin(xp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def sensors(qpos, qvel, contact, terrain=None):
+    """IMU (torso roll, pitch, yaw; gyro rates in the torso frame, as MuJoCo's free joint
+    gives them), joint encoders, contact switches and the terrain reading (support plane
+    under the torso and under each foot)."""
+    xp = namespace(qpos, qvel)
+    roll, pitch, yaw = quat_to_rpy(qpos[..., 3:7])
+    if terrain is None:
+        zero = xp.zeros_like(roll)
+        terrain = {
+            "pitch": zero,
+            "roll": zero,
+            "foot_pitch": xp.zeros_like(qpos[..., 0:2]),
+            "foot_roll": xp.zeros_like(qpos[..., 0:2]),
+        }
+    return {
+        "roll": roll,
+        "pitch": pitch,
+        "yaw": yaw,
+        "roll_rate": qvel[..., 3],
+        "pitch_rate": qvel[..., 4],
+        "yaw_rate": qvel[..., 5],
+        "q": qpos[..., 7:19],
+        "contact": contact,
+        "terrain_pitch": terrain["pitch"],
+        "terrain_roll": terrain["roll"],
+        "foot_pitch": terrain["foot_pitch"],
+        "foot_roll": terrain["foot_roll"],
+    }
+
+
+def observe(s, ctrl_state):
+    """s = (roll, pitch, yaw, roll rate, pitch rate, yaw rate, support roll, support pitch)."""
+    xp = namespace(s["pitch"], ctrl_state["support_pitch"])
+    return xp.stack(
+        [
+            s["roll"],
+            s["pitch"],
+            s["yaw"],
+            s["roll_rate"],
+            s["pitch_rate"],
+            s["yaw_rate"],
+            ctrl_state["support_roll"] + 0.0 * s["roll"],
+            ctrl_state["support_pitch"] + 0.0 * s["roll"],
+        ],
+        axis=-1,
+    )
+
+
+def support_update(ctrl_state, s, touchdown):
+    """The support plane is read from the terrain (perception), not estimated."""
+    return {
+        **ctrl_state,
+        "support_pitch": s["terrain_pitch"],
+        "support_roll": s["terrain_roll"],
+        "contact": s["contact"],
+    }
+
+
+def _per_leg(action, i):
+    xp = namespace(action)
+    return xp.stack([action[..., i], action[..., N_PER_LEG + i]], axis=-1)
+
+
+def foot_targets(action, phase, support_pitch=0.0):
+    """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame (heading
+    of the torso, z up), from the ellipses (tilted by ELLIPSE_TILT * support pitch)."""
+    xp = namespace(action, phase)
+    phases = gait.leg_phases(phase, 2)
+    x, z = gait.ellipse(
+        phases, _per_leg(action, 0), GAIT.hip_height - ANKLE_HEIGHT, GAIT.swing_height
+    )
+    xb, yb, zb = gait.transform(
+        x, z, _per_leg(action, 1), _per_leg(action, 2), _per_leg(action, 3), _per_leg(action, 4)
+    )
+    tilt = ELLIPSE_TILT * xp.asarray(support_pitch)[..., None]
+    xb, zb = kinematics.rotate_pitch(xb, zb, -tilt)
+    return xb, yb, zb
+
+
+def leg_ik(x, y, z):
+    """Hip roll, hip pitch, knee (rad) putting the ankle at (x, y, z) from the hip, in the
+    pelvis frame. Hip yaw is 0; the virtual leg (hip -> ankle) has roll atan2(y, -z) and,
+    in the rolled sagittal plane, the foot at (x, -sqrt(y^2 + z^2)): 2R IK."""
+    xp = namespace(x, y, z)
+    roll = xp.arctan2(y, -z)
+    zs = -xp.sqrt(y * y + z * z)
+    q_hip, q_knee = kinematics.ik_2r(x, zs, THIGH, SHIN)
+    return roll, q_hip, q_knee
+
+
+def leg_fk(roll, q_hip, q_knee):
+    """Ankle (x, y, z) from the hip, pelvis frame (hip yaw 0): inverse of `leg_ik`."""
+    xp = namespace(roll, q_hip, q_knee)
+    xs, zs = kinematics.fk_2r(q_hip, q_knee, THIGH, SHIN)
+    return xs, -xp.sin(roll) * zs, xp.cos(roll) * zs
+
+
+def _level_to_pelvis(x, y, z, roll, pitch):
+    """A vector in the level (heading, z-up) frame expressed in the pelvis frame:
+    Rx(-roll) Ry(-pitch) v (the torso's R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    xp = namespace(x, roll, pitch)
+    x1, z1 = kinematics.rotate_pitch(x, z, -pitch)
+    c, s = xp.cos(roll), xp.sin(roll)
+    return x1, y * c + z1 * s, -y * s + z1 * c
+
+
+def ankle_targets(hip_roll, q_hip, q_knee, roll, pitch, plane_pitch, plane_roll):
+    """Ankle pitch and roll (rad) that make the foot parallel to the support plane.
+
+    In the pelvis frame the foot should be Rx(-roll) Ry(-(pitch + plane_pitch))
+    (then Rx(plane_roll)); the leg gives Rx(hip_roll) Ry(q_hip + q_knee + ankle_pitch)
+    Rx(ankle_roll). With A = Rx(-(hip_roll + roll - plane_roll)) Ry(-(pitch + plane_pitch)),
+    the closest Ry(a) Rx(e) (residual yaw ignored) has a = atan2(-A20, A00),
+    e = atan2(-A12, A11).
+    """
+    xp = namespace(hip_roll, q_hip, roll)
+    b = -(hip_roll + roll - plane_roll)
+    c = -(pitch + plane_pitch)
+    cb, sb, cc, sc = xp.cos(b), xp.sin(b), xp.cos(c), xp.sin(c)
+    a = xp.arctan2(cb * sc, cc)
+    e = xp.arctan2(sb * cc, cb)
+    return a - (q_hip + q_knee), e
+
+
+def joint_targets(action, phase, s):
+    """Joint targets q* (rad), (..., 12): per leg (left, right) hip roll, hip yaw, hip pitch,
+    knee, ankle pitch, ankle roll.
+
+    The ellipses live in the level hip frame; they are rotated into the pelvis frame by
+    the measured torso roll and pitch (LEVEL_FRACTION) before the leg IK.
+    """
+    xp = namespace(action, phase, s["pitch"])
+    x, y, z = foot_targets(action, phase, s["terrain_pitch"])
+    roll = LEVEL_FRACTION * s["roll"][..., None]
+    pitch = LEVEL_FRACTION * s["pitch"][..., None]
+    xt, yt, zt = _level_to_pelvis(x, y, z, roll, pitch)
+    hip_roll, q_hip, q_knee = leg_ik(xt, yt, zt)
+    a_pitch, a_roll = ankle_targets(
+        hip_roll,
+        q_hip,
+        q_knee,
+        ANKLE_LEVEL * roll,
+        ANKLE_LEVEL * pitch,
+        s["foot_pitch"],
+        s["foot_roll"],
+    )
+    yaw = xp.zeros_like(hip_roll)
+    cols = []
+    for leg in (0, 1):
+        cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]
+        cols += [a_pitch[..., leg], a_roll[..., leg]]
+    return xp.stack(cols, axis=-1)
+
+
+def actuator_gain_scale(phase, s):
+    """Factor on kp, kd per actuator (..., 12): the ankles of a leg drop to 7.5 % for leg
+    phases around touchdown (swing -> stance at phase 0), 1 elsewhere."""
+    xp = namespace(phase, s["pitch"])
+    ph = gait.leg_phases(phase, 2)
+    passive = (ph >= 1.0 - PASSIVE_BEFORE) | (ph < PASSIVE_AFTER)
+    ankle = xp.where(passive, PASSIVE_ANKLE_GAIN, 1.0)
+    one = xp.ones_like(ankle)
+    cols = []
+    for leg in (0, 1):
+        cols += [one[..., leg]] * 4 + [ankle[..., leg]] * 2
+    return xp.stack(cols, axis=-1)
+
+
+def torso_pose(qpos, qvel):
+    """Pelvis position (m), torso angles (rad) and horizontal velocity (m/s, world frame:
+    MuJoCo's free joint gives linear velocity in the world frame, angular in the body's)."""
+    roll, pitch, yaw = quat_to_rpy(qpos[..., 3:7])
+    return {
+        "x": qpos[..., 0],
+        "y": qpos[..., 1],
+        "z": qpos[..., 2],
+        "roll": roll,
+        "pitch": pitch,
+        "yaw": yaw,
+        "vx": qvel[..., 0],
+        "vy": qvel[..., 1],
+    }
+
+
+def initial_qpos(x, z_ground, slope, step_length=0.1):
+    """Standing upright at phase 0 (left foot ahead) with both feet flat on the plane of the
+    given slope through the ground under the pelvis."""
+    xp = namespace(x, z_ground, slope)
+    x = xp.asarray(x)
+    h = GAIT.hip_height
+    ones = xp.ones_like(x)
+    fx = xp.stack([0.5 * step_length * ones, -0.5 * step_length * ones], -1)
+    t = xp.tan(slope)[..., None]
+    fz = -(h - ANKLE_HEIGHT / xp.cos(slope)[..., None]) + fx * t + 0.002
+    fy = xp.zeros_like(fx)
+    hip_roll, q_hip, q_knee = leg_ik(fx, fy, fz)
+    zero = xp.zeros_like(hip_roll)
+    slope2 = xp.asarray(slope)[..., None] * xp.ones_like(fx)
+    a_pitch, a_roll = ankle_targets(hip_roll, q_hip, q_knee, zero, zero, slope2, zero)
+    joints = []
+    for leg in (0, 1):
+        joints += [hip_roll[..., leg], zero[..., leg], q_hip[..., leg], q_knee[..., leg]]
+        joints += [a_pitch[..., leg], a_roll[..., leg]]
+    base = [x, 0.0 * x, z_ground + h, ones, 0.0 * x, 0.0 * x, 0.0 * x]
+    return xp.stack(base + joints, axis=-1)
+
+
+#: eqs. 1-4 per leg; columns: roll, pitch, yaw, roll rate, pitch rate, yaw rate, support
+#: roll, support pitch. Rows per leg: step length (m), steering (rad), x-, y-, z-shift (m).
+_LEG_GAINS = np.array(
+    [
+        [0.0, 0.80, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0],  # l = l0 + K_l theta + K_ldot theta_dot
+        [0.0, 0.0, -0.5, 0.0, 0.0, -0.05, 0.0, 0.0],  # phi = K_phi yaw + K_phidot yaw rate
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # x' = K_x (theta - alpha) + ...
+        [-0.5, 0.0, 0.0, -0.05, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # z' = K_z alpha
+    ]
+)
+
+_LEG_NOMINAL = np.array([0.15, 0.0, 0.0, 0.0, 0.0])
+_LEG_SCALE = np.array([0.04, 0.05, 0.02, 0.02, 0.02])
+_LEG_LOW = np.array([-0.5, -0.35, -0.2, -0.15, -0.12])
+_LEG_HIGH = np.array([0.6, 0.35, 0.2, 0.15, 0.12])
+
+DIGIT = RobotSpec(
+    name="digit",
+    model_file="digit.xml",
+    obs_names=(
+        "torso_roll",
+        "torso_pitch",
+        "torso_yaw",
+        "torso_roll_rate",
+        "torso_pitch_rate",
+        "torso_yaw_rate",
+        "support_roll",
+        "support_pitch",
+    ),
+    obs_units=("rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "rad", "rad"),
+    act_names=tuple(
+        f"{leg}_{a}"
+        for leg in ("left", "right")
+        for a in ("step_length", "steering", "x_shift", "y_shift", "z_shift")
+    ),
+    act_units=("m", "rad", "m", "m", "m") * 2,
+    joint_names=tuple(
+        f"{leg}_{j}"
+        for leg in ("left", "right")
+        for j in ("hip_roll", "hip_yaw", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+    ),
+    foot_sites=("left_foot", "right_foot"),
+    patch_bodies=("left_patch", "right_patch"),
+    n_substeps=5,
+    gait=GAIT,
+    nominal_action=np.concatenate([_LEG_NOMINAL, _LEG_NOMINAL]),
+    action_scale=np.concatenate([_LEG_SCALE, _LEG_SCALE]),
+    action_low=np.concatenate([_LEG_LOW, _LEG_LOW]),
+    action_high=np.concatenate([_LEG_HIGH, _LEG_HIGH]),
+    seed_gains=np.concatenate([_LEG_GAINS, _LEG_GAINS]),
+    obs_scale=np.array([0.05, 0.05, 0.1, 0.5, 0.5, 0.5, 0.05, 0.15]),
+    obs_std_floor=np.array([0.005, 0.005, 0.01, 0.05, 0.05, 0.05, 0.02, 0.02]),
+    reward=RewardWeights(
+        roll=45.0,
+        pitch=45.0,
+        yaw=35.0,
+        height=200.0,
+        velocity=5.0,
+        progress=100.0,
+        nominal_velocity=0.5,
+    ),
+    termination=Termination(
+        max_abs_pitch=math.radians(35.0),
+        max_abs_roll=math.radians(30.0),
+        min_height=0.60,
+        max_height=1.20,
+    ),
+    initial_height=GAIT.hip_height,
+    foot_radius=0.0,
+    sensors=sensors,
+    observe=observe,
+    joint_targets=joint_targets,
+    support_update=support_update,
+    torso_pose=torso_pose,
+    initial_qpos=initial_qpos,
+    kinematics={"thigh": THIGH, "shin": SHIN, "hip_offset": HIP_OFFSET},
+    terrain_sensing=True,
+    actuator_gain_scale=actuator_gain_scale,
+)

@@ -1,0 +1,142 @@
+"""ARS rollouts in MuJoCo C on all CPU cores: `mujoco.batch` driving the numpy controller.
+
+The fastest path on a machine without an accelerator. It runs exactly the episode of
+`lmpc_jax.ars.rollout` (same reset, same control step, same support patches every
+substep, same reward, termination and per-rollout sums), vectorised over the batch in
+numpy, and steps only the simulations that have not fallen. Results match the MJX
+backend up to float32-vs-float64 and solver differences.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from lmpc_jax import control, policy, terrain
+from lmpc_jax.reward import reward_and_done
+
+
+class CpuRollouts:
+    """Batched episodes of linear policies on one robot model, in MuJoCo C."""
+
+    def __init__(self, robot, model: mujoco.MjModel | None = None, nthread: int = 0):
+        self.robot = robot
+        self.model = robot.load_model() if model is None else model
+        self.nthread = nthread
+        self.dt = robot.control_dt(self.model)
+        m = self.model
+        self.foot_sites = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
+        )
+        self.patch_mocap = np.array(
+            [
+                m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)]
+                for n in robot.patch_bodies
+            ]
+        )
+        self._batch = None
+
+    @property
+    def nu(self) -> int:
+        return int(self.model.nu)
+
+    def _get_batch(self, n: int):
+        if self._batch is None or self._batch.nsim != n:
+            self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
+        return self._batch
+
+    def _place_patches(self, b, track, ids):
+        foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
+        tr = {k: v[ids] for k, v in track.items()}
+        pos, quat = terrain.patch_pose(tr, foot_x)
+        mp, mq = b.mocap_pos, b.mocap_quat
+        rows = ids[:, None]
+        mp[rows, self.patch_mocap[None, :]] = pos
+        mq[rows, self.patch_mocap[None, :]] = quat
+
+    def run(self, params, track, joint_noise, n_steps: int) -> dict:
+        """Episodes of R policies: params (dict of (R, ...)), track breakpoints (R, K+1),
+        joint_noise (R, nu). Returns the per-rollout sums of `ars.rollout` as numpy."""
+        robot = self.robot
+        p = {k: np.asarray(v, np.float64) for k, v in params.items()}
+        tr = {k: np.asarray(v, np.float64) for k, v in track.items()}
+        noise = np.asarray(joint_noise, np.float64)
+        R = noise.shape[0]
+        b = self._get_batch(R)
+        every = np.arange(R)
+        b.reset()
+        z0 = terrain.height(tr, np.zeros(R))
+        s0 = terrain.slope_at(tr, np.zeros(R))
+        qpos = robot.initial_qpos(np.zeros(R), z0, s0)
+        qpos[:, self.model.nq - self.model.nu :] += noise
+        b.qpos[:] = qpos
+        b.forward()
+        self._place_patches(b, tr, every)
+        b.forward()
+        ctrl = {
+            k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
+            for k, v in control.initial_state(robot.n_legs, xp=np).items()
+        }
+
+        def sense():
+            return control.read_sensors(robot, tr, b.qpos.copy(), b.qvel.copy(),
+                                        b.site_xpos[:, self.foot_sites])
+
+        if robot.actuator_gain_scale is not None:
+            gain, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
+            kp0 = self.model.actuator_gainprm[:, 0].copy()
+            bias0 = self.model.actuator_biasprm[:, 1:3].copy()
+
+        ctrl, obs = control.perceive(robot, ctrl, sense(), self.dt)
+        x_start = robot.torso_pose(b.qpos, b.qvel)["x"].copy()
+        n_obs = obs.shape[-1]
+        ret = np.zeros(R)
+        alive = np.ones(R, bool)
+        steps = np.zeros(R, np.int64)
+        s1 = np.zeros((R, n_obs))
+        s2 = np.zeros((R, n_obs))
+        distance = np.zeros(R)
+        for _ in range(n_steps):
+            ids = np.flatnonzero(alive)
+            if ids.size == 0:
+                break
+            action = policy.act(p, obs)
+            s = sense()
+            pose0 = robot.torso_pose(s_qpos := b.qpos.copy(), b.qvel.copy())
+            del s_qpos
+            if robot.actuator_gain_scale is not None:
+                scale = np.broadcast_to(control.gain_scale(robot, ctrl, s), (R, self.nu))
+                gain[:, :, 0] = kp0 * scale
+                bias[:, :, 1:3] = bias0 * scale[..., None]
+            targets, ctrl_next = control.actuate(robot, action, ctrl, s, self.dt)
+            b.ctrl[ids] = targets[ids]
+            for _ in range(robot.n_substeps):
+                self._place_patches(b, tr, ids)
+                b.step(ids)
+            ctrl_next, obs_next = control.perceive(robot, ctrl_next, sense(), self.dt)
+            pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+            reward, done = reward_and_done(robot, pose0, pose, tr)
+            finite = np.all(np.isfinite(b.qpos), axis=1) & np.all(np.isfinite(b.qvel), axis=1)
+            done = done | ~finite
+            reward = np.where(finite, reward, 0.0)
+            dev = np.where(alive[:, None], obs - p["mu"], 0.0)
+            ret += np.where(alive, reward, 0.0)
+            s1 += dev
+            s2 += dev * dev
+            steps += alive
+            distance = np.where(alive & finite, pose["x"] - x_start, distance)
+            ctrl = {
+                k: np.where(alive.reshape((R,) + (1,) * (v.ndim - 1)), v, ctrl[k])
+                for k, v in ctrl_next.items()
+            }
+            obs = np.where(alive[:, None], obs_next, obs)
+            alive = alive & ~done
+        return {
+            "ret": np.where(np.isfinite(ret), ret, 0.0),
+            "fell": ~alive,
+            "distance": np.where(np.isfinite(distance), distance, 0.0),
+            "steps": steps,
+            "s1": np.where(np.isfinite(s1), s1, 0.0),
+            "s2": np.where(np.isfinite(s2), s2, 0.0),
+        }

@@ -1,0 +1,194 @@
+"""The Digit-like biped: model facts, leg IK, ankle regulation, both backends."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from lmpc_jax import ars, control, policy, terrain, tracks
+from lmpc_jax.robots import digit as D
+from lmpc_jax.robots import get_robot
+
+ROBOT = get_robot("digit")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ROBOT.load_model()
+
+
+def _body(m, name):
+    return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+
+
+def test_model_masses_and_sizes(model):
+    m = model
+    total = m.body_subtreemass[_body(m, "torso")]
+    legs = [m.body_subtreemass[_body(m, f"{s}_hip_roll")] for s in ("left", "right")]
+    assert 47.0 < total < 49.5
+    for leg in legs:
+        assert 12.5 < leg < 13.5
+    assert 21.0 < total - sum(legs) < 23.0  # torso + arms
+    assert m.nu == 12 and m.nq == 7 + 12
+    assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    # box feet 0.24 x 0.08 m; only the feet collide, each with its own patch
+    for side in ("left", "right"):
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
+        assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        np.testing.assert_allclose(2 * m.geom_size[g][:2], [0.24, 0.08])
+    colliding = {
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i)
+        for i in range(m.ngeom)
+        if m.geom_contype[i] or m.geom_conaffinity[i]
+    }
+    assert colliding == {"left_foot", "right_foot", "left_patch", "right_patch"}
+
+
+def test_joint_ranges_and_torque_limits(model):
+    m = model
+    deg = math.degrees
+    limits = {"hip_roll": 120, "hip_yaw": 79, "hip_pitch": 217, "knee": 231, "ankle_pitch": 42}
+    for side in ("left", "right"):
+        j = {n: m.joint(f"{side}_{n}") for n in ("hip_roll", "hip_yaw", "hip_pitch")}
+        assert deg(j["hip_roll"].range[1]) == pytest.approx(60, abs=0.1)
+        assert deg(j["hip_yaw"].range[1]) == pytest.approx(40, abs=0.1)
+        lo, hi = (deg(v) for v in j["hip_pitch"].range)
+        assert (lo, hi) == (pytest.approx(-90, abs=0.1), pytest.approx(60, abs=0.1))
+        for name, tau in limits.items():
+            a = m.actuator(f"{side}_{name}")
+            np.testing.assert_allclose(a.forcerange, [-tau, tau])
+    assert tuple(m.actuator(i).name for i in range(m.nu)) == ROBOT.joint_names
+
+
+def test_leg_ik_then_fk_within_2mm(model):
+    rng = np.random.default_rng(0)
+    n = 2000
+    x = rng.uniform(-0.35, 0.35, n)
+    y = rng.uniform(-0.15, 0.15, n)
+    z = rng.uniform(-0.95, -0.55, n)
+    reach = np.sqrt(x * x + y * y + z * z) < D.THIGH + D.SHIN - 2e-3  # the leg's workspace
+    x, y, z = x[reach], y[reach], z[reach]
+    assert reach.mean() > 0.9
+    roll, q_hip, q_knee = D.leg_ik(x, y, z)
+    fx, fy, fz = D.leg_fk(roll, q_hip, q_knee)
+    err = np.sqrt((fx - x) ** 2 + (fy - y) ** 2 + (fz - z) ** 2)
+    assert err.max() < 2e-3
+    # and the MuJoCo model agrees with the kinematics (hip yaw 0, pelvis level)
+    m, d = model, mujoco.MjData(model)
+    hip, ankle = _body(m, "left_hip_roll"), _body(m, "left_ankle")
+    for i in range(50):
+        d.qpos[:] = 0
+        d.qpos[3] = 1.0
+        d.qpos[7:11] = [roll[i], 0.0, q_hip[i], q_knee[i]]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(d.xpos[ankle] - d.xpos[hip], [x[i], y[i], z[i]], atol=2e-3)
+
+
+@pytest.mark.parametrize("slope_deg", [-13.0, 0.0, 11.0])
+def test_feet_parallel_to_the_support_plane(model, slope_deg):
+    slope = math.radians(slope_deg)
+    m, d = model, mujoco.MjData(model)
+    d.qpos[:] = ROBOT.initial_qpos(np.asarray(0.0), np.asarray(0.0), np.asarray(slope))
+    mujoco.mj_kinematics(m, d)
+    normal = np.array([-math.sin(slope), 0.0, math.cos(slope)])
+    for side in ("left", "right"):
+        z_axis = d.xmat[_body(m, f"{side}_foot")].reshape(3, 3)[:, 2]
+        np.testing.assert_allclose(z_axis, normal, atol=1e-6)
+    # the soles rest on the plane through the ground under the pelvis (2 mm lift)
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in ROBOT.foot_sites]
+    for s in sites:
+        p = d.site_xpos[s]
+        gap = (p[2] - p[0] * math.tan(slope)) * math.cos(slope)
+        assert abs(gap - 0.002 * math.cos(slope)) < 2e-3
+
+
+def test_ankles_nearly_passive_at_touchdown():
+    s = {"pitch": np.asarray(0.0)}
+    at_left_touchdown = D.actuator_gain_scale(np.asarray(0.01), s)
+    mid_stance = D.actuator_gain_scale(np.asarray(0.25), s)
+    np.testing.assert_allclose(at_left_touchdown[D.ANKLES[:2]], 0.075)
+    np.testing.assert_allclose(at_left_touchdown[D.ANKLES[2:]], 1.0)
+    np.testing.assert_allclose(np.delete(at_left_touchdown, D.ANKLES[:2]), 1.0)
+    np.testing.assert_allclose(mid_stance, 1.0)
+
+
+def _random_state(rng):
+    qpos = np.zeros(19)
+    qpos[:3] = rng.uniform([-1, -0.3, 0.8], [5, 0.3, 1.0])
+    rpy = rng.uniform(-0.3, 0.3, 3)
+    cr, sr = np.cos(rpy / 2), np.sin(rpy / 2)
+    qpos[3:7] = [
+        cr[0] * cr[1] * cr[2] + sr[0] * sr[1] * sr[2],
+        sr[0] * cr[1] * cr[2] - cr[0] * sr[1] * sr[2],
+        cr[0] * sr[1] * cr[2] + sr[0] * cr[1] * sr[2],
+        cr[0] * cr[1] * sr[2] - sr[0] * sr[1] * cr[2],
+    ]
+    qpos[7:] = rng.uniform(-0.5, 0.5, 12)
+    qvel = rng.normal(0, 1, 18)
+    feet = np.stack([qpos[:3] + [0.1, 0.09, -0.9], qpos[:3] + [-0.1, -0.09, -0.85]])
+    return qpos, qvel, feet, rpy
+
+
+def test_quaternion_to_roll_pitch_yaw():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        qpos, _, _, rpy = _random_state(rng)
+        np.testing.assert_allclose(D.quat_to_rpy(qpos[3:7]), rpy, atol=1e-9)
+
+
+def test_numpy_and_jax_controllers_agree():
+    rng = np.random.default_rng(0)
+    track = terrain.breakpoints(terrain.parse_track("0:1,13:2,0:1,-11:2,0:3"))
+    p = policy.seed_params(ROBOT)
+    p["M"] = p["M"] + rng.normal(0, 0.5, p["M"].shape)
+    p["mu"] = rng.normal(0, 0.02, 8)
+
+    def step(xp, qpos, qvel, feet, phase):
+        bp = {k: xp.asarray(v) for k, v in track.items()}
+        s = control.read_sensors(ROBOT, bp, xp.asarray(qpos), xp.asarray(qvel), xp.asarray(feet))
+        cs = {**control.initial_state(2, xp=xp), "phase": xp.asarray(phase)}
+        pp = {k: xp.asarray(v) for k, v in p.items()}
+        out = control.control_step(ROBOT, pp, cs, s, 0.01)
+        return out, control.gain_scale(ROBOT, cs, s)
+
+    jstep = jax.jit(lambda *a: step(jnp, *a))
+    with jax.enable_x64(True):
+        for _ in range(100):
+            qpos, qvel, feet, _ = _random_state(rng)
+            phase = rng.uniform()
+            (tn, csn, on, an), gn = step(np, qpos, qvel, feet, phase)
+            (tj, csj, oj, aj), gj = jstep(qpos, qvel, feet, phase)
+            for a, b in ((tj, tn), (oj, on), (aj, an), (gj, gn)):
+                np.testing.assert_allclose(np.asarray(a), b, atol=1e-6, rtol=0)
+            assert float(csj["support_pitch"]) == pytest.approx(float(csn["support_pitch"]))
+    assert tn.shape == (12,) and on.shape == (8,) and an.shape == (10,)
+
+
+def test_batched_mjx_rollout_has_no_nan():
+    from lmpc_jax.env import LmpcEnv
+
+    env = LmpcEnv.create(ROBOT)
+    pool = tracks.track_pool(tracks.TrackConfig(slopes_deg=(13.0,), variants=1))
+    n = 3
+    trk = tracks.sample_tracks(jax.random.PRNGKey(0), pool, (n,), (-1.0, 1.0))
+    noise = jax.random.uniform(jax.random.PRNGKey(1), (n, env.model.nu), minval=-0.01, maxval=0.01)
+    p = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
+    pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in p.items()}
+    pb["M"] = pb["M"] + 0.3 * jax.random.normal(jax.random.PRNGKey(2), pb["M"].shape)
+    out = jax.jit(lambda pb, t, z: ars.batched_rollouts(env, pb, t, z, 60))(pb, trk, noise)
+    for name, v in out.items():
+        assert np.all(np.isfinite(np.asarray(v))), name
+    assert np.all(np.asarray(out["steps"]) > 30)
+
+
+def test_seed_walks_flat_ground_in_the_c_runtime():
+    from lmpc_jax.deploy import Runner
+
+    r = Runner(ROBOT, policy.seed_params(ROBOT)).run("0:30", 5.0)
+    assert not r.fell, r.summary()
+    assert r.distance_m > 1.0
+    assert r.max_abs_y_m < 0.3
+    assert r.max_abs_roll_deg < 10.0
