@@ -124,6 +124,12 @@ def time_numpy(robot, params, steps: int) -> float:
     return 1e6 * best / steps
 
 
+def _shown(path: str) -> str:
+    """A path relative to the repository when it is inside it, else absolute."""
+    full = os.path.abspath(path)
+    return os.path.relpath(full, ROOT) if full.startswith(ROOT + os.sep) else full
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", default=None, help="policy .json (default: see module doc)")
@@ -140,7 +146,7 @@ def main(argv=None) -> int:
         params, name = policy.seed_params(robot), "seed"
     result = {
         "robot": robot.name,
-        "policy": os.path.relpath(name, ROOT) if path else name,
+        "policy": _shown(name) if path else name,
         "c_double_us_per_step": round(time_c(robot, params, a.steps, "double"), 4),
         "c_float_us_per_step": round(time_c(robot, params, a.steps, "float"), 4),
         "numpy_us_per_step": round(time_numpy(robot, params, a.numpy_steps), 2),

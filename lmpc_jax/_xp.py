@@ -12,12 +12,20 @@ import numpy as np
 def namespace(*arrays):
     """Return `jax.numpy` if any argument is a JAX array or tracer, else `numpy`."""
     for a in arrays:
-        mod = type(a).__module__
+        t = type(a)
+        if t in _NUMPY_TYPES:
+            continue
+        mod = t.__module__
         if mod.startswith("jax") or mod.startswith("jaxlib"):
             import jax.numpy as jnp
 
             return jnp
     return np
+
+
+_NUMPY_TYPES = frozenset(
+    {np.ndarray, float, int, bool, np.float64, np.float32, np.int64, np.int32, np.bool_, type(None)}
+)
 
 
 def where(xp, cond, a, b):

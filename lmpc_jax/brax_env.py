@@ -20,15 +20,17 @@ from lmpc_jax.env import LmpcEnv
 class BraxEnv(Env):
     """A robot walking the training tracks, as a brax environment."""
 
-    def __init__(self, robot, track_config: tracks.TrackConfig | None = None,
-                 residual: bool = True):
+    def __init__(
+        self, robot, track_config: tracks.TrackConfig | None = None, residual: bool = True
+    ):
         self.inner = LmpcEnv.create(robot)
         self.robot = robot
         self.track_config = track_config or tracks.TrackConfig()
         self.pool = {k: jnp.asarray(v) for k, v in tracks.track_pool(self.track_config).items()}
         self.residual = residual
         self.seed_params = jax.tree_util.tree_map(
-            lambda x: jnp.asarray(x, jnp.float32), policy.seed_params(robot))
+            lambda x: jnp.asarray(x, jnp.float32), policy.seed_params(robot)
+        )
 
     def reset(self, rng: jax.Array) -> State:
         k_track, k_noise = jax.random.split(rng)

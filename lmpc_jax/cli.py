@@ -158,8 +158,7 @@ def _restore_run(run_dir):
 
 
 def cmd_train(argv):
-    import tyro
-
+    from lmpc_jax import config_cli
     from lmpc_jax.robots import ROBOTS
     from lmpc_jax.train import TrainConfig, train
 
@@ -177,8 +176,7 @@ def cmd_train(argv):
     from lmpc_jax.experiments import defaults
 
     default = defaults.train_config(robot)
-    cfg = tyro.cli(TrainConfig, args=argv[1:], default=default, prog=f"lmpc train {robot}")
-    cfg.validate()
+    cfg = config_cli.parse(TrainConfig, argv[1:], default, prog=f"lmpc train {robot}")
     _, path = train(cfg)
     print(f"policy exported to {path}")
     return 0

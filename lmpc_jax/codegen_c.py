@@ -20,6 +20,7 @@ MuJoCo episode on the generated C.
 from __future__ import annotations
 
 import ctypes
+import inspect
 import math
 import os
 import re
@@ -33,8 +34,9 @@ import numpy as np
 HEADER_NAME = "lmpc_controller.h"
 SOURCE_NAME = "lmpc_controller.c"
 #: C99, warnings as errors: the generated file must be clean under a strict compiler.
-#: No -ffast-math: it would reorder the floating-point sums that mirror numpy.
-CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror")
+#: No -ffast-math, no fused multiply-adds: the arithmetic mirrors numpy's operation by
+#: operation (clang contracts a * b + c into an FMA by default where the CPU has one).
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror")
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,7 @@ _RABBIT_CODE = r"""
 #define HIP_HEIGHT @HIP_LIT@ /* h_d (m) */
 #define SWING_HEIGHT @SWING_LIT@ /* h_sf (m) */
 #define LEVEL_FRACTION_NEG @LEVEL_NEG_LIT@ /* -LEVEL_FRACTION */
+#define SLOPE_FOLLOW @SLOPE_FOLLOW_LIT@ /* share of the support slope the ellipse follows */
 #define MIN_CONTACT_SPACING @SPACING_LIT@ /* m */
 #define MAX_SUPPORT_PITCH @MAXSP_LIT@ /* rad */
 
@@ -131,11 +134,13 @@ static void ik_2r(lmpc_real x, lmpc_real z, lmpc_real *q_hip, lmpc_real *q_knee)
 }
 
 void lmpc_joint_targets(const lmpc_real action[LMPC_N_ACT], lmpc_real phase, lmpc_real pitch,
-                        lmpc_real q_target[LMPC_N_JOINTS])
+                        lmpc_real support_pitch, lmpc_real q_target[LMPC_N_JOINTS])
 {
     /* the ellipse frame is kept level by LEVEL_FRACTION of the torso pitch */
     const lmpc_real rot = LEVEL_FRACTION_NEG * pitch;
     const lmpc_real c = cos(rot), s = sin(rot);
+    /* and sheared to follow SLOPE_FOLLOW of the estimated support slope */
+    const lmpc_real shear = tan(support_pitch);
     int leg;
     for (leg = 0; leg < LMPC_N_LEGS; ++leg) {
         const lmpc_real ph = wrap_phase(phase + LEG_PHASE_OFFSET[leg]);
@@ -146,7 +151,7 @@ void lmpc_joint_targets(const lmpc_real action[LMPC_N_ACT], lmpc_real phase, lmp
                                              : -HIP_HEIGHT + SWING_HEIGHT * sin(angle);
         /* the action shifts the ellipse: x' = action[1], z' = action[2] */
         const lmpc_real xb = action[1] + x;
-        const lmpc_real zb = action[2] + z;
+        const lmpc_real zb = action[2] + z + SLOPE_FOLLOW * xb * shear;
         const lmpc_real xt = xb * c + zb * s;
         const lmpc_real zt = -xb * s + zb * c;
         ik_2r(xt, zt, &q_target[2 * leg], &q_target[2 * leg + 1]);
@@ -217,12 +222,12 @@ _RABBIT_DOC = """\
 
 
 def _rabbit_parts(robot, model) -> RobotParts:
-    from lmpc_jax import control
+    from lmpc_jax import control, kinematics
     from lmpc_jax.robots import rabbit
 
     l1, l2 = float(robot.kinematics["thigh"]), float(robot.kinematics["shin"])
     # the same margin and expressions as kinematics.ik_2r, evaluated in Python doubles
-    margin = 1e-3
+    margin = float(inspect.signature(kinematics.ik_2r).parameters["margin"].default)
     code = _fill(
         _RABBIT_CODE,
         L1=f"{l1:g}",
@@ -237,6 +242,8 @@ def _rabbit_parts(robot, model) -> RobotParts:
         HIP_LIT=lit(robot.gait.hip_height),
         SWING_LIT=lit(robot.gait.swing_height),
         LEVEL_NEG_LIT=lit(-rabbit.LEVEL_FRACTION),
+        # 0 in versions of the gait without the slope shear
+        SLOPE_FOLLOW_LIT=lit(getattr(rabbit, "SLOPE_FOLLOW", 0.0)),
         SPACING_LIT=lit(rabbit.MIN_CONTACT_SPACING),
         MAXSP_LIT=lit(rabbit.MAX_SUPPORT_PITCH),
         OFFSETS=_vec([i / robot.n_legs for i in range(robot.n_legs)]),
@@ -268,9 +275,10 @@ _HEADER = r"""/* @HEADER_NAME@: the lmpc-jax walking controller as plain C99 (no
  * for robot "@ROBOT@". Do not edit: regenerate with
  *     lmpc export POLICY.json --format c --out DIR
  *
- * Build: cc -std=c99 -O2 -c @SOURCE_NAME@ (link with -lm). Do not use -ffast-math: the
- * arithmetic mirrors the numpy runtime operation by operation. Define LMPC_REAL=float
- * before including this header (and when compiling the source) for single precision.
+ * Build: cc -std=c99 -O2 -ffp-contract=off -c @SOURCE_NAME@ (link with -lm). Do not use
+ * -ffast-math or FMA contraction if the numbers must match the numpy runtime bit for bit
+ * (they change the last bits only). Define LMPC_REAL=float before including this header
+ * (and when compiling the source) for single precision.
  *
  * Use, at LMPC_CONTROL_HZ (every LMPC_CONTROL_DT seconds, the training's control period):
  *
@@ -292,7 +300,8 @@ _HEADER = r"""/* @HEADER_NAME@: the lmpc-jax walking controller as plain C99 (no
  *   2. observation s, normalised (s - mean) / std, policy
  *      a = clip(a0 + scale * (M (s - mean) / std), low, high);
  *   3. foot targets on the semi-ellipse at each leg's phase, shifted by the action,
- *      rotated by the torso pitch, then 2R inverse kinematics -> joint targets q* (rad);
+ *      sheared to follow the support slope, rotated by the torso pitch, then 2R inverse
+ *      kinematics -> joint targets q* (rad);
  *   4. the phase clock advances: phase <- (phase + LMPC_GAIT_HZ * LMPC_CONTROL_DT) mod 1.
  * lmpc_state holds everything that persists between steps; there are no mutable globals,
  * so one lmpc_state per robot makes the code reentrant.
@@ -350,10 +359,10 @@ void lmpc_control_ex(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
 /* The policy alone: action (units of the action names) from an observation. */
 void lmpc_policy(const lmpc_real obs[LMPC_N_OBS], lmpc_real action[LMPC_N_ACT]);
 
-/* Foot trajectory + inverse kinematics alone: joint targets for an action at a phase
- * and torso pitch (rad). */
+/* Foot trajectory + inverse kinematics alone: joint targets for an action at a phase,
+ * torso pitch (rad) and support-plane pitch estimate (rad). */
 void lmpc_joint_targets(const lmpc_real action[LMPC_N_ACT], lmpc_real phase, lmpc_real pitch,
-                        lmpc_real q_target[LMPC_N_JOINTS]);
+                        lmpc_real support_pitch, lmpc_real q_target[LMPC_N_JOINTS]);
 
 /* Joint PD law (N m): tau = clip(kp (q* - q) - kd qdot, tau_low, tau_high), per joint,
  * with the gains and limits of the model the policy was trained on:
@@ -445,7 +454,7 @@ void lmpc_control_ex(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
     robot_support_update(st, sensors, contact);
     robot_observe(st, sensors, o);
     lmpc_policy(o, a);
-    lmpc_joint_targets(a, st->phase, sensors[LMPC_S_PITCH], q_target);
+    lmpc_joint_targets(a, st->phase, sensors[LMPC_S_PITCH], st->support_pitch, q_target);
     st->phase = wrap_phase(st->phase + PHASE_STEP);
     if (obs != NULL) {
         for (i = 0; i < LMPC_N_OBS; ++i) obs[i] = o[i];
@@ -687,7 +696,7 @@ class CController:
         L.lmpc_control_ex.restype = None
         L.lmpc_init.argtypes = [ptr(self._State)]
         L.lmpc_policy.argtypes = [ptr(R), ptr(R)]
-        L.lmpc_joint_targets.argtypes = [ptr(R), R, R, ptr(R)]
+        L.lmpc_joint_targets.argtypes = [ptr(R), R, R, R, ptr(R)]
         L.lmpc_pd_torque.argtypes = [ptr(R), ptr(R), ptr(R), ptr(R)]
 
     def _arr(self, values, n):
@@ -732,12 +741,18 @@ class CController:
         self.lib.lmpc_policy(self._arr(obs, self.robot.n_obs), out)
         return np.asarray(out[:], np.float64)
 
-    def joint_targets(self, action, phase: float, pitch: float) -> np.ndarray:
-        """q* = lmpc_joint_targets(action, phase, pitch), (nu,)."""
+    def joint_targets(
+        self, action, phase: float, pitch: float, support_pitch: float = 0.0
+    ) -> np.ndarray:
+        """q* = lmpc_joint_targets(action, phase, pitch, support_pitch), (nu,)."""
         nj = len(self.robot.joint_names)
         out = (self._real * nj)()
         self.lib.lmpc_joint_targets(
-            self._arr(action, self.robot.n_act), float(phase), float(pitch), out
+            self._arr(action, self.robot.n_act),
+            float(phase),
+            float(pitch),
+            float(support_pitch),
+            out,
         )
         return np.asarray(out[:], np.float64)
 

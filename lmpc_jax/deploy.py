@@ -107,9 +107,14 @@ class Runner:
         mujoco.mj_forward(self.model, data)
         self.place_patches(data, track_bp)
 
-    def place_patches(self, data, track_bp):
+    def place_patches(self, data, track_bp, planes=None):
+        """Put each foot's support patch on the track's plane under it."""
         foot_x = data.site_xpos[self.foot_sites, 0]
-        pos, quat = terrain.patch_pose(track_bp, foot_x)
+        if planes is None:
+            pos, quat = terrain.patch_pose(track_bp, foot_x)
+        else:  # the same planes, from the track's table (cheaper per substep)
+            idx = terrain.segment_index(track_bp, foot_x)
+            pos, quat = planes[0][idx], planes[1][idx]
         data.mocap_pos[self.patch_mocap] = pos
         data.mocap_quat[self.patch_mocap] = quat
 
@@ -132,6 +137,7 @@ class Runner:
         if isinstance(track, str):
             track = terrain.parse_track(track)
         bp = terrain.breakpoints(track)
+        planes = terrain.segment_planes(bp)
         m, robot = self.model, self.robot
         data = mujoco.MjData(m)
         self.reset(data, bp, joint_noise)
@@ -168,7 +174,7 @@ class Runner:
             targets, cstate, obs, action = step(robot, self.params, cstate, s, self.dt)
             data.ctrl[:] = targets
             for _ in range(robot.n_substeps):
-                self.place_patches(data, bp)
+                self.place_patches(data, bp, planes)
                 if pushes:
                     data.xfrc_applied[self.torso, :3] = push_force(pushes, data.time)
                 mujoco.mj_step(m, data)

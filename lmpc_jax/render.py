@@ -151,8 +151,8 @@ def _sampling_runner(robot, params, model, frame_dt: float, on_sample=None):
     class SamplingRunner(deploy.Runner):
         # place_patches runs before every physics substep with the live MjData: the one
         # place where the runtime's own loop shows its state, so it is watched, not copied.
-        def place_patches(self, data, track_bp):
-            super().place_patches(data, track_bp)
+        def place_patches(self, data, *args, **kwargs):
+            super().place_patches(data, *args, **kwargs)
             sample = (
                 float(data.time),
                 data.qpos.copy(),
@@ -320,7 +320,7 @@ class FrameRenderer:
         mujoco.mj_forward(self.model, d)
         pose = self.robot.torso_pose(d.qpos, np.zeros(self.model.nv))
         x = float(pose["x"])
-        self.camera.lookat[:] = [x, 0.0, float(pose["z"]) - 0.15]
+        self.camera.lookat[:] = [x, float(pose["y"]), float(pose["z"]) - 0.15]
         self.renderer.update_scene(d, camera=self.camera)
         force = push_force(self.pushes, t)
         arrow = push_arrow(force[:2], d.xipos[self.torso])

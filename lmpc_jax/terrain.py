@@ -144,6 +144,8 @@ def _segment(track_bp, x):
     xp = namespace(track_bp["x"], x)
     xb = track_bp["x"]
     x = xp.asarray(x)
+    if xb.ndim == 1:  # one track (also inside vmap): a binary search, same semantics
+        return xp.searchsorted(xb, x, side="right") - 1, xb, 0
     extra = x.ndim - (xb.ndim - 1)
     xb_e = xb.reshape(xb.shape[:-1] + (1,) * extra + xb.shape[-1:])
     return xp.sum((x[..., None] >= xb_e).astype(xp.int32), axis=-1) - 1, xb_e, extra
@@ -162,6 +164,8 @@ def height(track_bp, x):
     """
     xp = namespace(track_bp["x"], x)
     x = xp.asarray(x)
+    if track_bp["x"].ndim == 1:  # one track: linear interpolation, flat outside
+        return xp.interp(x, track_bp["x"], track_bp["z"])
     i, _, extra = _segment(track_bp, x)
     k = track_bp["slope"].shape[-1]
     ic = xp.clip(i, 0, k - 1)
@@ -182,6 +186,9 @@ def slope_at(track_bp, x):
     x = xp.asarray(x)
     i, _, extra = _segment(track_bp, x)
     k = track_bp["slope"].shape[-1]
+    if extra == 0 and track_bp["x"].ndim == 1:
+        s = xp.take(track_bp["slope"], xp.clip(i, 0, k - 1))
+        return xp.where((i >= 0) & (i < k), s, 0.0)
     s = _gather(track_bp["slope"], xp.clip(i, 0, k - 1), extra, xp)
     return xp.where((i >= 0) & (i < k), s, 0.0)
 
@@ -237,3 +244,29 @@ def add_track_visual(
             conaffinity=0,
             rgba=[shade, 0.55, 0.45, 1.0],
         )
+
+
+def segment_planes(track_bp):
+    """The track's planes as (pos, quat) tables: (..., K+2, 3) and (..., K+2, 4).
+
+    Entry 0 is the flat before the track, 1..K the segments, K+1 the flat after it; entry
+    `segment_index(x)` is the plane under x (a plane is the same whichever of its points
+    is the pose's position, so this equals `patch_pose`).
+    """
+    xp = namespace(track_bp["x"])
+    xb, zb, sl = track_bp["x"], track_bp["z"], track_bp["slope"]
+    x0 = xp.concatenate([xb[..., :1], xb[..., :-1], xb[..., -1:]], axis=-1)
+    z0 = xp.concatenate([zb[..., :1], zb[..., :-1], zb[..., -1:]], axis=-1)
+    zero = xp.zeros_like(xb[..., :1])
+    a = xp.concatenate([zero, sl, zero], axis=-1)
+    pos = xp.stack([x0, xp.zeros_like(x0), z0], axis=-1)
+    quat = xp.stack([xp.cos(-a / 2), xp.zeros_like(a), xp.sin(-a / 2), xp.zeros_like(a)], -1)
+    return pos, quat
+
+
+def segment_index(track_bp, x):
+    """Index into `segment_planes` of the plane under x: 0 before the track, K+1 after."""
+    i, _, _ = _segment(track_bp, x)
+    k = track_bp["slope"].shape[-1]
+    xp = namespace(track_bp["x"], x)
+    return xp.clip(i + 1, 0, k + 1)

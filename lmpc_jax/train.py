@@ -228,10 +228,9 @@ def train(cfg: TrainConfig, log=print):
     key = jax.random.PRNGKey(cfg.seed)
     t0 = time.time()
     backend = resolve_backend(cfg.backend)
-    state = seed_state(env, robot, cfg, pool, key, backend)
-    start = 0
+    state, start = None, 0
     if cfg.resume:
-        restored, step = checkpoint.restore(ckpt_dir, state, log=log)
+        restored, step = checkpoint.restore(ckpt_dir, seed_state_template(robot, cfg.lr), log=log)
         if restored is None:
             log(f"no checkpoint in {ckpt_dir}: starting from the seed")
         else:
@@ -242,6 +241,8 @@ def train(cfg: TrainConfig, log=print):
             f"run_dir {cfg.run_dir!r} already holds checkpoints; pass --resume "
             "to continue it or choose another --run-dir"
         )
+    if state is None:
+        state = seed_state(env, robot, cfg, pool, key, backend)
     metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     step_fn = make_iteration(env, cfg, pool, floor, backend)

@@ -40,8 +40,10 @@ def test_cpu_and_mjx_rollouts_agree(batch):
 def test_cpu_backend_iteration_updates_m():
     from lmpc_jax.train import TrainConfig, make_iteration, seed_state
 
-    cfg = TrainConfig(ars=ars.ARSConfig(n_directions=2, tracks_per_direction=1,
-                                        episode_seconds=1.0), warmup_rollouts=2)
+    cfg = TrainConfig(
+        ars=ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=1.0),
+        warmup_rollouts=2,
+    )
     env = LmpcEnv.create(ROBOT)
     pool = tracks.track_pool(cfg.tracks)
     floor = jnp.asarray(ROBOT.obs_std_floor, jnp.float32)
@@ -66,9 +68,15 @@ def test_brax_ars_runs_on_our_environment():
     from lmpc_jax.brax_env import BraxEnv
 
     env = BraxEnv(ROBOT)
-    _, params, metrics = brax_ars.train(env, num_timesteps=2 * 2 * 2 * 10, episode_length=10,
-                                        number_of_directions=2, top_directions=1,
-                                        num_eval_envs=2, num_evals=2)
+    _, params, metrics = brax_ars.train(
+        env,
+        num_timesteps=2 * 2 * 2 * 10,
+        episode_length=10,
+        number_of_directions=2,
+        top_directions=1,
+        num_eval_envs=2,
+        num_evals=2,
+    )
     assert np.isfinite(float(metrics["eval/episode_reward"]))
     assert float(metrics["eval/episode_distance"]) > 0.0
 
@@ -78,29 +86,41 @@ def test_sharded_iteration_matches_one_device(tmp_path):
     import subprocess
     import sys
 
-    code = functools.reduce(lambda a, b: a + "\n" + b, [
-        "import os",
-        "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'",
-        "import jax, jax.numpy as jnp, numpy as np, functools",
-        "from lmpc_jax import ars, policy, tracks",
-        "from lmpc_jax.env import LmpcEnv",
-        "from lmpc_jax.robots import get_robot",
-        "assert jax.device_count() == 2",
-        "r = get_robot('rabbit'); env = LmpcEnv.create(r)",
-        "cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=0.5)",
-        "pool = tracks.track_pool(tracks.TrackConfig())",
-        "st = ars.init_state(policy.seed_params(r), jax.random.PRNGKey(0), 0.03)",
-        "it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.0),",
-        "             jnp.asarray(r.obs_std_floor, jnp.float32)))",
-        "st2, _ = it(st, ars.ARSHyper.create())",
-        "import sys; np.save(sys.argv[1], np.asarray(st2.params['M']))",
-    ])
+    code = functools.reduce(
+        lambda a, b: a + "\n" + b,
+        [
+            "import os",
+            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'",
+            "import jax, jax.numpy as jnp, numpy as np, functools",
+            "from lmpc_jax import ars, policy, tracks",
+            "from lmpc_jax.env import LmpcEnv",
+            "from lmpc_jax.robots import get_robot",
+            "assert jax.device_count() == 2",
+            "r = get_robot('rabbit'); env = LmpcEnv.create(r)",
+            "cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=0.5)",
+            "pool = tracks.track_pool(tracks.TrackConfig())",
+            "st = ars.init_state(policy.seed_params(r), jax.random.PRNGKey(0), 0.03)",
+            "it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.0),",
+            "             jnp.asarray(r.obs_std_floor, jnp.float32)))",
+            "st2, _ = it(st, ars.ARSHyper.create())",
+            "import sys; np.save(sys.argv[1], np.asarray(st2.params['M']))",
+        ],
+    )
     f2, f1 = str(tmp_path / "two.npy"), str(tmp_path / "one.npy")
     two = subprocess.run([sys.executable, "-c", code, f2], capture_output=True, timeout=300)
     assert two.returncode == 0, two.stderr.decode()[-2000:]
-    one = subprocess.run([sys.executable, "-c", code.replace("count=2", "count=1").replace(
-        "assert jax.device_count() == 2", "assert jax.device_count() == 1"), f1],
-        capture_output=True, timeout=300)
+    one = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            code.replace("count=2", "count=1").replace(
+                "assert jax.device_count() == 2", "assert jax.device_count() == 1"
+            ),
+            f1,
+        ],
+        capture_output=True,
+        timeout=300,
+    )
     assert one.returncode == 0, one.stderr.decode()[-2000:]
     m2, m1 = np.load(f2), np.load(f1)
     np.testing.assert_allclose(m2, m1, rtol=1e-5, atol=1e-6)

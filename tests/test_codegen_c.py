@@ -103,11 +103,12 @@ def test_pieces_match_numpy(c_double, random_policy):
         )
         # actions beyond the limits reach the IK's clamp to the reachable annulus
         action = rng.uniform(-0.6, 0.6, ROBOT.n_act)
-        phase, pitch = rng.uniform(0, 1), rng.uniform(-0.5, 0.5)
-        s = {"pitch": np.asarray(pitch)}
+        phase, pitch, slope = rng.uniform(0, 1), rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.4)
+        # the gait sees the controller's state (support-plane estimate) as s["ctrl"]
+        s = {"pitch": np.asarray(pitch), "ctrl": {"support_pitch": np.asarray(slope)}}
         expected = ROBOT.joint_targets(action, np.asarray(phase), s)
         np.testing.assert_allclose(
-            c_double.joint_targets(action, phase, pitch), expected, atol=1e-12, rtol=0
+            c_double.joint_targets(action, phase, pitch, slope), expected, atol=1e-12, rtol=0
         )
         qt, q = rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4)
         qd = rng.normal(0, 3, 4)

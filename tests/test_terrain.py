@@ -44,3 +44,17 @@ def test_patch_plane_contains_the_track():
     # the plane's normal (rotated z) is perpendicular to the segment direction
     a = -2 * np.arctan2(quat[:, 2], quat[:, 0])  # rotation about y
     np.testing.assert_allclose(a, terrain.slope_at(bp, x), atol=1e-12)
+
+
+def test_segment_planes_are_the_patch_planes():
+    t = terrain.parse_track("0:1,-11:3,0:2,15:2")
+    bp = terrain.breakpoints(t, 6)
+    x = np.linspace(-2.0, 12.0, 57)
+    pos, quat = terrain.patch_pose(bp, x)
+    tp, tq = terrain.segment_planes(bp)
+    i = terrain.segment_index(bp, x)
+    np.testing.assert_allclose(tq[i], quat, atol=1e-12)
+    # same plane: the patch point lies on the table's plane (normal = rotated z)
+    a = terrain.slope_at(bp, x)
+    normal = np.stack([-np.sin(a), np.zeros_like(a), np.cos(a)], -1)
+    np.testing.assert_allclose(np.sum((pos - tp[i]) * normal, -1), 0.0, atol=1e-12)

@@ -22,9 +22,7 @@ def train_config(robot: str) -> TrainConfig:
             iterations=30,
             run_dir="runs/digit",
             ars=ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=7.0),
-            tracks=TrackConfig(
-                run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)
-            ),
+            tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
             warmup_rollouts=8,
         )
     raise ValueError(f"no default configuration for robot {robot!r}")

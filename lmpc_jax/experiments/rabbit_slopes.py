@@ -34,6 +34,11 @@ class RabbitSlopes:
     check: bool = True
     """walk the exported policy on the acceptance tracks after training"""
 
+    def validate(self):
+        self.train.validate()
+        if not (0 < self.check_seconds <= 3600):
+            raise ValueError(f"check_seconds={self.check_seconds!r} must be in (0, 3600] s")
+
 
 def acceptance_tracks(slopes=(7, 11, 13)):
     out = []
@@ -64,16 +69,9 @@ def run(cfg: RabbitSlopes):
 
 
 def main(argv=None):
-    import tyro
+    from lmpc_jax import config_cli
 
-    from lmpc_jax.cli import EXIT_BAD_INPUT
-
-    cfg = tyro.cli(RabbitSlopes, args=argv)
-    try:
-        cfg.train.validate()
-    except ValueError as e:
-        print(f"rabbit_slopes: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    cfg = config_cli.parse(RabbitSlopes, argv, prog="python -m experiments.rabbit_slopes")
     run(cfg)
     return 0
 

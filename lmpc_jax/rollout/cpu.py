@@ -46,14 +46,14 @@ class CpuRollouts:
             self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
         return self._batch
 
-    def _place_patches(self, b, track, ids):
+    def _place_patches(self, b, track, planes, ids):
+        """Put each foot's support patch on the track's plane under it (sims `ids`)."""
         foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
         tr = {k: v[ids] for k, v in track.items()}
-        pos, quat = terrain.patch_pose(tr, foot_x)
-        mp, mq = b.mocap_pos, b.mocap_quat
+        idx = terrain.segment_index(tr, foot_x)  # (n, legs)
         rows = ids[:, None]
-        mp[rows, self.patch_mocap[None, :]] = pos
-        mq[rows, self.patch_mocap[None, :]] = quat
+        b.mocap_pos[rows, self.patch_mocap[None, :]] = planes[0][rows, idx]
+        b.mocap_quat[rows, self.patch_mocap[None, :]] = planes[1][rows, idx]
 
     def run(self, params, track, joint_noise, n_steps: int) -> dict:
         """Episodes of R policies: params (dict of (R, ...)), track breakpoints (R, K+1),
@@ -66,13 +66,14 @@ class CpuRollouts:
         b = self._get_batch(R)
         every = np.arange(R)
         b.reset()
+        planes = terrain.segment_planes(tr)
         z0 = terrain.height(tr, np.zeros(R))
         s0 = terrain.slope_at(tr, np.zeros(R))
         qpos = robot.initial_qpos(np.zeros(R), z0, s0)
         qpos[:, self.model.nq - self.model.nu :] += noise
         b.qpos[:] = qpos
         b.forward()
-        self._place_patches(b, tr, every)
+        self._place_patches(b, tr, planes, every)
         b.forward()
         ctrl = {
             k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
@@ -80,8 +81,9 @@ class CpuRollouts:
         }
 
         def sense():
-            return control.read_sensors(robot, tr, b.qpos.copy(), b.qvel.copy(),
-                                        b.site_xpos[:, self.foot_sites])
+            return control.read_sensors(
+                robot, tr, b.qpos.copy(), b.qvel.copy(), b.site_xpos[:, self.foot_sites]
+            )
 
         if robot.actuator_gain_scale is not None:
             gain, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
@@ -112,7 +114,7 @@ class CpuRollouts:
             targets, ctrl_next = control.actuate(robot, action, ctrl, s, self.dt)
             b.ctrl[ids] = targets[ids]
             for _ in range(robot.n_substeps):
-                self._place_patches(b, tr, ids)
+                self._place_patches(b, tr, planes, ids)
                 b.step(ids)
             ctrl_next, obs_next = control.perceive(robot, ctrl_next, sense(), self.dt)
             pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())

@@ -1,0 +1,153 @@
+"""Env-steps/s of a training rollout (physics + controller), side by side with the peers.
+
+    python benchmarks/throughput.py --robot rabbit --json [--batch 16 64 256] [--seconds 2]
+
+Measured in one run, on the same episodes (the seed policy on flat ground, so nothing
+falls and every backend does the same work):
+  default                  the default training backend on this machine (auto)
+  mujoco_loop              one MuJoCo C simulation at a time with the numpy controller
+                           (the paper's gym-style setup)
+  mujoco_batch_controller  mujoco.batch on all cores, closed loop with the vectorised
+                           numpy controller (our CPU backend)
+  mujoco_batch_physics     mujoco.batch physics alone, constant controls (the ceiling)
+  mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
+steps are physics steps (a control step is robot.n_substeps of them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from _common import device_name  # noqa: E402
+
+
+def _batch_inputs(robot, n):
+    from lmpc_jax import policy, terrain
+
+    p = policy.seed_params(robot)
+    pb = {k: np.broadcast_to(v, (n,) + v.shape).copy() for k, v in p.items()}
+    trk = terrain.stack_tracks([terrain.parse_track("0:200")] * n, 1)
+    noise = np.zeros((n, len(robot.joint_names)))
+    return pb, trk, noise
+
+
+def bench_loop(robot, seconds, n_episodes=2):
+    from lmpc_jax import policy
+    from lmpc_jax.deploy import Runner
+
+    r = Runner(robot, policy.seed_params(robot))
+    t = time.perf_counter()
+    steps = 0
+    for _ in range(n_episodes):
+        res = r.run("0:200", seconds)
+        steps += int(round(res.time_s / r.dt)) * robot.n_substeps
+    return steps / (time.perf_counter() - t)
+
+
+def bench_batch_controller(robot, n, seconds):
+    from lmpc_jax.rollout.cpu import CpuRollouts
+
+    cpu = CpuRollouts(robot)
+    pb, trk, noise = _batch_inputs(robot, n)
+    n_steps = int(round(seconds / cpu.dt))
+    cpu.run(pb, trk, noise, 2)  # warm up the batch
+    t = time.perf_counter()
+    out = cpu.run(pb, trk, noise, n_steps)
+    return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
+
+
+def bench_batch_physics(robot, n, seconds):
+    import mujoco
+    from mujoco import batch as mjbatch
+
+    from lmpc_jax import policy
+    from lmpc_jax.deploy import Runner
+
+    model = robot.load_model()
+    b = mjbatch.Batch(model, nsim=n, nthread=0)
+    r = Runner(robot, policy.seed_params(robot), model)
+    d = mujoco.MjData(model)
+    from lmpc_jax import terrain
+
+    r.reset(d, terrain.breakpoints(terrain.parse_track("0:200")))
+    b.reset()
+    b.qpos[:] = d.qpos
+    b.mocap_pos[:] = d.mocap_pos
+    b.mocap_quat[:] = d.mocap_quat
+    b.ctrl[:] = d.qpos[model.nq - model.nu :]
+    b.forward()
+    n_phys = int(round(seconds / model.opt.timestep))
+    t = time.perf_counter()
+    b.step(nstep=n_phys)
+    return n * n_phys / (time.perf_counter() - t)
+
+
+def bench_mjx(robot, n, seconds):
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars
+    from lmpc_jax.env import LmpcEnv
+
+    env = LmpcEnv.create(robot)
+    pb, trk, noise = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
+    n_steps = int(round(seconds / env.dt))
+    fn = jax.jit(lambda a, b, c: ars.batched_rollouts(env, a, b, c, n_steps))
+    jax.block_until_ready(fn(pb, trk, noise))
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn(pb, trk, noise))
+    return float(np.sum(out["steps"])) * robot.n_substeps / (time.perf_counter() - t)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--robot", default="rabbit")
+    p.add_argument("--batch", type=int, nargs="+", default=[16, 64, 256])
+    p.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per episode")
+    p.add_argument("--skip-mjx", action="store_true", help="leave out MJX (slow to compile)")
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args(argv)
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.rollout import resolve_backend
+
+    robot = get_robot(a.robot)
+    default = resolve_backend("auto")
+    per_batch = {}
+    for n in a.batch:
+        row = {
+            "mujoco_batch_controller": bench_batch_controller(robot, n, a.seconds),
+            "mujoco_batch_physics": bench_batch_physics(robot, n, a.seconds),
+        }
+        if not a.skip_mjx or default == "mjx":
+            row["mjx"] = bench_mjx(robot, n, a.seconds)
+        row["default"] = row["mjx"] if default == "mjx" else row["mujoco_batch_controller"]
+        per_batch[n] = row
+    loop = bench_loop(robot, a.seconds)
+    best = max(per_batch, key=lambda n: per_batch[n]["default"])
+    steps = {k: round(v, 1) for k, v in per_batch[best].items()}
+    steps["mujoco_loop"] = round(loop, 1)
+    steps.setdefault("mjx", None)
+    out = {
+        "robot": robot.name,
+        "device": device_name(),
+        "default_backend": default,
+        "batch": best,
+        "steps_per_s": steps,
+        "ratios": {
+            "default_vs_loop": round(steps["default"] / loop, 3),
+            "default_vs_batch_physics": round(steps["default"] / steps["mujoco_batch_physics"], 3),
+        },
+        "per_batch": {str(n): {k: round(v, 1) for k, v in r.items()} for n, r in per_batch.items()},
+    }
+    print(json.dumps(out) if a.json else json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

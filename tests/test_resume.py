@@ -1,0 +1,84 @@
+"""Exact resume: SIGKILL between checkpoints, --resume, same final M as an unbroken run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from lmpc_jax.policy_file import load_policy
+
+ARGS = [
+    "--iterations",
+    "6",
+    "--checkpoint-every",
+    "2",
+    "--ars.n-directions",
+    "2",
+    "--ars.tracks-per-direction",
+    "1",
+    "--ars.episode-seconds",
+    "0.4",
+    "--warmup-rollouts",
+    "2",
+    "--no-progress",
+    "--seed",
+    "7",
+]
+
+
+def _train(run_dir, *extra):
+    return [
+        sys.executable,
+        "-m",
+        "lmpc_jax.cli",
+        "train",
+        "rabbit",
+        "--run-dir",
+        str(run_dir),
+        *ARGS,
+        *extra,
+    ]
+
+
+def test_sigkill_then_resume_is_bit_identical(tmp_path):
+    ref = subprocess.run(_train(tmp_path / "ref"), capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr[-2000:]
+
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        _train(run), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    ckpt = run / "checkpoints"
+    deadline = time.time() + 240
+    # kill it once a checkpoint exists and before the run ends
+    while time.time() < deadline:
+        steps = [d for d in os.listdir(ckpt) if d.isdigit()] if ckpt.exists() else []
+        if steps or proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    done = sorted(int(d) for d in os.listdir(ckpt) if d.isdigit())
+    assert done and done[-1] < 6
+
+    res = subprocess.run(_train(run, "--resume"), capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "resumed" in res.stdout + res.stderr
+    a = load_policy(tmp_path / "ref" / "policy.json").params
+    b = load_policy(run / "policy.json").params
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    # the metrics file holds each iteration once
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    assert [int(__import__("json").loads(ln)["iteration"]) for ln in lines] == list(range(1, 7))
+
+
+def test_existing_run_needs_resume(tmp_path):
+    r1 = subprocess.run(_train(tmp_path / "r"), capture_output=True, text=True, timeout=300)
+    assert r1.returncode == 0, r1.stderr[-2000:]
+    r2 = subprocess.run(_train(tmp_path / "r"), capture_output=True, text=True, timeout=300)
+    assert r2.returncode == 2 and "--resume" in r2.stderr
