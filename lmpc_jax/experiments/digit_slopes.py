@@ -28,10 +28,10 @@ class DigitSlopes:
 
     train: TrainConfig = TrainConfig(
         robot="digit",
-        iterations=30,
+        iterations=60,
         run_dir="runs/digit_slopes",
         export="policies/digit_slopes.json",
-        ars=ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=7.0),
+        ars=ARSConfig(n_directions=8, tracks_per_direction=2, episode_seconds=8.0),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
         warmup_rollouts=8,
     )

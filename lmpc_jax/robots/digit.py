@@ -27,12 +27,12 @@ THIGH = 0.60  #: hip -> knee (the tarsus joint of the real leg), m
 SHIN = 0.41  #: knee -> ankle (tarsus), m
 HIP_OFFSET = 0.091  #: lateral offset of each hip from the pelvis centre, m
 ANKLE_HEIGHT = 0.05  #: ankle axis above the sole, m
-GAIT = Gait(frequency=1.8, hip_height=0.92, swing_height=0.10)
+GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
 #: fraction of the torso roll and pitch by which the ellipse frame is kept level
-LEVEL_FRACTION = 1.0
+LEVEL_FRACTION = 0.3608
 #: share of that levelling the ankle targets follow (1: the feet stay parallel to the
 #: support plane whatever the torso does; below 1 the ankles also right the torso)
-ANKLE_LEVEL = 1.0
+ANKLE_LEVEL = 0.1302
 #: fraction of the support pitch by which the ellipse is tilted along the slope
 ELLIPSE_TILT = 0.0
 #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
@@ -195,8 +195,8 @@ def joint_targets(action, phase, s):
         hip_roll,
         q_hip,
         q_knee,
-        ANKLE_LEVEL * roll,
-        ANKLE_LEVEL * pitch,
+        ANKLE_LEVEL * s["roll"][..., None],
+        ANKLE_LEVEL * s["pitch"][..., None],
         s["foot_pitch"],
         s["foot_roll"],
     )
@@ -265,15 +265,16 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
 #: roll, support pitch. Rows per leg: step length (m), steering (rad), x-, y-, z-shift (m).
 _LEG_GAINS = np.array(
     [
-        [0.0, 0.80, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0],  # l = l0 + K_l theta + K_ldot theta_dot
-        [0.0, 0.0, -0.5, 0.0, 0.0, -0.05, 0.0, 0.0],  # phi = K_phi yaw + K_phidot yaw rate
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # x' = K_x (theta - alpha) + ...
-        [-0.5, 0.0, 0.0, -0.05, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # z' = K_z alpha
+        [0.0, 1.3078, 0.0, 0.0, 0.0084, 0.0, 0.0, -0.30],  # l = l0 + K_l theta + K_ldot theta_dot
+        [0.0, 0.0, -0.3743, 0.0, 0.0, 0.0, 0.0, 0.0],  # phi = K_phi (yaw - yaw_d)
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2952],  # x' = K_x (theta - alpha) + ...
+        [-0.2305, 0.0, 0.0, -0.0374, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.20],  # z' = K_z alpha
     ]
 )
-
-_LEG_NOMINAL = np.array([0.15, 0.0, 0.0, 0.0, 0.0])
+#: nominal action per leg: step length 0.14 m, feet 3.2 cm outside the hips
+_LEFT_NOMINAL = np.array([0.144, 0.0, 0.0, 0.032, 0.0])
+_RIGHT_NOMINAL = np.array([0.144, 0.0, 0.0, -0.032, 0.0])
 _LEG_SCALE = np.array([0.04, 0.05, 0.02, 0.02, 0.02])
 _LEG_LOW = np.array([-0.5, -0.35, -0.2, -0.15, -0.12])
 _LEG_HIGH = np.array([0.6, 0.35, 0.2, 0.15, 0.12])
@@ -307,7 +308,7 @@ DIGIT = RobotSpec(
     patch_bodies=("left_patch", "right_patch"),
     n_substeps=5,
     gait=GAIT,
-    nominal_action=np.concatenate([_LEG_NOMINAL, _LEG_NOMINAL]),
+    nominal_action=np.concatenate([_LEFT_NOMINAL, _RIGHT_NOMINAL]),
     action_scale=np.concatenate([_LEG_SCALE, _LEG_SCALE]),
     action_low=np.concatenate([_LEG_LOW, _LEG_LOW]),
     action_high=np.concatenate([_LEG_HIGH, _LEG_HIGH]),
