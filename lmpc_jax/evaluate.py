@@ -62,27 +62,40 @@ def evaluate(
 
 
 def evaluate_mjx(robot, params, track, seconds, pushes=(), seed=None) -> dict:
+    """One episode in MJX (see `evaluate_mjx_batch`)."""
+    return evaluate_mjx_batch(robot, params, [track], seconds, [tuple(pushes)], [seed])[0]
+
+
+def evaluate_mjx_batch(robot, params, tracks, seconds, pushes=None, seeds=None) -> list[dict]:
+    """Episodes of one policy on several scenarios in one compiled, vmapped MJX call.
+
+    tracks: list of Track; pushes: list (per track) of tuples of Push; seeds: list of int
+    or None. Returns one metrics dict per track, as `evaluate`.
+    """
     import jax
     import jax.numpy as jnp
 
     from lmpc_jax.env import MAX_PUSHES, LmpcEnv
 
-    if len(pushes) > MAX_PUSHES:
-        raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(pushes)}")
+    n = len(tracks)
+    pushes = [()] * n if pushes is None else [tuple(p) for p in pushes]
+    seeds = [None] * n if seeds is None else list(seeds)
     env = LmpcEnv.create(robot)
-    bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(track))
-    push_arr = np.zeros((MAX_PUSHES, 4))
-    push_arr[:, 0] = np.inf
-    for i, p in enumerate(pushes):
-        push_arr[i] = (p.t, p.fx, p.fy, p.dur)
-    noise = joint_noise(seed, env.model.nu)
-    noise = jnp.zeros(env.model.nu) if noise is None else jnp.asarray(noise)
+    k = max(len(t.segments) for t in tracks)
+    bp = jax.tree_util.tree_map(jnp.asarray, terrain.stack_tracks(tracks, k))
+    push_arr = np.zeros((n, MAX_PUSHES, 4))
+    push_arr[:, :, 0] = np.inf
+    for j, ps in enumerate(pushes):
+        if len(ps) > MAX_PUSHES:
+            raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(ps)}")
+        for i, p in enumerate(ps):
+            push_arr[j, i] = (p.t, p.fx, p.fy, p.dur)
+    noise = np.stack([np.zeros(env.nu) if s is None else joint_noise(s, env.nu) for s in seeds])
     n_steps = int(round(seconds / env.dt))
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
 
-    @jax.jit
-    def episode(p, bp, push_arr, noise):
-        st = env.reset(jax.random.PRNGKey(0), bp, jnp.asarray(push_arr), joint_noise=noise)
+    def episode(bp, push_arr, noise):
+        st = env.reset(jax.random.PRNGKey(0), bp, push_arr, joint_noise=noise)
 
         def body(carry, _):
             st, alive, steps, mp, mr, x = carry
@@ -102,16 +115,21 @@ def evaluate_mjx(robot, params, track, seconds, pushes=(), seed=None) -> dict:
         (st, alive, steps, mp, mr, x), _ = jax.lax.scan(body, init, None, length=n_steps)
         return alive, steps, mp, mr, x - x0
 
-    alive, steps, mp, mr, dist = jax.device_get(episode(p, bp, push_arr, noise))
-    t = float(steps) * env.dt
-    dist = float(dist)
-    return {
-        "robot": robot.name,
-        "backend": "mjx",
-        "fell": bool(not alive),
-        "time_s": round(t, 4),
-        "distance_m": round(dist, 4),
-        "mean_speed_mps": round(dist / t, 4) if t > 0 else 0.0,
-        "max_abs_pitch_deg": round(math.degrees(float(mp)), 3),
-        "max_abs_roll_deg": round(math.degrees(float(mr)), 3),
-    }
+    out = jax.device_get(jax.jit(jax.vmap(episode))(bp, jnp.asarray(push_arr), jnp.asarray(noise)))
+    results = []
+    for alive, steps, mp, mr, dist in zip(*out, strict=True):
+        t = float(steps) * env.dt
+        dist = float(dist)
+        results.append(
+            {
+                "robot": robot.name,
+                "backend": "mjx",
+                "fell": bool(not alive),
+                "time_s": round(t, 4),
+                "distance_m": round(dist, 4),
+                "mean_speed_mps": round(dist / t, 4) if t > 0 else 0.0,
+                "max_abs_pitch_deg": round(math.degrees(float(mp)), 3),
+                "max_abs_roll_deg": round(math.degrees(float(mr)), 3),
+            }
+        )
+    return results

@@ -17,9 +17,18 @@ from lmpc_jax.ars import ARSConfig
 from lmpc_jax.tracks import TrackConfig
 
 
-def sweep(robot_name: str = "rabbit", lrs=(0.03,), noises=(0.04,), top_fracs=(0.5,),
-          seeds=(0,), iterations: int = 10, ars: ARSConfig | None = None,
-          tracks: TrackConfig | None = None, warmup_rollouts: int = 8, progress: bool = True):
+def sweep(
+    robot_name: str = "rabbit",
+    lrs=(0.03,),
+    noises=(0.04,),
+    top_fracs=(0.5,),
+    seeds=(0,),
+    iterations: int = 10,
+    ars: ARSConfig | None = None,
+    tracks: TrackConfig | None = None,
+    warmup_rollouts: int = 8,
+    progress: bool = True,
+):
     """Train every (seed, lr, noise, top_frac) combination side by side.
 
     Returns {"configs": list of dicts, "metrics": {name: (n_configs, iterations)},
@@ -43,8 +52,10 @@ def sweep(robot_name: str = "rabbit", lrs=(0.03,), noises=(0.04,), top_fracs=(0.
     grid = list(itertools.product(seeds, lrs, noises, top_fracs))
     if not grid:
         raise ValueError("the sweep is empty: give at least one value of each hyperparameter")
-    configs = [{"seed": int(s), "lr": float(lr), "noise": float(nz), "top_frac": float(tf)}
-               for s, lr, nz, tf in grid]
+    configs = [
+        {"seed": int(s), "lr": float(lr), "noise": float(nz), "top_frac": float(tf)}
+        for s, lr, nz, tf in grid
+    ]
     for c in configs:
         ars_mod.ARSHyper.create(c["lr"], c["noise"], c["top_frac"])  # validates the values
     # one seed state per PRNG seed (the warm-up rollouts), shared by its configurations
@@ -53,14 +64,19 @@ def sweep(robot_name: str = "rabbit", lrs=(0.03,), noises=(0.04,), top_fracs=(0.
         cfg = TrainConfig(robot=robot_name, ars=ars, tracks=tracks, warmup_rollouts=warmup_rollouts)
         seed_states[s] = seed_state(env, robot, cfg, pool, jax.random.PRNGKey(s), "mjx")
     states = [seed_states[c["seed"]] for c in configs]
-    states = [st.replace(opt_state=ars_mod.make_optimizer(c["lr"]).init(st.params["M"]))
-              for st, c in zip(states, configs, strict=True)]
+    states = [
+        st.replace(opt_state=ars_mod.make_optimizer(c["lr"]).init(st.params["M"]))
+        for st, c in zip(states, configs, strict=True)
+    ]
     state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
-    hyper = ars_mod.ARSHyper(lr=jnp.asarray([c["lr"] for c in configs], jnp.float32),
-                             noise=jnp.asarray([c["noise"] for c in configs], jnp.float32),
-                             top_frac=jnp.asarray([c["top_frac"] for c in configs], jnp.float32))
-    step = jax.jit(jax.vmap(functools.partial(ars_mod.iteration, env, ars, pool,
-                                              tracks.start_range_m, floor)))
+    hyper = ars_mod.ARSHyper(
+        lr=jnp.asarray([c["lr"] for c in configs], jnp.float32),
+        noise=jnp.asarray([c["noise"] for c in configs], jnp.float32),
+        top_frac=jnp.asarray([c["top_frac"] for c in configs], jnp.float32),
+    )
+    step = jax.jit(
+        jax.vmap(functools.partial(ars_mod.iteration, env, ars, pool, tracks.start_range_m, floor))
+    )
     rows = []
     it = range(iterations)
     if progress:
@@ -71,5 +87,8 @@ def sweep(robot_name: str = "rabbit", lrs=(0.03,), noises=(0.04,), top_fracs=(0.
         state, m = step(state, hyper)
         rows.append(jax.device_get(m))
     metrics = {k: np.stack([r[k] for r in rows], axis=1) for k in rows[0]} if rows else {}
-    return {"configs": configs, "metrics": metrics,
-            "params": jax.tree_util.tree_map(np.asarray, state.params)}
+    return {
+        "configs": configs,
+        "metrics": metrics,
+        "params": jax.tree_util.tree_map(np.asarray, state.params),
+    }

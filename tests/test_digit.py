@@ -72,17 +72,22 @@ def test_leg_ik_then_fk_within_2mm(model):
     reach = np.sqrt(x * x + y * y + z * z) < D.THIGH + D.SHIN - 2e-3  # the leg's workspace
     x, y, z = x[reach], y[reach], z[reach]
     assert reach.mean() > 0.9
-    roll, q_hip, q_knee = D.leg_ik(x, y, z)
-    fx, fy, fz = D.leg_fk(roll, q_hip, q_knee)
-    err = np.sqrt((fx - x) ** 2 + (fy - y) ** 2 + (fz - z) ** 2)
-    assert err.max() < 2e-3
-    # and the MuJoCo model agrees with the kinematics (hip yaw 0, pelvis level)
+    yaw = rng.uniform(-0.3, 0.3, x.shape)
+    for hip_yaw in (np.zeros_like(yaw), yaw):  # held at 0 (the paper), and steering
+        roll, q_hip, q_knee = D.leg_ik(x, y, z, hip_yaw)
+        fx, fy, fz = D.leg_fk(roll, q_hip, q_knee, hip_yaw)
+        err = np.sqrt((fx - x) ** 2 + (fy - y) ** 2 + (fz - z) ** 2)
+        assert err.max() < 2e-3
+    # at yaw 0 the virtual leg's roll is atan2(y, -z)
+    roll0, _, _ = D.leg_ik(x, y, z)
+    np.testing.assert_allclose(roll0, np.arctan2(y, -z), atol=1e-9)
+    # and the MuJoCo model agrees with the kinematics (pelvis level)
     m, d = model, mujoco.MjData(model)
     hip, ankle = _body(m, "left_hip_roll"), _body(m, "left_ankle")
     for i in range(50):
         d.qpos[:] = 0
         d.qpos[3] = 1.0
-        d.qpos[7:11] = [roll[i], 0.0, q_hip[i], q_knee[i]]
+        d.qpos[7:11] = [roll[i], yaw[i], q_hip[i], q_knee[i]]
         mujoco.mj_kinematics(m, d)
         np.testing.assert_allclose(d.xpos[ankle] - d.xpos[hip], [x[i], y[i], z[i]], atol=2e-3)
 

@@ -35,6 +35,10 @@ LEVEL_FRACTION = 0.3608
 ANKLE_LEVEL = 0.1302
 #: fraction of the support pitch by which the ellipse is tilted along the slope
 ELLIPSE_TILT = 0.0
+#: fraction of the support slope the ellipse's stance line follows (shear: z += x tan(alpha))
+ELLIPSE_SHEAR = 0.0
+#: hip yaw per rad of steering angle at touchdown (0: hip yaw held, as in the paper's IK)
+YAW_STEERING = 0.5
 #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
 PASSIVE_ANKLE_GAIN = 0.075
 #: the ankles are nearly passive for leg phases in [1 - before, 1) and [0, after)
@@ -128,27 +132,38 @@ def foot_targets(action, phase, support_pitch=0.0):
     xb, yb, zb = gait.transform(
         x, z, _per_leg(action, 1), _per_leg(action, 2), _per_leg(action, 3), _per_leg(action, 4)
     )
-    tilt = ELLIPSE_TILT * xp.asarray(support_pitch)[..., None]
-    xb, zb = kinematics.rotate_pitch(xb, zb, -tilt)
+    alpha = xp.asarray(support_pitch)[..., None]
+    xb, zb = kinematics.rotate_pitch(xb, zb, -ELLIPSE_TILT * alpha)
+    zb = zb + ELLIPSE_SHEAR * xb * xp.tan(alpha)
     return xb, yb, zb
 
 
-def leg_ik(x, y, z):
+def leg_ik(x, y, z, yaw=0.0):
     """Hip roll, hip pitch, knee (rad) putting the ankle at (x, y, z) from the hip, in the
-    pelvis frame. Hip yaw is 0; the virtual leg (hip -> ankle) has roll atan2(y, -z) and,
-    in the rolled sagittal plane, the foot at (x, -sqrt(y^2 + z^2)): 2R IK."""
-    xp = namespace(x, y, z)
-    roll = xp.arctan2(y, -z)
-    zs = -xp.sqrt(y * y + z * z)
-    q_hip, q_knee = kinematics.ik_2r(x, zs, THIGH, SHIN)
+    pelvis frame, for a given hip yaw (rad). The chain is Rx(roll) Rz(yaw) [2R leg in its
+    x-z plane]. In the frame rolled by `roll` the ankle must lie in the leg plane turned by
+    `yaw`: y cos r + z sin r = x tan(yaw), solved in closed form (r = atan2(y, -z) at yaw 0,
+    the virtual leg's roll); then the 2R IK gives pitch and knee from the in-plane point."""
+    xp = namespace(x, y, z, yaw)
+    yaw = xp.asarray(yaw)
+    rho = xp.sqrt(y * y + z * z)
+    c = x * xp.tan(yaw)
+    roll = xp.arctan2(z, y) + xp.arccos(xp.clip(c / rho, -1.0, 1.0))
+    zs = -y * xp.sin(roll) + z * xp.cos(roll)
+    xs = xp.sqrt(x * x + (y * xp.cos(roll) + z * xp.sin(roll)) ** 2) * xp.where(x < 0, -1.0, 1.0)
+    q_hip, q_knee = kinematics.ik_2r(xs, zs, THIGH, SHIN)
     return roll, q_hip, q_knee
 
 
-def leg_fk(roll, q_hip, q_knee):
-    """Ankle (x, y, z) from the hip, pelvis frame (hip yaw 0): inverse of `leg_ik`."""
-    xp = namespace(roll, q_hip, q_knee)
+def leg_fk(roll, q_hip, q_knee, yaw=0.0):
+    """Ankle (x, y, z) from the hip, pelvis frame: Rx(roll) Rz(yaw) (2R foot); inverse of
+    `leg_ik`."""
+    xp = namespace(roll, q_hip, q_knee, yaw)
     xs, zs = kinematics.fk_2r(q_hip, q_knee, THIGH, SHIN)
-    return xs, -xp.sin(roll) * zs, xp.cos(roll) * zs
+    cy, sy = xp.cos(yaw), xp.sin(yaw)
+    u = (xs * cy, xs * sy, zs)
+    cr, sr = xp.cos(roll), xp.sin(roll)
+    return u[0], u[1] * cr - u[2] * sr, u[1] * sr + u[2] * cr
 
 
 def _level_to_pelvis(x, y, z, roll, pitch):
@@ -190,7 +205,11 @@ def joint_targets(action, phase, s):
     roll = LEVEL_FRACTION * s["roll"][..., None]
     pitch = LEVEL_FRACTION * s["pitch"][..., None]
     xt, yt, zt = _level_to_pelvis(x, y, z, roll, pitch)
-    hip_roll, q_hip, q_knee = leg_ik(xt, yt, zt)
+    # hip yaw: the swing foot turns to YAW_STEERING x its steering angle by touchdown and
+    # back to 0 over the stance, which turns the pelvis (a locked hip yaw cannot steer)
+    w = 0.5 * (1.0 + xp.cos(gait.TWO_PI * gait.leg_phases(phase, 2)))
+    yaw = YAW_STEERING * _per_leg(action, 1) * w
+    hip_roll, q_hip, q_knee = leg_ik(xt, yt, zt, yaw)
     a_pitch, a_roll = ankle_targets(
         hip_roll,
         q_hip,
@@ -200,7 +219,6 @@ def joint_targets(action, phase, s):
         s["foot_pitch"],
         s["foot_roll"],
     )
-    yaw = xp.zeros_like(hip_roll)
     cols = []
     for leg in (0, 1):
         cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]

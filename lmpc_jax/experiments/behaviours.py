@@ -1,0 +1,231 @@
+"""Ship and check the behaviour policies: walking backwards and stepping in place.
+
+    python -m lmpc_jax.experiments.behaviours [--robot rabbit] [--seconds 20]
+
+For each behaviour (`lmpc_jax.behaviours`), writes the seed policy of that behaviour to
+`<out-dir>/<robot>_<behaviour>.json` (+ .npz), loads it back and walks it on flat ground in
+both backends (the CPU runtime, MuJoCo C, and the training environment, MJX), and checks
+the behaviour's criterion: backwards at least 2 m in 20 s, in place within 0.3 m of the
+start for 20 s, without falling. Results go to `<results>.json` and `<results>.md`.
+Exit code 0 when every check passes, 1 when one fails, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+FLAT = "0:1"  #: flat ground (flat beyond the one-metre segment as well)
+
+
+@dataclasses.dataclass(frozen=True)
+class BehavioursConfig:
+    """Write the behaviour policies of a robot and check them in both backends."""
+
+    robot: str = "rabbit"
+    """robot: rabbit or digit (a behaviour needs settings in lmpc_jax.behaviours)"""
+    behaviours: tuple[str, ...] = ("backward", "in_place")
+    """behaviours to ship and check"""
+    out_dir: str = "policies"
+    """folder of the shipped policy files"""
+    seconds: float | None = None
+    """length of each check walk (s); None: the behaviour's own (20 s)"""
+    backends: tuple[str, ...] = ("mujoco", "mjx")
+    """backends the criteria are checked in"""
+    noise_seeds: tuple[int, ...] = (1, 2, 3)
+    """extra CPU-runtime walks with small seeded initial joint offsets (+-0.01 rad)"""
+    ship: bool = True
+    """write the policy files (False: check the files already in out_dir)"""
+    results: str = "results/behaviours"
+    """results path without extension (.json and .md are written)"""
+
+    def validate(self):
+        from lmpc_jax import behaviours
+        from lmpc_jax.evaluate import BACKENDS, check_seconds
+        from lmpc_jax.robots import get_robot
+
+        robot = get_robot(self.robot)
+        if not self.behaviours:
+            raise ValueError("behaviours is empty; give at least one of backward, in_place")
+        for b in self.behaviours:
+            if b not in behaviours.CRITERIA:
+                raise ValueError(
+                    f"behaviour {b!r} has no criterion; choose from: "
+                    f"{', '.join(behaviours.CRITERIA)}"
+                )
+            behaviours.behaviour(robot.name, b)
+        for be in self.backends:
+            if be not in BACKENDS:
+                raise ValueError(f"backend {be!r} is unknown; choose from: {', '.join(BACKENDS)}")
+        if self.seconds is not None:
+            check_seconds(self.seconds)
+
+
+def policy_path(out_dir: str, robot_name: str, name: str) -> str:
+    return os.path.join(out_dir, f"{robot_name}_{name}.json")
+
+
+def walk_mujoco(robot, params, seconds: float, track: str = FLAT, seed=None) -> dict:
+    """A walk in the CPU runtime: fell, time_s, distance_m (end - start, m) and
+    excursion_m (largest |x - x_start| over the walk, m)."""
+    from lmpc_jax.deploy import Runner
+    from lmpc_jax.evaluate import joint_noise
+
+    runner = Runner(robot, params)
+    res = runner.run(track, seconds, record=True, joint_noise=joint_noise(seed, runner.model.nu))
+    x = np.asarray(res.trace["x"], np.float64)
+    x_start = float(x[-1] - res.distance_m) if x.size else 0.0
+    finite = x[np.isfinite(x)]
+    excursion = float(np.max(np.abs(finite - x_start))) if finite.size else math.inf
+    return {
+        "backend": "mujoco",
+        "seed": seed,
+        "fell": bool(res.fell),
+        "time_s": round(float(res.time_s), 4),
+        "distance_m": round(float(res.distance_m), 4),
+        "excursion_m": round(excursion, 4),
+        "max_abs_pitch_deg": round(float(res.max_abs_pitch_deg), 3),
+    }
+
+
+def walk_mjx(robot, params, seconds: float, track: str = FLAT, seed=None) -> dict:
+    """The same walk in MJX (the training environment), with the same metrics."""
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import terrain
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.evaluate import joint_noise
+
+    env = LmpcEnv.create(robot)
+    bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(terrain.parse_track(track)))
+    noise = joint_noise(seed, env.model.nu)
+    noise = jnp.zeros(env.model.nu) if noise is None else jnp.asarray(noise)
+    n_steps = int(round(seconds / env.dt))
+    p = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), params)
+
+    @jax.jit
+    def episode(p, bp, noise):
+        st = env.reset(jax.random.PRNGKey(0), bp, joint_noise=noise)
+        x0 = robot.torso_pose(st.pipeline_state.qpos, st.pipeline_state.qvel)["x"]
+
+        def body(carry, _):
+            st, alive, steps, exc, x, mp = carry
+            new = env.policy_step(st, p)
+            pose = robot.torso_pose(new.pipeline_state.qpos, new.pipeline_state.qvel)
+            ok = alive & jnp.isfinite(pose["x"]) & jnp.isfinite(pose["pitch"])
+            exc = jnp.where(ok, jnp.maximum(exc, jnp.abs(pose["x"] - x0)), exc)
+            x = jnp.where(ok, pose["x"], x)
+            mp = jnp.where(ok, jnp.maximum(mp, jnp.abs(pose["pitch"])), mp)
+            steps = steps + alive.astype(jnp.int32)
+            new_alive = alive & (new.done == 0)
+            st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
+            return (st, new_alive, steps, exc, x, mp), None
+
+        zero = jnp.zeros(())
+        init = (st, jnp.ones((), bool), jnp.zeros((), jnp.int32), zero, x0, zero)
+        (st, alive, steps, exc, x, mp), _ = jax.lax.scan(body, init, None, length=n_steps)
+        return alive, steps, exc, x - x0, mp
+
+    alive, steps, exc, dist, mp = jax.device_get(episode(p, bp, noise))
+    return {
+        "backend": "mjx",
+        "seed": seed,
+        "fell": bool(not alive),
+        "time_s": round(float(steps) * env.dt, 4),
+        "distance_m": round(float(dist), 4),
+        "excursion_m": round(float(exc), 4),
+        "max_abs_pitch_deg": round(math.degrees(float(mp)), 3),
+    }
+
+
+def check_policy(robot, params, name: str, backends=("mujoco",), seconds=None, noise_seeds=()):
+    """Walk a behaviour policy and check its criterion. Returns a list of rows."""
+    from lmpc_jax import behaviours
+
+    crit = behaviours.CRITERIA[name]
+    secs = float(crit.seconds if seconds is None else seconds)
+    runs = []
+    for be in backends:
+        walk = walk_mujoco if be == "mujoco" else walk_mjx
+        runs.append(walk(robot, params, secs))
+        if be == "mujoco":
+            runs += [walk(robot, params, secs, seed=s) for s in noise_seeds]
+    rows = []
+    for r in runs:
+        ok = crit.check(r["fell"], r["distance_m"], r["excursion_m"])
+        rows.append({"behaviour": name, "robot": robot.name, "seconds": secs, **r, "passed": ok})
+    return rows
+
+
+def markdown(rows) -> str:
+    head = (
+        "| behaviour | backend | joint-noise seed | seconds | fell | distance (m) "
+        "| largest excursion (m) | max pitch (deg) | passed |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {r['behaviour']} | {r['backend']} | {r['seed'] if r['seed'] is not None else '-'} "
+        f"| {r['seconds']:g} | {'yes' if r['fell'] else 'no'} | {r['distance_m']:+.3f} "
+        f"| {r['excursion_m']:.3f} | {r['max_abs_pitch_deg']:.2f} "
+        f"| {'yes' if r['passed'] else '**no**'} |\n"
+        for r in rows
+    )
+    return head + body
+
+
+def run(cfg: BehavioursConfig, log=print) -> list[dict]:
+    from lmpc_jax import behaviours, policy_file
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot(cfg.robot)
+    rows = []
+    for name in cfg.behaviours:
+        path = policy_path(cfg.out_dir, robot.name, name)
+        if cfg.ship:
+            b = behaviours.behaviour(robot.name, name)
+            meta = {
+                "behaviour": name,
+                "source": "hand-tuned seed of lmpc_jax.behaviours (grid search in the CPU "
+                "runtime), not trained",
+                "description": b.description,
+                "criterion": dataclasses.asdict(behaviours.CRITERIA[name]),
+                "command": f"python -m lmpc_jax.experiments.behaviours --robot {robot.name}",
+            }
+            policy_file.save_policy(path, robot, behaviours.seed_params(robot, name), meta=meta)
+            log(f"wrote {path}")
+        pol = policy_file.load_policy(path)
+        for row in check_policy(robot, pol.params, name, cfg.backends, cfg.seconds,
+                                cfg.noise_seeds):
+            row["policy"] = path
+            rows.append(row)
+            log(json.dumps(row))
+    if cfg.results:
+        os.makedirs(os.path.dirname(os.path.abspath(cfg.results)), exist_ok=True)
+        with open(cfg.results + ".json", "w") as f:
+            json.dump({"command": command_line(cfg), "rows": rows}, f, indent=2)
+        with open(cfg.results + ".md", "w") as f:
+            f.write(f"# Behaviours ({robot.name})\n\n`{command_line(cfg)}`\n\n{markdown(rows)}")
+        log(f"wrote {cfg.results}.json and {cfg.results}.md")
+    return rows
+
+
+def command_line(cfg: BehavioursConfig) -> str:
+    return f"python -m lmpc_jax.experiments.behaviours --robot {cfg.robot}"
+
+
+def main(argv=None):
+    from lmpc_jax import config_cli
+
+    cfg = config_cli.parse(BehavioursConfig, argv, prog="python -m lmpc_jax.experiments.behaviours")
+    rows = run(cfg)
+    return 0 if all(r["passed"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
