@@ -265,6 +265,27 @@ def cmd_view(argv):
     return 0
 
 
+def cmd_experiment(argv):
+    """lmpc experiment NAME [options]: python -m lmpc_jax.experiments.NAME from anywhere."""
+    import importlib
+    import pkgutil
+
+    import lmpc_jax.experiments as pkg
+
+    names = sorted(
+        m.name
+        for m in pkgutil.iter_modules(pkg.__path__)
+        if m.name not in ("defaults", "behaviours") and not m.name.startswith("_")
+    )
+    if not argv or argv[0] in ("-h", "--help"):
+        print(f"usage: lmpc experiment NAME [options]; NAME: {', '.join(names)}")
+        return 0 if argv else EXIT_BAD_INPUT
+    if argv[0] not in names:
+        raise BadInputError(f"unknown experiment {argv[0]!r}; choose one of: {', '.join(names)}")
+    mod = importlib.import_module(f"lmpc_jax.experiments.{argv[0]}")
+    return mod.main(argv[1:])
+
+
 COMMANDS = {
     "train": cmd_train,
     "export": cmd_export,
@@ -272,6 +293,7 @@ COMMANDS = {
     "plot": cmd_plot,
     "render": cmd_render,
     "view": cmd_view,
+    "experiment": cmd_experiment,
 }
 
 

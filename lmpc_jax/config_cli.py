@@ -53,3 +53,35 @@ def parse(cls, args=None, default=None, prog: str | None = None):
             print(f"{prog or 'lmpc'}: error: {str(e).splitlines()[0]}", file=sys.stderr)
             raise SystemExit(EXIT_BAD_INPUT) from None
     return cfg
+
+
+def bad_input_types() -> tuple[type[BaseException], ...]:
+    """Exceptions that mean the user's input is wrong (exit 2, one line)."""
+    from lmpc_jax.policy_file import PolicyFileError
+    from lmpc_jax.robots import UnknownRobotError
+    from lmpc_jax.scenario import PushSpecError
+    from lmpc_jax.terrain import TrackSpecError
+
+    return (
+        PolicyFileError,
+        UnknownRobotError,
+        PushSpecError,
+        TrackSpecError,
+        ValueError,
+        FileNotFoundError,
+        FileExistsError,
+        IsADirectoryError,
+        PermissionError,
+    )
+
+
+def run_main(cls, fn, argv=None, prog: str = "lmpc"):
+    """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line."""
+    cfg = parse(cls, argv, prog=prog)
+    try:
+        fn(cfg)
+    except bad_input_types() as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT) from None
+    return 0

@@ -98,3 +98,46 @@ def test_deploy_does_not_import_jax():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["train", "rabbit", "--lr", "-0.1"], "lr"),
+        (["train", "rabbit", "--noise", "nan"], "noise"),
+        (["train", "rabbit", "--ars.episode-seconds", "-1"], "episode_seconds"),
+        (["train", "rabbit", "--ars.n-directions", "0"], "n_directions"),
+        (["train", "rabbit", "--tracks.slopes-deg", "50"], "50"),
+        (["train", "rabbit", "--backend", "tpu9"], "tpu9"),
+        (["train", "rabbit", "--iterations", "many"], "many"),
+        (["plot", "/nonexistent/run"], "nonexistent"),
+        (["experiment", "acceptance", "--policy", "/nonexistent.json"], "does not exist"),
+        (["experiment", "rabbit_slopes", "--train.lr", "0"], "lr"),
+        (["experiment", "nope"], "nope"),
+    ],
+)
+def test_every_cli_rejects_bad_input_in_one_line(args, needle):
+    r = lmpc(*args)
+    assert r.returncode == 2, (args, r.stdout[-500:], r.stderr[-1500:])
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "warp" not in ln]
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0]
+
+
+def test_policy_files_of_the_wrong_version_or_shape(tmp_path, seed_file):
+    doc = json.loads(open(seed_file).read())
+    v2 = dict(doc, format_version=2)
+    (tmp_path / "v2.json").write_text(json.dumps(v2))
+    shape = json.loads(json.dumps(doc))
+    shape["policy"]["M"] = [[0.0] * 8] * 10
+    (tmp_path / "shape.json").write_text(json.dumps(shape))
+    for name, needle in (("v2.json", "format_version"), ("shape.json", "shape")):
+        for cmd in (
+            ["evaluate", str(tmp_path / name), "--track", "0:2", "--seconds", "1"],
+            ["export", str(tmp_path / name), "--format", "c", "--out", str(tmp_path / "c")],
+        ):
+            r = lmpc(*cmd)
+            assert r.returncode == 2 and needle in r.stderr, (cmd, r.stderr[-800:])
+    (tmp_path / "unreadable.json").write_bytes(b"\xff\xfe\x00garbage")
+    r = lmpc("evaluate", str(tmp_path / "unreadable.json"), "--track", "0:2", "--seconds", "1")
+    assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -101,22 +101,25 @@ def markdown(rows, seconds) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None):
-    from lmpc_jax import config_cli
-
-    cfg = config_cli.parse(Acceptance, argv, prog="python -m experiments.acceptance")
+def report(cfg: Acceptance):
     rows = run(cfg)
     if cfg.json:
         print(json.dumps(rows))
-    else:
-        print(markdown(rows, cfg.seconds))
-        ok_c = sum(r["pass_mujoco"] for r in rows)
-        ok_j = sum(r["pass_mjx"] for r in rows)
-        print(
-            f"\npassed (no fall, >= {cfg.min_distance:g} m): MuJoCo C {ok_c}/{len(rows)}, "
-            f"MJX {ok_j}/{len(rows)}"
-        )
-    return 0
+        return rows
+    print(markdown(rows, cfg.seconds))
+    ok_c = sum(r["pass_mujoco"] for r in rows)
+    ok_j = sum(r["pass_mjx"] for r in rows)
+    print(
+        f"\npassed (no fall, >= {cfg.min_distance:g} m): MuJoCo C {ok_c}/{len(rows)}, "
+        f"MJX {ok_j}/{len(rows)}"
+    )
+    return rows
+
+
+def main(argv=None):
+    from lmpc_jax import config_cli
+
+    return config_cli.run_main(Acceptance, report, argv, prog="python -m experiments.acceptance")
 
 
 if __name__ == "__main__":

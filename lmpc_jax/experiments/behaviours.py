@@ -6,7 +6,7 @@ For each behaviour (`lmpc_jax.behaviours`), writes the seed policy of that behav
 `<out-dir>/<robot>_<behaviour>.json` (+ .npz), loads it back and walks it on flat ground in
 both backends (the CPU runtime, MuJoCo C, and the training environment, MJX), and checks
 the behaviour's criterion: backwards at least 2 m in 20 s, in place within 0.3 m of the
-start for 20 s, without falling. Results go to `<results>.json` and `<results>.md`.
+start for 20 s, without falling. Results go to results/behaviours_<robot>.{json,md}.
 Exit code 0 when every check passes, 1 when one fails, 2 on bad input.
 """
 
@@ -41,8 +41,8 @@ class BehavioursConfig:
     """extra CPU-runtime walks with small seeded initial joint offsets (+-0.01 rad)"""
     ship: bool = True
     """write the policy files (False: check the files already in out_dir)"""
-    results: str = "results/behaviours"
-    """results path without extension (.json and .md are written)"""
+    results: str | None = None
+    """results path without extension (.json and .md); None: results/behaviours_<robot>"""
 
     def validate(self):
         from lmpc_jax import behaviours
@@ -200,18 +200,19 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
             policy_file.save_policy(path, robot, behaviours.seed_params(robot, name), meta=meta)
             log(f"wrote {path}")
         pol = policy_file.load_policy(path)
-        for row in check_policy(robot, pol.params, name, cfg.backends, cfg.seconds,
-                                cfg.noise_seeds):
+        for row in check_policy(
+            robot, pol.params, name, cfg.backends, cfg.seconds, cfg.noise_seeds
+        ):
             row["policy"] = path
             rows.append(row)
             log(json.dumps(row))
-    if cfg.results:
-        os.makedirs(os.path.dirname(os.path.abspath(cfg.results)), exist_ok=True)
-        with open(cfg.results + ".json", "w") as f:
-            json.dump({"command": command_line(cfg), "rows": rows}, f, indent=2)
-        with open(cfg.results + ".md", "w") as f:
-            f.write(f"# Behaviours ({robot.name})\n\n`{command_line(cfg)}`\n\n{markdown(rows)}")
-        log(f"wrote {cfg.results}.json and {cfg.results}.md")
+    out = cfg.results or os.path.join("results", f"behaviours_{robot.name}")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    with open(out + ".json", "w") as f:
+        json.dump({"command": command_line(cfg), "rows": rows}, f, indent=2)
+    with open(out + ".md", "w") as f:
+        f.write(f"# Behaviours ({robot.name})\n\n`{command_line(cfg)}`\n\n{markdown(rows)}")
+    log(f"wrote {out}.json and {out}.md")
     return rows
 
 

@@ -53,7 +53,7 @@ class PushRecoveryConfig:
     """increasing force magnitudes tried in each cell (N); None: the robot's default grid"""
     durations: tuple[float, ...] = (0.05, 0.1, 0.25, 0.5)
     """push durations (s)"""
-    phases: int = 4
+    phases: int = 8
     """push start phases per cell row, equally spaced over one gait cycle"""
     warmup_s: float = 2.0
     """walking time before the first push phase (s); pushes start at warmup + phase / f"""
@@ -79,7 +79,8 @@ class PushRecoveryConfig:
                 raise ValueError(f"backend {be!r} is unknown; choose from: {', '.join(BACKENDS)}")
         for d in self.directions or ():
             if d not in DIRECTIONS:
-                raise ValueError(f"direction {d!r} is unknown; choose from: {', '.join(DIRECTIONS)}")
+                names = ", ".join(DIRECTIONS)
+                raise ValueError(f"direction {d!r} is unknown; choose from: {names}")
         if self.forces is not None:
             f = list(self.forces)
             if not f or any(not math.isfinite(v) or v <= 0 or v > MAX_PUSH_N for v in f):
@@ -162,9 +163,7 @@ def paper_tests(robot) -> list[PushTest]:
         ):
             for dur in (0.1, 0.2, 0.3):
                 tests.append(
-                    PushTest(
-                        f"fx{fx:+g}_fy{fy:+g}_dur{dur:g}", "0:1", 1.5, fx, fy, dur, 8.0, claim
-                    )
+                    PushTest(f"fx{fx:+g}_fy{fy:+g}_dur{dur:g}", "0:1", 1.5, fx, fy, dur, 8.0, claim)
                 )
         return tests
     slope = "0:1,7:30"
@@ -173,7 +172,13 @@ def paper_tests(robot) -> list[PushTest]:
         PushTest("+5N_0.25s_7deg", slope, 4.0, 5.0, 0.0, 0.25, 10.0, claim),
         PushTest("-5N_0.25s_7deg", slope, 4.0, -5.0, 0.0, 0.25, 10.0, claim),
         PushTest(
-            "10N_impulse_flat", "0:1", 4.0, 10.0, 0.0, 0.1, 10.0,
+            "10N_impulse_flat",
+            "0:1",
+            4.0,
+            10.0,
+            0.0,
+            0.1,
+            10.0,
             "recovers from ~12 deg of torso pitch (Fig. 4 right)",
         ),
     ]
@@ -214,16 +219,18 @@ def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> lis
             "seconds": test.seconds,
             "paper": test.claim,
             "baseline_fell": bool(base.fell),
-            "peak_pitch_dev_deg": round(_deviation(res.trace, base.trace, test.t, end + 2.0,
-                                                   "pitch"), 3),
-            "peak_roll_dev_deg": round(_deviation(res.trace, base.trace, test.t, end + 2.0,
-                                                  "roll"), 3),
-            "settled_pitch_dev_deg": round(_deviation(res.trace, base.trace,
-                                                      test.seconds - 1.0, test.seconds,
-                                                      "pitch"), 3),
-            "settled_roll_dev_deg": round(_deviation(res.trace, base.trace,
-                                                     test.seconds - 1.0, test.seconds,
-                                                     "roll"), 3),
+            "peak_pitch_dev_deg": round(
+                _deviation(res.trace, base.trace, test.t, end + 2.0, "pitch"), 3
+            ),
+            "peak_roll_dev_deg": round(
+                _deviation(res.trace, base.trace, test.t, end + 2.0, "roll"), 3
+            ),
+            "settled_pitch_dev_deg": round(
+                _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, "pitch"), 3
+            ),
+            "settled_roll_dev_deg": round(
+                _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, "roll"), 3
+            ),
             "peak_abs_pitch_deg": round(float(res.max_abs_pitch_deg), 3),
             "backends": {"mujoco": res.summary()},
         }
@@ -241,14 +248,22 @@ def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> lis
             if batch is not None:
                 outs = batch(robot, params, tracks, seconds, pushes)
             else:
-                outs = [ev.evaluate_mjx(robot, params, tr, seconds, p)
-                        for tr, p in zip(tracks, pushes, strict=True)]
+                outs = [
+                    ev.evaluate_mjx(robot, params, tr, seconds, p)
+                    for tr, p in zip(tracks, pushes, strict=True)
+                ]
             for i, out in zip(idx, outs, strict=True):
                 rows[i]["backends"]["mjx"] = out
     for row in rows:
         row["recovered"] = {be: not r["fell"] for be, r in row["backends"].items()}
-        log(json.dumps({k: row[k] for k in ("test", "recovered", "peak_pitch_dev_deg",
-                                             "settled_pitch_dev_deg")}))
+        log(
+            json.dumps(
+                {
+                    k: row[k]
+                    for k in ("test", "recovered", "peak_pitch_dev_deg", "settled_pitch_dev_deg")
+                }
+            )
+        )
     return rows
 
 
@@ -381,9 +396,7 @@ def markdown(robot_name, label, tests, sw, command) -> str:
         ]
         for r in tests:
             p = r["push"]
-            rec = " / ".join(
-                ("yes" if r["recovered"][be] else "**fell**") for be in r["recovered"]
-            )
+            rec = " / ".join(("yes" if r["recovered"][be] else "**fell**") for be in r["recovered"])
             lines.append(
                 f"| {r['test']} | {p['t']:g}, {p['fx']:g}, {p['fy']:g}, {p['dur']:g} | {rec} "
                 f"| {r['peak_pitch_dev_deg']:.2f} | {r['settled_pitch_dev_deg']:.2f} "
@@ -403,7 +416,9 @@ def markdown(robot_name, label, tests, sw, command) -> str:
         ]
         if sw["baseline_fell"]:
             lines += ["**The unpushed walk itself falls on this track.**", ""]
-        head = "| direction | largest recovered (N) | at duration (s), phase | largest impulse (N s) |"
+        head = (
+            "| direction | largest recovered (N) | at duration (s), phase | largest impulse (N s) |"
+        )
         for dur in sw["durations_s"]:
             head += f" {dur:g} s: worst / best phase (N) |"
         lines += [head, "|" + "---|" * (4 + len(sw["durations_s"]))]
@@ -444,13 +459,20 @@ def heatmap(sw, path: str, title: str) -> str:
         for i in range(len(durs)):
             for j in range(len(phases)):
                 txt = f"{grid[i, j]:g}" + ("+" if cens[i, j] else "")
-                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
-                        color="white" if grid[i, j] < 0.6 * vmax else "black")
+                ax.text(
+                    j,
+                    i,
+                    txt,
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="white" if grid[i, j] < 0.6 * vmax else "black",
+                )
         ax.set_xticks(range(len(phases)), [f"{p:.2f}" for p in phases])
         ax.set_yticks(range(len(durs)), [f"{v:g}" for v in durs])
         ax.set_xlabel("gait phase at push")
-        ax.set_ylabel("push duration (s)")
         ax.set_title(f"push {d}")
+    axes[0, 0].set_ylabel("push duration (s)")
     fig.colorbar(im, ax=axes[0].tolist(), label="largest force recovered (N)")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=110, bbox_inches="tight")

@@ -71,9 +71,7 @@ def run(cfg: RabbitSlopes):
 def main(argv=None):
     from lmpc_jax import config_cli
 
-    cfg = config_cli.parse(RabbitSlopes, argv, prog="python -m experiments.rabbit_slopes")
-    run(cfg)
-    return 0
+    return config_cli.run_main(RabbitSlopes, run, argv, prog="python -m experiments.rabbit_slopes")
 
 
 if __name__ == "__main__":

@@ -252,11 +252,18 @@ def run(cfg: SlopeSweepConfig, log=print) -> dict:
     robot, params, label = load_policy_or_seed(cfg.robot, cfg.policy)
     out = cfg.out or os.path.join("results", f"slope_sweep_{robot.name}")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    log(f"slope sweep of {robot.name} with {label}: {len(cfg.slopes())} slopes x "
-        f"{len(cfg.run_ups)} starts")
+    log(
+        f"slope sweep of {robot.name} with {label}: {len(cfg.slopes())} slopes x "
+        f"{len(cfg.run_ups)} starts"
+    )
     res = sweep(robot, params, cfg, log)
-    doc = {"robot": robot.name, "policy": label, "command": command_line(cfg),
-           "config": dataclasses.asdict(cfg), **res}
+    doc = {
+        "robot": robot.name,
+        "policy": label,
+        "command": command_line(cfg),
+        "config": dataclasses.asdict(cfg),
+        **res,
+    }
     with open(out + ".json", "w") as f:
         json.dump(doc, f, indent=2)
     with open(out + ".md", "w") as f:

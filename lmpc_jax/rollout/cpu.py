@@ -105,8 +105,7 @@ class CpuRollouts:
                 break
             action = policy.act(p, obs)
             s = sense()
-            pose0 = robot.torso_pose(s_qpos := b.qpos.copy(), b.qvel.copy())
-            del s_qpos
+            pose0 = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
             if robot.actuator_gain_scale is not None:
                 scale = np.broadcast_to(control.gain_scale(robot, ctrl, s), (R, self.nu))
                 gain[:, :, 0] = kp0 * scale
