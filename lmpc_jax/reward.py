@@ -29,6 +29,8 @@ def reward_and_done(robot, pose_before, pose, track):
         + gaussian(w.velocity, pose["vx"] - w.nominal_velocity)
         + w.progress * (pose["x"] - pose_before["x"])
     )
+    if w.lateral:  # 3D robots only: Rabbit's reward is unchanged
+        r = r + gaussian(w.lateral, pose["y"])
     done = (
         (xp.abs(pose["pitch"]) > term.max_abs_pitch)
         | (xp.abs(pose["roll"]) > term.max_abs_roll)

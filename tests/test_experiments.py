@@ -124,7 +124,7 @@ def test_push_sweep_bookkeeping_on_a_tiny_grid():
     assert push.fx == 10.0 and push.t == sw["push_times_s"][0]
     assert seconds == pytest.approx(push.t + push.dur + 1.0)
     md = push_recovery.markdown("rabbit", "fake", [], sw, "cmd")
-    assert "| +x | 80 |" in md and "| -x | 40 |" in md
+    assert "| +x | >= 80 |" in md and "| -x | 40 |" in md
 
 
 def test_push_heatmap_and_files(tmp_path):

@@ -95,17 +95,22 @@ def walk(robot, params, track: str, seconds: float, backend: str = "mujoco") -> 
     return _walk_mjx(robot, params, track, seconds)
 
 
-def _walk_mjx(robot, params, track, seconds):
+#: compiled MJX episodes, by (robot name, steps): tracks are data, so one compile serves all
+_EPISODES: dict = {}
+#: tracks are padded to this many segments for the MJX episodes
+_PAD_SEGMENTS = 8
+
+
+def _mjx_episode(robot, n):
     import jax
     import jax.numpy as jnp
 
-    from lmpc_jax import terrain
     from lmpc_jax.env import LmpcEnv
 
+    key = (robot.name, n)
+    if key in _EPISODES:
+        return _EPISODES[key]
     env = LmpcEnv.create(robot)
-    bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(terrain.parse_track(track)))
-    p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
-    n = int(round(seconds / env.dt))
 
     @jax.jit
     def episode(p, bp):
@@ -123,6 +128,23 @@ def _walk_mjx(robot, params, track, seconds):
         (_, alive), trace = jax.lax.scan(body, (st, jnp.ones((), bool)), None, length=n)
         return alive, trace
 
+    _EPISODES[key] = (env, episode)
+    return env, episode
+
+
+def _walk_mjx(robot, params, track, seconds):
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import terrain
+
+    dt = robot.control_dt(robot.load_model())
+    n = int(round(seconds / dt))
+    env, episode = _mjx_episode(robot, n)
+    trk = terrain.parse_track(track)
+    bp = terrain.breakpoints(trk, max(_PAD_SEGMENTS, len(trk.segments)))
+    bp = jax.tree_util.tree_map(jnp.asarray, bp)
+    p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
     alive, (ok, x, y, roll, pitch) = jax.device_get(episode(p, bp))
     k = int(np.asarray(ok, bool).sum())
     x, y = np.asarray(x)[:k], np.asarray(y)[:k]

@@ -131,7 +131,7 @@ def default_forces(robot) -> tuple[float, ...]:
     per second of push for Rabbit (32 kg) and Digit (48 kg)."""
     if robot.name == "digit":
         return (20, 40, 60, 80, 100, 120, 150, 200, 250, 300, 400, 500, 650, 800)
-    return (5, 10, 20, 30, 40, 60, 80, 100, 130, 160, 200, 250, 300, 400, 500)
+    return (5, 10, 20, 30, 40, 60, 80, 100, 130, 160, 200, 250, 300, 400, 500, 650, 800, 1000)
 
 
 # -- the paper's tests ----------------------------------------------------------------------
@@ -373,6 +373,7 @@ def summarise(cells, directions, durations) -> dict:
         best = max(mine, key=lambda c: c["threshold_n"]) if mine else None
         out[d] = {
             "largest_recovered_n": best["threshold_n"] if best else 0.0,
+            "censored": bool(best["censored"]) if best else False,
             "at_duration_s": best["duration_s"] if best else None,
             "at_phase": best["phase"] if best else None,
             "largest_impulse_ns": max((c["impulse_ns"] for c in mine), default=0.0),
@@ -424,7 +425,8 @@ def markdown(robot_name, label, tests, sw, command) -> str:
         lines += [head, "|" + "---|" * (4 + len(sw["durations_s"]))]
         for d, s in sw["summary"].items():
             row = (
-                f"| {d} | {s['largest_recovered_n']:g} | {s['at_duration_s']}, {s['at_phase']} "
+                f"| {d} | {'>= ' if s.get('censored') else ''}{s['largest_recovered_n']:g} "
+                f"| {s['at_duration_s']}, {s['at_phase']} "
                 f"| {s['largest_impulse_ns']:g} |"
             )
             for dur in sw["durations_s"]:

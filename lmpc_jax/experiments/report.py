@@ -202,9 +202,7 @@ def fig_pushes(robot, params, path: str) -> dict:
     plt = _plt()
     runner = Runner(robot, params)
     tests = paper_tests(robot)
-    if robot.name == "digit":  # one panel per direction, the longest push of each
-        tests = [t for t in tests if t.dur == 0.3]
-    else:
+    if robot.name != "digit":
         f, dev, next_fell = matched_push(robot, params)
         if f > 0:
             tests = [
@@ -218,41 +216,54 @@ def fig_pushes(robot, params, path: str) -> dict:
                 ),
             ]
     planar = robot.name == "rabbit"
-    fig, axes = plt.subplots(1, len(tests), figsize=(4.2 * len(tests), 3.6), squeeze=False)
+    panels = {}  # one panel per push force; its durations overlaid
+    for test in tests:
+        panels.setdefault((test.track, test.fx, test.fy, test.t, test.seconds), []).append(test)
+    n = len(panels)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
     facts = {}
     bases = {}
-    for ax, test in zip(axes[0], tests, strict=True):
-        key = (test.track, test.seconds)
+    for ax, group in zip(axes[0], panels.values(), strict=True):
+        first = group[0]
+        key = (first.track, first.seconds)
         if key not in bases:
-            bases[key] = runner.run(test.track, test.seconds, record=True)
+            bases[key] = runner.run(first.track, first.seconds, record=True)
         base = bases[key]
-        push = Push(test.t, test.fx, test.fy, test.dur)
-        res = runner.run(test.track, test.seconds, pushes=(push,), record=True)
-        t = np.asarray(res.trace["t"])
-        angle = "roll" if (test.fy != 0 and not planar) else "pitch"
+        angle = "roll" if (first.fy != 0 and not planar) else "pitch"
         ax.plot(
             base.trace["t"], np.degrees(base.trace[angle]), color="0.6", lw=0.8, label="no push"
         )
-        ax.plot(t, np.degrees(res.trace[angle]), label="pushed")
-        ax.axvspan(test.t, test.t + test.dur, color="tab:red", alpha=0.2, label="push")
-        ax.set_xlim(max(0.0, test.t - 1.5), min(test.seconds, test.t + 4.0))
-        ax.set_title(f"{test.name}" + (" - FELL" if res.fell else ""), fontsize=9)
+        n_fell = 0
+        for test in group:
+            push = Push(test.t, test.fx, test.fy, test.dur)
+            res = runner.run(test.track, test.seconds, pushes=(push,), record=True)
+            n_fell += int(res.fell)
+            label = f"{test.dur:g} s push" + (" (fell)" if res.fell else "")
+            ax.plot(res.trace["t"], np.degrees(res.trace[angle]), label=label)
+            facts[test.name] = {
+                "fell": bool(res.fell),
+                "note": test.claim if "~" in test.name else "",
+                "push": dataclasses.asdict(push),
+                "track": test.track,
+                f"peak_{angle}_dev_deg": round(
+                    _deviation(res.trace, base.trace, test.t, test.t + test.dur + 2.0, angle), 3
+                ),
+                f"settled_{angle}_dev_deg": round(
+                    _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, angle),
+                    3,
+                ),
+            }
+        longest = max(t.dur for t in group)
+        ax.axvspan(first.t, first.t + longest, color="tab:red", alpha=0.15, label="push")
+        ax.set_xlim(max(0.0, first.t - 1.5), min(first.seconds, first.t + 4.0))
+        name = first.name if len(group) == 1 else f"fx {first.fx:+g} N, fy {first.fy:+g} N"
+        if n_fell:
+            name += " - FELL" if len(group) == 1 else f" - {n_fell}/{len(group)} fell"
+        ax.set_title(name, fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"torso {angle} (deg)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-        facts[test.name] = {
-            "fell": bool(res.fell),
-            "note": test.claim if "~" in test.name else "",
-            "push": dataclasses.asdict(push),
-            "track": test.track,
-            f"peak_{angle}_dev_deg": round(
-                _deviation(res.trace, base.trace, test.t, test.t + test.dur + 2.0, angle), 3
-            ),
-            f"settled_{angle}_dev_deg": round(
-                _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, angle), 3
-            ),
-        }
     fig.suptitle(f"Figs. 4/5 (ours): {robot.name} torso response to pushes", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -389,7 +400,8 @@ def readme_rows(robot_name, facts, out_dir) -> list[tuple[str, str, str]]:
             for d, v in s["summary"].items():
                 worst = min(x["worst_phase_n"] for x in v["per_duration"].values())
                 parts.append(
-                    f"{d}: {v['largest_recovered_n']:g} N (at {v['at_duration_s']:g} s;"
+                    f"{d}: {'>= ' if v.get('censored') else ''}"
+                    f"{v['largest_recovered_n']:g} N (at {v['at_duration_s']:g} s;"
                     f" {worst:g} N at the worst duration and phase)"
                 )
             rows.append(

@@ -29,6 +29,8 @@ class RewardWeights:
     velocity: float
     progress: float  #: W, per metre of torso travel along +x
     nominal_velocity: float  #: v_nx (m/s)
+    #: optional kernel exp(-w y^2) on the lateral drift y (m) of a 3D robot; 0: no term
+    lateral: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -341,6 +341,7 @@ DIGIT = RobotSpec(
         velocity=5.0,
         progress=100.0,
         nominal_velocity=0.5,
+        lateral=20.0,
     ),
     termination=Termination(
         max_abs_pitch=math.radians(35.0),

@@ -16,6 +16,10 @@ from mujoco import batch as mjbatch
 from lmpc_jax import control, policy, terrain
 from lmpc_jax.reward import reward_and_done
 
+#: a foot this far (m) from every track breakpoint cannot reach one within a control
+#: step (swing feet move a few cm per 10 ms)
+KINK_MARGIN = 0.15
+
 
 class CpuRollouts:
     """Batched episodes of linear policies on one robot model, in MuJoCo C."""
@@ -36,6 +40,9 @@ class CpuRollouts:
             ]
         )
         self._batch = None
+        lo = int(self.patch_mocap.min())
+        contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
+        self._patch_slice = slice(lo, lo + len(self.patch_mocap)) if contiguous else None
 
     @property
     def nu(self) -> int:
@@ -47,13 +54,51 @@ class CpuRollouts:
         return self._batch
 
     def _place_patches(self, b, track, planes, ids):
-        """Put each foot's support patch on the track's plane under it (sims `ids`)."""
+        """Put each foot's support patch on the track's plane under it (sims `ids`, or all).
+
+        The plane under x is entry `count(breakpoints <= x)` of the track's plane table
+        (terrain.segment_planes / segment_index), computed here with arrays prepared once
+        per batch because it runs every physics substep.
+        """
+        if ids is None:
+            foot_x = b.site_xpos[:, self.foot_sites, 0]
+            idx = np.count_nonzero(foot_x[..., None] >= self._xb, axis=-1)  # (R, legs)
+            rows = self._rows
+        else:
+            foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
+            idx = np.count_nonzero(foot_x[..., None] >= self._xb[ids], axis=-1)
+            rows = ids[:, None]
+        pos, quat = planes[0][rows, idx], planes[1][rows, idx]
+        if ids is None and self._patch_slice is not None:
+            b.mocap_pos[:, self._patch_slice] = pos
+            b.mocap_quat[:, self._patch_slice] = quat
+        else:
+            b.mocap_pos[rows, self.patch_mocap[None, :]] = pos
+            b.mocap_quat[rows, self.patch_mocap[None, :]] = quat
+
+    def _step_control(self, b, tr, planes, ids, R):
+        """The physics substeps of one control step for the simulations `ids`.
+
+        A foot's patch changes only when the foot crosses a track breakpoint. Simulations
+        whose feet are all farther than KINK_MARGIN from every breakpoint cannot cross one
+        within a control step, so their substeps run in one call (their patches placed
+        once); the others get their patches re-placed before every substep. The physics
+        is the same either way; the single call just saves the per-call overhead.
+        """
+        n_sub = self.robot.n_substeps
         foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
-        tr = {k: v[ids] for k, v in track.items()}
-        idx = terrain.segment_index(tr, foot_x)  # (n, legs)
-        rows = ids[:, None]
-        b.mocap_pos[rows, self.patch_mocap[None, :]] = planes[0][rows, idx]
-        b.mocap_quat[rows, self.patch_mocap[None, :]] = planes[1][rows, idx]
+        gap = np.min(np.abs(foot_x[..., None] - self._xb[ids]), axis=(-1, -2))
+        near = ids[gap < KINK_MARGIN]
+        far = ids[gap >= KINK_MARGIN]
+        if far.size:
+            far_ids = None if far.size == R else far
+            self._place_patches(b, tr, planes, far_ids)
+            b.step(far_ids, nstep=n_sub)
+        if near.size:
+            near_ids = None if near.size == R else near
+            for _ in range(n_sub):
+                self._place_patches(b, tr, planes, near_ids)
+                b.step(near_ids)
 
     def run(self, params, track, joint_noise, n_steps: int) -> dict:
         """Episodes of R policies: params (dict of (R, ...)), track breakpoints (R, K+1),
@@ -73,7 +118,9 @@ class CpuRollouts:
         qpos[:, self.model.nq - self.model.nu :] += noise
         b.qpos[:] = qpos
         b.forward()
-        self._place_patches(b, tr, planes, every)
+        self._rows = every[:, None]
+        self._xb = tr["x"][:, None, :]  # (R, 1, K+1) breakpoints, for the patch lookup
+        self._place_patches(b, tr, planes, None)
         b.forward()
         ctrl = {
             k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
@@ -112,9 +159,7 @@ class CpuRollouts:
                 bias[:, :, 1:3] = bias0 * scale[..., None]
             targets, ctrl_next = control.actuate(robot, action, ctrl, s, self.dt)
             b.ctrl[ids] = targets[ids]
-            for _ in range(robot.n_substeps):
-                self._place_patches(b, tr, planes, ids)
-                b.step(ids)
+            self._step_control(b, tr, planes, ids, R)
             ctrl_next, obs_next = control.perceive(robot, ctrl_next, sense(), self.dt)
             pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
             reward, done = reward_and_done(robot, pose0, pose, tr)
