@@ -198,19 +198,18 @@ def batched_rollouts(env, params_batch, tracks, joint_noise, n_steps):
     fn = jax.vmap(lambda p, t, z: rollout(env, p, t, z, n_steps))
     if n_dev == 1:
         return fn(params_batch, tracks, joint_noise)
-    from jax.sharding import NamedSharding, PartitionSpec
+    from jax.sharding import PartitionSpec
 
     pad = (-R) % n_dev
     mesh = jax.make_mesh((n_dev,), ("rollouts",), axis_types=(jax.sharding.AxisType.Auto,))
-    sharding = NamedSharding(mesh, PartitionSpec("rollouts"))
 
     def prep(x):
-        if pad:
-            x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0)
-        return jax.lax.with_sharding_constraint(x, sharding)
+        return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
 
     args = jax.tree_util.tree_map(prep, (params_batch, tracks, joint_noise))
-    out = fn(*args)
+    # each device rolls out its share independently: no communication inside the episode
+    spec = PartitionSpec("rollouts")
+    out = jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(*args)
     return jax.tree_util.tree_map(lambda x: x[:R], out)
 
 

@@ -123,4 +123,7 @@ def test_sharded_iteration_matches_one_device(tmp_path):
     )
     assert one.returncode == 0, one.stderr.decode()[-2000:]
     m2, m1 = np.load(f2), np.load(f1)
-    np.testing.assert_allclose(m2, m1, rtol=1e-5, atol=1e-6)
+    # float32 physics vectorised over 2 x 3 instead of 1 x 5 rollouts rounds differently
+    # (about 1e-5 after an episode); a sharding bug would differ by the update itself (~1e-2)
+    np.testing.assert_allclose(m2, m1, rtol=1e-4, atol=1e-4)
+    assert not np.allclose(m1, policy.seed_params(ROBOT)["M"], atol=1e-3)  # it did update

@@ -193,6 +193,11 @@ def _deviation(trace, base, t0: float, t1: float, key: str) -> float:
     return float(np.degrees(d[sel].max())) if sel.any() else float("nan")
 
 
+def _rounded(v: float, nd: int = 3):
+    """v rounded, or None when undefined (NaN: the walk ended before the window)."""
+    return None if not math.isfinite(v) else round(v, nd)
+
+
 def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> list[dict]:
     """The paper's tests: fell, distance and extreme angles in each backend; deviations
     from the unpushed walk (CPU runtime traces)."""
@@ -219,16 +224,16 @@ def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> lis
             "seconds": test.seconds,
             "paper": test.claim,
             "baseline_fell": bool(base.fell),
-            "peak_pitch_dev_deg": round(
+            "peak_pitch_dev_deg": _rounded(
                 _deviation(res.trace, base.trace, test.t, end + 2.0, "pitch"), 3
             ),
-            "peak_roll_dev_deg": round(
+            "peak_roll_dev_deg": _rounded(
                 _deviation(res.trace, base.trace, test.t, end + 2.0, "roll"), 3
             ),
-            "settled_pitch_dev_deg": round(
+            "settled_pitch_dev_deg": _rounded(
                 _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, "pitch"), 3
             ),
-            "settled_roll_dev_deg": round(
+            "settled_roll_dev_deg": _rounded(
                 _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, "roll"), 3
             ),
             "peak_abs_pitch_deg": round(float(res.max_abs_pitch_deg), 3),
@@ -385,6 +390,11 @@ def summarise(cells, directions, durations) -> dict:
 # -- outputs --------------------------------------------------------------------------------
 
 
+def _num(v) -> str:
+    """A deviation (deg) for a table: '-' when undefined (the robot fell before)."""
+    return "-" if v is None or not math.isfinite(v) else f"{v:.2f}"
+
+
 def markdown(robot_name, label, tests, sw, command) -> str:
     lines = [f"# Push recovery ({robot_name})", "", f"Policy: `{label}`", "", f"`{command}`", ""]
     if tests:
@@ -400,8 +410,8 @@ def markdown(robot_name, label, tests, sw, command) -> str:
             rec = " / ".join(("yes" if r["recovered"][be] else "**fell**") for be in r["recovered"])
             lines.append(
                 f"| {r['test']} | {p['t']:g}, {p['fx']:g}, {p['fy']:g}, {p['dur']:g} | {rec} "
-                f"| {r['peak_pitch_dev_deg']:.2f} | {r['settled_pitch_dev_deg']:.2f} "
-                f"| {r['peak_roll_dev_deg']:.2f} | {r['paper']} |"
+                f"| {_num(r['peak_pitch_dev_deg'])} | {_num(r['settled_pitch_dev_deg'])} "
+                f"| {_num(r['peak_roll_dev_deg'])} | {r['paper']} |"
             )
         lines.append("")
     if sw:

@@ -196,7 +196,7 @@ def matched_push(
 def fig_pushes(robot, params, path: str) -> dict:
     """Figs. 4 / 5: torso response to the paper's pushes, with the unpushed walk."""
     from lmpc_jax.deploy import Runner
-    from lmpc_jax.experiments.push_recovery import _deviation, paper_tests
+    from lmpc_jax.experiments.push_recovery import _deviation, _rounded, paper_tests
     from lmpc_jax.scenario import Push
 
     plt = _plt()
@@ -245,10 +245,10 @@ def fig_pushes(robot, params, path: str) -> dict:
                 "note": test.claim if "~" in test.name else "",
                 "push": dataclasses.asdict(push),
                 "track": test.track,
-                f"peak_{angle}_dev_deg": round(
+                f"peak_{angle}_dev_deg": _rounded(
                     _deviation(res.trace, base.trace, test.t, test.t + test.dur + 2.0, angle), 3
                 ),
-                f"settled_{angle}_dev_deg": round(
+                f"settled_{angle}_dev_deg": _rounded(
                     _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, angle),
                     3,
                 ),
@@ -326,6 +326,8 @@ def _fmt_range(r):
 
 def readme_rows(robot_name, facts, out_dir) -> list[tuple[str, str, str]]:
     """(paper, ours, command) rows for one robot."""
+    from lmpc_jax.experiments.push_recovery import _num
+
     rep = "python -m experiments.report"
     rows = []
     slopes = facts.get("slopes", {})
@@ -349,13 +351,25 @@ def readme_rows(robot_name, facts, out_dir) -> list[tuple[str, str, str]]:
     cmd = f"python -m experiments.slope_sweep --robot {robot_name}"
     if sw:
         rng = sw["all_succeed_range_deg"]
-        fails = [p["slope_deg"] for p in sw["per_slope"] if p["success_rate"] < 1.0]
+        per = sw["per_slope"]
+        fails = [p["slope_deg"] for p in per if p["success_rate"] < 1.0]
+        full = [p["slope_deg"] for p in per if p["success_rate"] == 1.0]
         ours = (
             f"every walk succeeds from {rng[0]:g} to {rng[1]:g} deg"
             if rng
-            else "fails on flat ground"
+            else "not every walk succeeds even at 0 deg"
         )
-        ours += f"; slopes with failures: {fails}" if fails else "; no failures"
+        if not fails:
+            ours += "; no failures"
+        elif len(fails) <= len(full):
+            ours += "; slopes with failures: " + ", ".join(f"{v:g}" for v in fails)
+        else:
+            ours += "; slopes where every walk succeeds: " + (
+                ", ".join(f"{v:g}" for v in full) or "none"
+            )
+        paper = [p["success_rate"] for p in per if -15 <= p["slope_deg"] <= 20]
+        if paper:
+            ours += f"; mean success rate over -15..+20 deg: {np.mean(paper):.2f}"
         ours += f" ({len(sw['walks'])} walks, {len(sw['config']['run_ups'])} starts per slope)"
         rows.append(("Zero-shot slopes from -15 to +20 deg (trained on +-7, 11, 13)", ours, cmd))
         flat = [p for p in sw["per_slope"] if p["slope_deg"] == 0]
@@ -383,13 +397,13 @@ def readme_rows(robot_name, facts, out_dir) -> list[tuple[str, str, str]]:
                 (
                     f"Push fx {p['fx']:g} N, fy {p['fy']:g} N for {p['dur']:g} s at t = {p['t']:g} "
                     f"s on `{t['track']}`: {t['paper']}",
-                    f"{rec}; peak pitch deviation {t['peak_pitch_dev_deg']:.2f} deg, "
-                    f"{t['settled_pitch_dev_deg']:.2f} deg in the last second"
+                    f"{rec}; peak pitch deviation {_num(t['peak_pitch_dev_deg'])} deg, "
+                    f"{_num(t['settled_pitch_dev_deg'])} deg in the last second"
                     + (
                         ""
                         if robot_name == "rabbit"
-                        else f"; roll {t['peak_roll_dev_deg']:.2f} / "
-                        f"{t['settled_roll_dev_deg']:.2f} deg"
+                        else f"; roll {_num(t['peak_roll_dev_deg'])} / "
+                        f"{_num(t['settled_roll_dev_deg'])} deg"
                     ),
                     cmd,
                 )
@@ -468,7 +482,8 @@ def write_readme(cfg: ReportConfig, all_facts: dict, missing: dict, wall: float)
         "Produced by `python -m experiments.report` (figures: CPU runtime, MuJoCo C) from the",
         "policies in `policies/` and the results of the experiments in this folder. Every number",
         "comes from the command in its row; regenerate everything with",
-        "`python -m experiments.report --all` (about 15 minutes on 2 CPU cores).",
+        "`python -m experiments.report --all` (within 15 minutes on 2 CPU cores: Rabbit and",
+        "Digit, both backends for the paper's tests; the time of this run is at the end).",
         "",
     ]
     for robot_name in cfg.robots:
@@ -488,7 +503,8 @@ def write_readme(cfg: ReportConfig, all_facts: dict, missing: dict, wall: float)
             + ", ".join(f"[{os.path.basename(f)}]({os.path.basename(f)})" for f in figs),
             "",
         ]
-    lines += [f"Report written in {wall:.0f} s.", ""]
+    what = "experiments and report" if cfg.all else "report only (figures and table)"
+    lines += [f"This run ({what}) took {wall:.0f} s.", ""]
     path = os.path.join(cfg.out_dir, "README.md")
     with open(path, "w") as f:
         f.write("\n".join(lines))
