@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from lmpc_jax import ars, control, policy, terrain, tracks
-from lmpc_jax.robots import digit as D
-from lmpc_jax.robots import get_robot
+from lmpc_jax.robots import digit, get_robot
 
 ROBOT = get_robot("digit")
 
@@ -69,17 +68,17 @@ def test_leg_ik_then_fk_within_2mm(model):
     x = rng.uniform(-0.35, 0.35, n)
     y = rng.uniform(-0.15, 0.15, n)
     z = rng.uniform(-0.95, -0.55, n)
-    reach = np.sqrt(x * x + y * y + z * z) < D.THIGH + D.SHIN - 2e-3  # the leg's workspace
+    reach = np.sqrt(x * x + y * y + z * z) < digit.THIGH + digit.SHIN - 2e-3  # the leg's workspace
     x, y, z = x[reach], y[reach], z[reach]
     assert reach.mean() > 0.9
     yaw = rng.uniform(-0.3, 0.3, x.shape)
     for hip_yaw in (np.zeros_like(yaw), yaw):  # held at 0 (the paper), and steering
-        roll, q_hip, q_knee = D.leg_ik(x, y, z, hip_yaw)
-        fx, fy, fz = D.leg_fk(roll, q_hip, q_knee, hip_yaw)
+        roll, q_hip, q_knee = digit.leg_ik(x, y, z, hip_yaw)
+        fx, fy, fz = digit.leg_fk(roll, q_hip, q_knee, hip_yaw)
         err = np.sqrt((fx - x) ** 2 + (fy - y) ** 2 + (fz - z) ** 2)
         assert err.max() < 2e-3
     # at yaw 0 the virtual leg's roll is atan2(y, -z)
-    roll0, _, _ = D.leg_ik(x, y, z)
+    roll0, _, _ = digit.leg_ik(x, y, z)
     np.testing.assert_allclose(roll0, np.arctan2(y, -z), atol=1e-9)
     # and the MuJoCo model agrees with the kinematics (pelvis level)
     m, d = model, mujoco.MjData(model)
@@ -112,11 +111,11 @@ def test_feet_parallel_to_the_support_plane(model, slope_deg):
 
 def test_ankles_nearly_passive_at_touchdown():
     s = {"pitch": np.asarray(0.0)}
-    at_left_touchdown = D.actuator_gain_scale(np.asarray(0.01), s)
-    mid_stance = D.actuator_gain_scale(np.asarray(0.25), s)
-    np.testing.assert_allclose(at_left_touchdown[D.ANKLES[:2]], 0.075)
-    np.testing.assert_allclose(at_left_touchdown[D.ANKLES[2:]], 1.0)
-    np.testing.assert_allclose(np.delete(at_left_touchdown, D.ANKLES[:2]), 1.0)
+    at_left_touchdown = digit.actuator_gain_scale(np.asarray(0.01), s)
+    mid_stance = digit.actuator_gain_scale(np.asarray(0.25), s)
+    np.testing.assert_allclose(at_left_touchdown[digit.ANKLES[:2]], 0.075)
+    np.testing.assert_allclose(at_left_touchdown[digit.ANKLES[2:]], 1.0)
+    np.testing.assert_allclose(np.delete(at_left_touchdown, digit.ANKLES[:2]), 1.0)
     np.testing.assert_allclose(mid_stance, 1.0)
 
 
@@ -141,7 +140,7 @@ def test_quaternion_to_roll_pitch_yaw():
     rng = np.random.default_rng(3)
     for _ in range(20):
         qpos, _, _, rpy = _random_state(rng)
-        np.testing.assert_allclose(D.quat_to_rpy(qpos[3:7]), rpy, atol=1e-9)
+        np.testing.assert_allclose(digit.quat_to_rpy(qpos[3:7]), rpy, atol=1e-9)
 
 
 def test_numpy_and_jax_controllers_agree():

@@ -136,7 +136,8 @@ def test_push_heatmap_and_files(tmp_path):
 
 def test_rabbit_paper_tests_are_the_papers():
     tests = push_recovery.paper_tests(RABBIT)
-    assert [(t.fx, t.dur) for t in tests] == [(5.0, 0.25), (-5.0, 0.25), (10.0, 0.1)]
+    assert [(t.fx, t.dur) for t in tests[:3]] == [(5.0, 0.25), (-5.0, 0.25), (10.0, 0.1)]
+    assert all("not the paper" in t.claim for t in tests[3:])
     assert tests[0].track.endswith("7:30")
 
 

@@ -181,6 +181,16 @@ def paper_tests(robot) -> list[PushTest]:
             10.0,
             "recovers from ~12 deg of torso pitch (Fig. 4 right)",
         ),
+        PushTest(
+            "-100N_0.25s_7deg",
+            slope,
+            4.0,
+            -100.0,
+            0.0,
+            0.25,
+            10.0,
+            "(not the paper's: a backward push large enough for back-steps)",
+        ),
     ]
 
 
@@ -196,6 +206,18 @@ def _deviation(trace, base, t0: float, t1: float, key: str) -> float:
 def _rounded(v: float, nd: int = 3):
     """v rounded, or None when undefined (NaN: the walk ended before the window)."""
     return None if not math.isfinite(v) else round(v, nd)
+
+
+def step_length_range(robot, trace, t0: float, t1: float, low: bool = True) -> float:
+    """Smallest (low) or largest step-length action (m, any leg) over t0 <= t < t1 of a
+    recorded walk; a negative one is a back-step. NaN when the window is empty."""
+    cols = [i for i, n in enumerate(robot.act_names) if n.endswith("step_length")]
+    t = np.asarray(trace["t"])
+    sel = (t >= t0) & (t < t1)
+    if not cols or not sel.any():
+        return float("nan")
+    a = np.asarray(trace["action"])[sel][:, cols]
+    return float(a.min() if low else a.max())
 
 
 def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> list[dict]:
@@ -237,6 +259,12 @@ def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> lis
                 _deviation(res.trace, base.trace, test.seconds - 1.0, test.seconds, "roll"), 3
             ),
             "peak_abs_pitch_deg": round(float(res.max_abs_pitch_deg), 3),
+            "step_length_before_m": _rounded(
+                step_length_range(robot, base.trace, test.t - 1.0, test.t)
+            ),
+            "min_step_length_after_m": _rounded(
+                step_length_range(robot, res.trace, test.t, end + 2.0, low=True)
+            ),
             "backends": {"mujoco": res.summary()},
         }
         rows.append(row)
@@ -402,8 +430,9 @@ def markdown(robot_name, label, tests, sw, command) -> str:
             "## The paper's tests",
             "",
             "| test | push (t s, fx N, fy N, dur s) | recovered (mujoco / mjx) | peak pitch dev "
-            "(deg) | settled pitch dev, last 1 s (deg) | peak roll dev (deg) | paper |",
-            "|---|---|---|---|---|---|---|",
+            "(deg) | settled pitch dev, last 1 s (deg) | peak roll dev (deg) | step length "
+            "before / smallest after the push (m) | paper |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in tests:
             p = r["push"]
@@ -411,7 +440,8 @@ def markdown(robot_name, label, tests, sw, command) -> str:
             lines.append(
                 f"| {r['test']} | {p['t']:g}, {p['fx']:g}, {p['fy']:g}, {p['dur']:g} | {rec} "
                 f"| {_num(r['peak_pitch_dev_deg'])} | {_num(r['settled_pitch_dev_deg'])} "
-                f"| {_num(r['peak_roll_dev_deg'])} | {r['paper']} |"
+                f"| {_num(r['peak_roll_dev_deg'])} | {_num(r.get('step_length_before_m'))} / "
+                f"{_num(r.get('min_step_length_after_m'))} | {r['paper']} |"
             )
         lines.append("")
     if sw:
@@ -480,7 +510,7 @@ def heatmap(sw, path: str, title: str) -> str:
                     fontsize=8,
                     color="white" if grid[i, j] < 0.6 * vmax else "black",
                 )
-        ax.set_xticks(range(len(phases)), [f"{p:.2f}" for p in phases])
+        ax.set_xticks(range(len(phases)), [f"{p:.2f}" for p in phases], rotation=45)
         ax.set_yticks(range(len(durs)), [f"{v:g}" for v in durs])
         ax.set_xlabel("gait phase at push")
         ax.set_title(f"push {d}")

@@ -196,7 +196,7 @@ def matched_push(
 def fig_pushes(robot, params, path: str) -> dict:
     """Figs. 4 / 5: torso response to the paper's pushes, with the unpushed walk."""
     from lmpc_jax.deploy import Runner
-    from lmpc_jax.experiments.push_recovery import _deviation, _rounded, paper_tests
+    from lmpc_jax.experiments.push_recovery import PushTest, _deviation, _rounded, paper_tests
     from lmpc_jax.scenario import Push
 
     plt = _plt()
@@ -207,12 +207,15 @@ def fig_pushes(robot, params, path: str) -> dict:
         if f > 0:
             tests = [
                 *tests,
-                dataclasses.replace(
-                    tests[-1],
-                    name=f"{f:g}N_0.1s_flat (~{dev:.0f} deg)",
-                    fx=f,
-                    dur=0.1,
-                    claim="next force fell" if next_fell else "",
+                PushTest(
+                    f"{f:g}N_0.1s_flat (~{dev:.0f} deg)",
+                    "0:1",
+                    4.0,
+                    f,
+                    0.0,
+                    0.1,
+                    10.0,
+                    "next force fell" if next_fell else "",
                 ),
             ]
     planar = robot.name == "rabbit"
@@ -399,6 +402,18 @@ def readme_rows(robot_name, facts, out_dir) -> list[tuple[str, str, str]]:
                     f"s on `{t['track']}`: {t['paper']}",
                     f"{rec}; peak pitch deviation {_num(t['peak_pitch_dev_deg'])} deg, "
                     f"{_num(t['settled_pitch_dev_deg'])} deg in the last second"
+                    + (
+                        f"; smallest step length after the push "
+                        f"{_num(t['min_step_length_after_m'])} m (before: "
+                        f"{_num(t['step_length_before_m'])} m)"
+                        + (
+                            " - back-steps"
+                            if t["min_step_length_after_m"] < 0 <= (t["step_length_before_m"] or 0)
+                            else ""
+                        )
+                        if t.get("min_step_length_after_m") is not None
+                        else ""
+                    )
                     + (
                         ""
                         if robot_name == "rabbit"
