@@ -9,6 +9,8 @@ actions (step length, shifts, ...).
 
 from __future__ import annotations
 
+from lmpc_jax._mjx import mjx  # noqa: F401  # isort: skip  (first: silences MJX's prints)
+
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State

@@ -11,6 +11,8 @@ and PD live inside the step, as on the robot.
 
 from __future__ import annotations
 
+from lmpc_jax._mjx import mjx  # isort: skip  (first: silences MJX's import-time prints)
+
 import dataclasses
 
 import jax
@@ -18,7 +20,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from brax.envs.base import State
-from mujoco import mjx
 
 from lmpc_jax import control, terrain
 from lmpc_jax.reward import reward_and_done

@@ -54,6 +54,9 @@ class TrainConfig:
     """seed rollouts that initialise the observation statistics"""
     progress: bool = True
     """show a progress bar"""
+    distributed: bool = False
+    """call jax.distributed.initialize() first (multi-host: one process per host, e.g.
+    under SLURM); rollouts are sharded over every device of every host"""
     tensorboard: bool = False
     """also log metrics to TensorBoard (needs tensorboardX)"""
 
@@ -216,6 +219,10 @@ def train(cfg: TrainConfig, log=print):
     from lmpc_jax.robots import get_robot
 
     cfg.validate()
+    if cfg.distributed:
+        jax.distributed.initialize()
+        log(f"process {jax.process_index()} of {jax.process_count()}, "
+            f"{jax.device_count()} devices in all")
     robot = get_robot(cfg.robot)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)
