@@ -136,3 +136,41 @@ def test_diverged_rollouts_never_reach_m():
         arr = np.asarray(leaf)
         if arr.dtype.kind == "f":
             assert np.all(np.isfinite(arr))
+
+
+def test_diverging_physics_counts_as_a_fall_and_keeps_m_finite():
+    # Rabbit with absurd joint gains: the simulation blows up within a few steps
+    import mujoco
+
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot("rabbit")
+    model = robot.load_model()
+    model.actuator_gainprm[:, 0] = 1e12
+    model.actuator_biasprm[:, 1] = -1e12
+    model.actuator_forcerange[:] = [-1e15, 1e15]
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    model.opt.timestep = 0.05
+    env = LmpcEnv.create(robot, model)
+    bp = jax.tree_util.tree_map(jnp.asarray, tracks.track_pool(tracks.TrackConfig()))
+    bp = jax.tree_util.tree_map(lambda x: x[0], bp)
+    s = env.reset(jax.random.PRNGKey(0), bp)
+    step = jax.jit(env.step)
+    a = jnp.asarray(robot.nominal_action, jnp.float32) + 0.05
+    finite = []
+    for _ in range(20):
+        s = step(s, a)
+        finite.append(bool(np.all(np.isfinite(np.asarray(s.pipeline_state.qpos)))))
+    assert not all(finite), "the absurd model was expected to diverge"
+    cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=2.0)
+    pool = tracks.track_pool(tracks.TrackConfig())
+    st = ars.init_state(policy.seed_params(robot), jax.random.PRNGKey(0), 0.03)
+    it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.0),
+                                   jnp.asarray(robot.obs_std_floor, jnp.float32)))
+    st, m = it(st, ars.ARSHyper.create())
+    assert float(m["falls_perturbed"]) == 1.0 and float(m["falls_policy"]) == 1.0
+    for leaf in jax.tree_util.tree_leaves(st):
+        arr = np.asarray(leaf)
+        if arr.dtype.kind == "f":
+            assert np.all(np.isfinite(arr))
