@@ -46,11 +46,27 @@ print("RESULT", json.dumps({"devices": jax.device_count(), "iteration_s": min(ti
 
 
 def run(devices, args, out):
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}",
-               JAX_PLATFORMS="cpu")
-    r = subprocess.run([sys.executable, "-c", CHILD, args.robot, str(args.directions),
-                        str(args.tracks), str(args.episode_seconds), str(args.iterations), out],
-                       capture_output=True, text=True, env=env)
+    env = dict(
+        os.environ,
+        XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}",
+        JAX_PLATFORMS="cpu",
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            CHILD,
+            args.robot,
+            str(args.directions),
+            str(args.tracks),
+            str(args.episode_seconds),
+            str(args.iterations),
+            out,
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     for line in r.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
@@ -73,10 +89,14 @@ def main(argv=None):
         one = run(1, a, os.path.join(d, "one.npy"))
         many = run(a.devices, a, os.path.join(d, "many.npy"))
         m1, m2 = np.load(os.path.join(d, "one.npy")), np.load(os.path.join(d, "many.npy"))
-    out = {"robot": a.robot, "devices": a.devices, "one_device_s": round(one["iteration_s"], 3),
-           "sharded_s": round(many["iteration_s"], 3),
-           "speedup": round(one["iteration_s"] / many["iteration_s"], 3),
-           "max_abs_diff_M": float(np.max(np.abs(m1 - m2)))}
+    out = {
+        "robot": a.robot,
+        "devices": a.devices,
+        "one_device_s": round(one["iteration_s"], 3),
+        "sharded_s": round(many["iteration_s"], 3),
+        "speedup": round(one["iteration_s"] / many["iteration_s"], 3),
+        "max_abs_diff_M": float(np.max(np.abs(m1 - m2))),
+    }
     print(json.dumps(out) if a.json else json.dumps(out, indent=2))
     return 0
 

@@ -221,8 +221,10 @@ def train(cfg: TrainConfig, log=print):
     cfg.validate()
     if cfg.distributed:
         jax.distributed.initialize()
-        log(f"process {jax.process_index()} of {jax.process_count()}, "
-            f"{jax.device_count()} devices in all")
+        log(
+            f"process {jax.process_index()} of {jax.process_count()}, "
+            f"{jax.device_count()} devices in all"
+        )
     robot = get_robot(cfg.robot)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)

@@ -166,8 +166,16 @@ def test_diverging_physics_counts_as_a_fall_and_keeps_m_finite():
     cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=2.0)
     pool = tracks.track_pool(tracks.TrackConfig())
     st = ars.init_state(policy.seed_params(robot), jax.random.PRNGKey(0), 0.03)
-    it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.0),
-                                   jnp.asarray(robot.obs_std_floor, jnp.float32)))
+    it = jax.jit(
+        functools.partial(
+            ars.iteration,
+            env,
+            cfg,
+            pool,
+            (-1.0, 1.0),
+            jnp.asarray(robot.obs_std_floor, jnp.float32),
+        )
+    )
     st, m = it(st, ars.ARSHyper.create())
     assert float(m["falls_perturbed"]) == 1.0 and float(m["falls_policy"]) == 1.0
     for leaf in jax.tree_util.tree_leaves(st):
