@@ -275,7 +275,7 @@ def cmd_experiment(argv):
     names = sorted(
         m.name
         for m in pkgutil.iter_modules(pkg.__path__)
-        if m.name not in ("defaults", "behaviours") and not m.name.startswith("_")
+        if m.name != "defaults" and not m.name.startswith("_")
     )
     if not argv or argv[0] in ("-h", "--help"):
         print(f"usage: lmpc experiment NAME [options]; NAME: {', '.join(names)}")

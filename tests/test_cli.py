@@ -114,6 +114,11 @@ def test_deploy_does_not_import_jax():
         (["experiment", "acceptance", "--policy", "/nonexistent.json"], "does not exist"),
         (["experiment", "rabbit_slopes", "--train.lr", "0"], "lr"),
         (["experiment", "nope"], "nope"),
+        (["experiment", "digit_slopes", "--train.noise", "-2"], "noise"),
+        (["experiment", "push_recovery", "--robot", "atlas"], "atlas"),
+        (["experiment", "slope_sweep", "--robot", "atlas"], "atlas"),
+        (["experiment", "behaviours", "--robot", "atlas"], "atlas"),
+        (["experiment", "report", "--bogus", "1"], "bogus"),
     ],
 )
 def test_every_cli_rejects_bad_input_in_one_line(args, needle):

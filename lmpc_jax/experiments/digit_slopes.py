@@ -42,6 +42,15 @@ class DigitSlopes:
     backends: tuple[str, ...] = ("mujoco", "mjx")
     """backends of the acceptance walks"""
 
+    def validate(self):
+        from lmpc_jax.evaluate import BACKENDS, check_seconds
+
+        self.train.validate()
+        check_seconds(self.check_seconds)
+        for b in self.backends:
+            if b not in BACKENDS:
+                raise ValueError(f"backend {b!r} is unknown; choose from {', '.join(BACKENDS)}")
+
 
 def acceptance_tracks(slopes=(7, 11, 13)):
     """Incline-plateau-decline (and decline-first) tracks of the paper's slopes."""
@@ -181,18 +190,9 @@ def run(cfg: DigitSlopes):
 
 
 def main(argv=None):
-    import tyro
+    from lmpc_jax import config_cli
 
-    from lmpc_jax.cli import EXIT_BAD_INPUT
-
-    cfg = tyro.cli(DigitSlopes, args=argv)
-    try:
-        cfg.train.validate()
-    except ValueError as e:
-        print(f"digit_slopes: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    run(cfg)
-    return 0
+    return config_cli.run_main(DigitSlopes, run, argv, prog="python -m experiments.digit_slopes")
 
 
 if __name__ == "__main__":
