@@ -37,6 +37,8 @@ class TrainConfig:
     """share of directions kept for the update (b / N)"""
     ars: ARSConfig = ARSConfig()
     tracks: TrackConfig = TrackConfig()
+    behaviour: str = "forward"
+    """what the seed and reward ask for: forward, backward or in_place (lmpc_jax.behaviours)"""
     seed: int = 0
     """PRNG seed of the run"""
     backend: str = "auto"
@@ -61,9 +63,10 @@ class TrainConfig:
     """also log metrics to TensorBoard (needs tensorboardX)"""
 
     def validate(self):
+        from lmpc_jax import behaviours
         from lmpc_jax.robots import get_robot
 
-        get_robot(self.robot)
+        behaviours.behaviour(get_robot(self.robot).name, self.behaviour)
         if not isinstance(self.iterations, int) or self.iterations < 0:
             raise ValueError(f"iterations={self.iterations!r} must be an integer >= 0")
         for name in ("lr", "noise"):
@@ -214,7 +217,7 @@ def train(cfg: TrainConfig, log=print):
     import jax
     import jax.numpy as jnp
 
-    from lmpc_jax import ars, checkpoint, policy_file, tracks
+    from lmpc_jax import ars, behaviours, checkpoint, policy_file, tracks
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.robots import get_robot
 
@@ -225,7 +228,7 @@ def train(cfg: TrainConfig, log=print):
             f"process {jax.process_index()} of {jax.process_count()}, "
             f"{jax.device_count()} devices in all"
         )
-    robot = get_robot(cfg.robot)
+    robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)
     hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
@@ -325,6 +328,7 @@ def train(cfg: TrainConfig, log=print):
         "train_wall_s": round(wall, 1),
         "setup_s": round(t_setup, 1),
         "run_dir": cfg.run_dir,
+        "behaviour": cfg.behaviour,
     }
     path, _ = policy_file.save_policy(
         os.path.join(cfg.run_dir, "policy.json"),

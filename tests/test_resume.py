@@ -82,3 +82,28 @@ def test_existing_run_needs_resume(tmp_path):
     assert r1.returncode == 0, r1.stderr[-2000:]
     r2 = subprocess.run(_train(tmp_path / "r"), capture_output=True, text=True, timeout=300)
     assert r2.returncode == 2 and "--resume" in r2.stderr
+
+
+def test_train_a_backward_behaviour(tmp_path):
+    import json
+
+    r = subprocess.run(
+        _train(tmp_path / "b", "--behaviour", "backward", "--iterations", "1"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "b" / "policy.json").read_text())
+    assert doc["meta"]["behaviour"] == "backward"
+    from lmpc_jax.deploy import Runner
+
+    walk = Runner.from_file(str(tmp_path / "b" / "policy.json")).run("0:10", 4.0)
+    assert not walk.fell and walk.distance_m < -0.5  # it walks backwards
+    bad = subprocess.run(
+        _train(tmp_path / "c", "--behaviour", "moonwalk"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and "moonwalk" in bad.stderr
