@@ -53,12 +53,10 @@ class DigitSlopes:
 
 
 def acceptance_tracks(slopes=(7, 11, 13)):
-    """Incline-plateau-decline (and decline-first) tracks of the paper's slopes."""
-    out = []
-    for s in slopes:
-        for sign in (1, -1):
-            out.append(f"0:1,{sign * s}:3,0:2,{-sign * s}:3,0:3")
-    return out
+    """Incline-plateau-decline and decline-first tracks of the paper's training slopes."""
+    from lmpc_jax.experiments.acceptance import tracks_for
+
+    return tracks_for(slopes)
 
 
 def _summary(track, backend, fell, t, distance, max_y, roll, pitch, dt, settle=1.0):

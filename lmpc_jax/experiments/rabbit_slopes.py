@@ -41,11 +41,10 @@ class RabbitSlopes:
 
 
 def acceptance_tracks(slopes=(7, 11, 13)):
-    out = []
-    for s in slopes:
-        for sign in (1, -1):
-            out.append(f"0:1,{sign * s}:3,0:2,{-sign * s}:3,0:3")
-    return out
+    """Incline-plateau-decline and decline-first tracks of the paper's training slopes."""
+    from lmpc_jax.experiments.acceptance import tracks_for
+
+    return tracks_for(slopes)
 
 
 def run(cfg: RabbitSlopes):

@@ -137,8 +137,10 @@ class CpuRollouts:
             kp0 = self.model.actuator_gainprm[:, 0].copy()
             bias0 = self.model.actuator_biasprm[:, 1:3].copy()
 
-        ctrl, obs = control.perceive(robot, ctrl, sense(), self.dt)
-        x_start = robot.torso_pose(b.qpos, b.qvel)["x"].copy()
+        s = sense()
+        ctrl, obs = control.perceive(robot, ctrl, s, self.dt)
+        pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+        x_start = pose["x"].copy()
         n_obs = obs.shape[-1]
         ret = np.zeros(R)
         alive = np.ones(R, bool)
@@ -151,8 +153,7 @@ class CpuRollouts:
             if ids.size == 0:
                 break
             action = policy.act(p, obs)
-            s = sense()
-            pose0 = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+            pose0 = pose  # the sensors s and the pose are those at the end of the last step
             if robot.actuator_gain_scale is not None:
                 scale = np.broadcast_to(control.gain_scale(robot, ctrl, s), (R, self.nu))
                 gain[:, :, 0] = kp0 * scale
@@ -160,7 +161,8 @@ class CpuRollouts:
             targets, ctrl_next = control.actuate(robot, action, ctrl, s, self.dt)
             b.ctrl[ids] = targets[ids]
             self._step_control(b, tr, planes, ids, R)
-            ctrl_next, obs_next = control.perceive(robot, ctrl_next, sense(), self.dt)
+            s = sense()
+            ctrl_next, obs_next = control.perceive(robot, ctrl_next, s, self.dt)
             pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
             reward, done = reward_and_done(robot, pose0, pose, tr)
             finite = np.all(np.isfinite(b.qpos), axis=1) & np.all(np.isfinite(b.qvel), axis=1)
