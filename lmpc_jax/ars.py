@@ -28,6 +28,56 @@ from lmpc_jax import policy
 from lmpc_jax.tracks import sample_tracks
 
 
+def _check_range(name, rng, lo, hi, unit):
+    a, b = rng
+    if not (all(isinstance(v, (int, float)) for v in rng) and lo <= a <= b <= hi):
+        raise ValueError(
+            f"{name}={tuple(rng)!r} must be low <= high within [{lo:g}, {hi:g}] {unit}"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class PushConfig:
+    """Random pushes in training episodes (domain randomisation against disturbances).
+
+    A pushed episode gets one world-frame force on the torso, (fx, fy) uniform in the
+    ranges, lasting `duration_s`, starting at `start_s` (uniform). The +/- rollouts of a
+    direction share their pushes, as they share tracks and initial states."""
+
+    probability: float = 0.0
+    """share of training episodes that get a push (0: none, the paper's training)"""
+    fx_n: tuple[float, float] = (-150.0, 130.0)
+    """range of the longitudinal force (N)"""
+    fy_n: tuple[float, float] = (-50.0, 50.0)
+    """range of the lateral force (N)"""
+    duration_s: tuple[float, float] = (0.1, 0.3)
+    """range of the push duration (s)"""
+    start_s: tuple[float, float] = (1.0, 5.0)
+    """range of the push start time (s)"""
+
+    def __post_init__(self):
+        if not (isinstance(self.probability, (int, float)) and 0.0 <= self.probability <= 1.0):
+            raise ValueError(f"pushes.probability={self.probability!r} must be in [0, 1]")
+        _check_range("pushes.fx_n", self.fx_n, -1000.0, 1000.0, "N")
+        _check_range("pushes.fy_n", self.fy_n, -1000.0, 1000.0, "N")
+        _check_range("pushes.duration_s", self.duration_s, 1e-3, 60.0, "s")
+        _check_range("pushes.start_s", self.start_s, 0.0, 600.0, "s")
+
+
+def sample_pushes(cfg: PushConfig, key, shape):
+    """Pushes (*shape, 1, 4) rows (t0 s, fx N, fy N, dur s); t0 = inf where none."""
+    k_on, k_t, k_f, k_d = jax.random.split(key, 4)
+    on = jax.random.uniform(k_on, shape) < cfg.probability
+    t0 = jax.random.uniform(k_t, shape, minval=cfg.start_s[0], maxval=cfg.start_s[1])
+    u = jax.random.uniform(k_f, shape + (2,))
+    lo = jnp.asarray([cfg.fx_n[0], cfg.fy_n[0]])
+    hi = jnp.asarray([cfg.fx_n[1], cfg.fy_n[1]])
+    f = lo + u * (hi - lo)
+    dur = jax.random.uniform(k_d, shape, minval=cfg.duration_s[0], maxval=cfg.duration_s[1])
+    row = jnp.concatenate([jnp.where(on, t0, jnp.inf)[..., None], f, dur[..., None]], -1)
+    return row[..., None, :]
+
+
 @dataclasses.dataclass(frozen=True)
 class ARSConfig:
     """Static ARS settings (shapes and lengths)."""
@@ -44,6 +94,8 @@ class ARSConfig:
     """when the statistics change, re-express M and a0 so that the physical policy
     a = a0 + K (s - mu) is unchanged (the update still happens in whitened space);
     False is plain ARS V2, where a change of statistics changes the policy"""
+    pushes: PushConfig = PushConfig()
+    """random pushes in the training episodes (off by default)"""
 
     def __post_init__(self):
         if not isinstance(self.n_directions, int) or self.n_directions < 1:
@@ -141,10 +193,13 @@ def renormalise(params, mu, sigma, preserve: bool):
 def rollout(env, params, track, joint_noise, n_steps: int):
     """One episode of the linear policy: per-rollout sums only (memory is O(1) in length).
 
-    joint_noise (nu,): initial joint offsets (rad). Returns dict: ret, fell (bool),
-    distance (m), alive steps, obs sums s1, s2 about params['mu'].
+    joint_noise (nu,): initial joint offsets (rad); `track` may carry the episode's
+    "pushes" (P, 4) (see `sample_pushes`). Returns dict: ret, fell (bool), distance (m),
+    alive steps, obs sums s1, s2 about params['mu'].
     """
-    state = env.reset(jax.random.PRNGKey(0), track, joint_noise=joint_noise)
+    pushes = track.get("pushes")
+    track = {k: v for k, v in track.items() if k != "pushes"}
+    state = env.reset(jax.random.PRNGKey(0), track, pushes=pushes, joint_noise=joint_noise)
     n_obs = state.obs.shape[-1]
 
     def body(carry, _):
@@ -239,9 +294,10 @@ JOINT_NOISE = 0.01
 def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSHyper):
     """Sample an iteration's directions, tracks and initial states.
 
-    Returns (key, deltas (N, m, n), flat batch of R = (2N+1) T rollouts: params, tracks,
-    joint noise (R, nu)). Rollout order: +delta_0..N-1 (T tracks each), -delta_0..N-1,
-    then the unperturbed M; a direction's +/- share tracks and initial states.
+    Returns (key, deltas (N, m, n), flat batch of R = (2N+1) T rollouts: params, tracks
+    (with their "pushes" when cfg.pushes is on), joint noise (R, nu)). Rollout order:
+    +delta_0..N-1 (T tracks each), -delta_0..N-1, then the unperturbed M; a direction's
+    +/- share tracks, pushes and initial states.
     """
     N, T = cfg.n_directions, cfg.tracks_per_direction
     params = state.params
@@ -255,6 +311,9 @@ def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSH
     R = (2 * N + 1) * T
     rows = jnp.repeat(which, T)
     cols = jnp.tile(jnp.arange(T), 2 * N + 1)
+    if cfg.pushes.probability > 0:  # its own key: the other samples are those without pushes
+        k_push = jax.random.fold_in(k_rst, 1)
+        tracks = {**tracks, "pushes": sample_pushes(cfg.pushes, k_push, (N + 1, T))}
     trk_flat = jax.tree_util.tree_map(lambda a: a[rows, cols], tracks)
     pb = {k: jnp.broadcast_to(v, (R,) + v.shape) for k, v in params.items() if k != "M"}
     pb["M"] = jnp.repeat(Ms, T, axis=0)

@@ -28,17 +28,32 @@ SHIN = 0.41  #: knee -> ankle (tarsus), m
 HIP_OFFSET = 0.091  #: lateral offset of each hip from the pelvis centre, m
 ANKLE_HEIGHT = 0.05  #: ankle axis above the sole, m
 GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
-#: fraction of the torso roll and pitch by which the ellipse frame is kept level
-LEVEL_FRACTION = 0.3608
-#: share of that levelling the ankle targets follow (1: the feet stay parallel to the
-#: support plane whatever the torso does; below 1 the ankles also right the torso)
-ANKLE_LEVEL = 0.1302
+#: The ellipse frame of each leg is levelled by a fraction of the measured torso roll and
+#: pitch (1: gravity-aligned, 0: fixed to the pelvis). The swing leg's is fully levelled, so
+#: the policy places the swing foot in the world frame; the stance leg's is partly levelled
+#: and its horizontal target is mostly the foot's actual position (STANCE_SERVO), so the
+#: stance hip servoes the torso upright (stiffness about (1 - STANCE_LEVEL) kp) instead of
+#: sweeping the foot along the ellipse's stance line. The settings ramp from one to the
+#: other over RAMP of leg phase after touchdown and before lift-off.
+SWING_LEVEL = 1.0
+STANCE_LEVEL = 0.4591
+#: share of the stance leg's horizontal target taken from the foot's actual position
+STANCE_SERVO = 0.7898
+#: width (leg phase) of the ramps between the stance and swing settings
+RAMP = 0.08
+#: share of the torso angles the ankle targets treat as levelled (0: the feet are kept
+#: parallel to the support plane for the pelvis as it is; below 1 the ankles also act
+#: on the torso)
+ANKLE_LEVEL = 0.0
+#: share of the way the support-plane estimate moves to the terrain reading per control
+#: step (100 Hz): a first-order filter, time constant about 0.1 s
+SUPPORT_FILTER = 0.1048
 #: fraction of the support pitch by which the ellipse is tilted along the slope
 ELLIPSE_TILT = 0.0
 #: fraction of the support slope the ellipse's stance line follows (shear: z += x tan(alpha))
 ELLIPSE_SHEAR = 0.0
 #: hip yaw per rad of steering angle at touchdown (0: hip yaw held, as in the paper's IK)
-YAW_STEERING = 0.5
+YAW_STEERING = 0.5029
 #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
 PASSIVE_ANKLE_GAIN = 0.075
 #: the ankles are nearly passive for leg phases in [1 - before, 1) and [0, after)
@@ -107,11 +122,16 @@ def observe(s, ctrl_state):
 
 
 def support_update(ctrl_state, s, touchdown):
-    """The support plane is read from the terrain (perception), not estimated."""
+    """The support plane is read from the terrain under the torso (perception) and low-pass
+    filtered: each control step moves the estimate SUPPORT_FILTER of the way to the reading
+    (1: the raw reading, which jumps where the torso crosses a slope change)."""
+    k = SUPPORT_FILTER
     return {
         **ctrl_state,
-        "support_pitch": s["terrain_pitch"],
-        "support_roll": s["terrain_roll"],
+        "support_pitch": ctrl_state["support_pitch"]
+        + k * (s["terrain_pitch"] - ctrl_state["support_pitch"]),
+        "support_roll": ctrl_state["support_roll"]
+        + k * (s["terrain_roll"] - ctrl_state["support_roll"]),
         "contact": s["contact"],
     }
 
@@ -175,6 +195,15 @@ def _level_to_pelvis(x, y, z, roll, pitch):
     return x1, y * c + z1 * s, -y * s + z1 * c
 
 
+def _pelvis_to_level(x, y, z, roll, pitch):
+    """Inverse of `_level_to_pelvis`: Ry(pitch) Rx(roll) v."""
+    xp = namespace(x, roll, pitch)
+    c, s = xp.cos(roll), xp.sin(roll)
+    y1, z1 = y * c - z * s, y * s + z * c
+    x2, z2 = kinematics.rotate_pitch(x, z1, pitch)
+    return x2, y1, z2
+
+
 def ankle_targets(hip_roll, q_hip, q_knee, roll, pitch, plane_pitch, plane_roll):
     """Ankle pitch and roll (rad) that make the foot parallel to the support plane.
 
@@ -197,13 +226,26 @@ def joint_targets(action, phase, s):
     """Joint targets q* (rad), (..., 12): per leg (left, right) hip roll, hip yaw, hip pitch,
     knee, ankle pitch, ankle roll.
 
-    The ellipses live in the level hip frame; they are rotated into the pelvis frame by
-    the measured torso roll and pitch (LEVEL_FRACTION) before the leg IK.
+    The ellipses live in the level hip frame; the stance foot's horizontal target is
+    blended with its actual position (STANCE_SERVO); each leg's target is rotated into the
+    pelvis frame by its share (SWING_LEVEL / STANCE_LEVEL) of the measured torso roll and
+    pitch before the leg IK.
     """
     xp = namespace(action, phase, s["pitch"])
     x, y, z = foot_targets(action, phase, s["terrain_pitch"])
-    roll = LEVEL_FRACTION * s["roll"][..., None]
-    pitch = LEVEL_FRACTION * s["pitch"][..., None]
+    ph = gait.leg_phases(phase, 2)
+    # stance weight: 1 through the stance (leg phase < 0.5), ramping at both ends
+    w_st = xp.clip(xp.minimum(ph, 0.5 - ph) / RAMP, 0.0, 1.0) * (ph < 0.5)
+    f = SWING_LEVEL + (STANCE_LEVEL - SWING_LEVEL) * w_st
+    # the feet's actual positions (joint encoders, FK) in the level frame
+    q = s["q"]
+    xa, ya, za = leg_fk(q[..., [0, 6]], q[..., [2, 8]], q[..., [3, 9]], q[..., [1, 7]])
+    xa, ya, _ = _pelvis_to_level(xa, ya, za, s["roll"][..., None], s["pitch"][..., None])
+    servo = STANCE_SERVO * w_st
+    x = x + servo * (xa - x)
+    y = y + servo * (ya - y)
+    roll = f * s["roll"][..., None]
+    pitch = f * s["pitch"][..., None]
     xt, yt, zt = _level_to_pelvis(x, y, z, roll, pitch)
     # hip yaw: the swing foot turns to YAW_STEERING x its steering angle by touchdown and
     # back to 0 over the stance, which turns the pelvis (a locked hip yaw cannot steer)
@@ -283,16 +325,16 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
 #: roll, support pitch. Rows per leg: step length (m), steering (rad), x-, y-, z-shift (m).
 _LEG_GAINS = np.array(
     [
-        [0.0, 1.3078, 0.0, 0.0, 0.0084, 0.0, 0.0, -0.30],  # l = l0 + K_l theta + K_ldot theta_dot
-        [0.0, 0.0, -0.3743, 0.0, 0.0, 0.0, 0.0, 0.0],  # phi = K_phi (yaw - yaw_d)
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2952],  # x' = K_x (theta - alpha) + ...
-        [-0.2305, 0.0, 0.0, -0.0374, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.20],  # z' = K_z alpha
+        [0.0, 1.0321, 0.0, 0.0, 0.0350, 0.0, 0.0, -0.2542],  # l = l0 + K_l theta + K_ldot theta_dot
+        [0.0, 0.0, -0.3575, 0.0, 0.0, 0.0, 0.0, 0.0],  # phi = K_phi (yaw - yaw_d)
+        [0.0, 0.1197, 0.0, 0.0, 0.0, 0.0, 0.0, -0.1657],  # x' = K_x theta + K_xa alpha
+        [-0.2539, 0.0, 0.0, 0.0082, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2768],  # z' = K_z alpha
     ]
 )
-#: nominal action per leg: step length 0.14 m, feet 3.2 cm outside the hips
-_LEFT_NOMINAL = np.array([0.144, 0.0, 0.0, 0.032, 0.0])
-_RIGHT_NOMINAL = np.array([0.144, 0.0, 0.0, -0.032, 0.0])
+#: nominal action per leg: step length 3.2 cm, x-shift -2.4 cm, feet 4.9 cm outside the hips
+_LEFT_NOMINAL = np.array([0.0323, 0.0, -0.0236, 0.0487, 0.0])
+_RIGHT_NOMINAL = np.array([0.0323, 0.0, -0.0236, -0.0487, 0.0])
 _LEG_SCALE = np.array([0.04, 0.05, 0.02, 0.02, 0.02])
 _LEG_LOW = np.array([-0.5, -0.35, -0.2, -0.15, -0.12])
 _LEG_HIGH = np.array([0.6, 0.35, 0.2, 0.15, 0.12])

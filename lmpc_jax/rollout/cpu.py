@@ -39,6 +39,7 @@ class CpuRollouts:
                 for n in robot.patch_bodies
             ]
         )
+        self.torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._batch = None
         lo = int(self.patch_mocap.min())
         contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
@@ -76,7 +77,7 @@ class CpuRollouts:
             b.mocap_pos[rows, self.patch_mocap[None, :]] = pos
             b.mocap_quat[rows, self.patch_mocap[None, :]] = quat
 
-    def _step_control(self, b, tr, planes, ids, R):
+    def _step_control(self, b, tr, planes, ids, R, pushes=None, t0=0.0):
         """The physics substeps of one control step for the simulations `ids`.
 
         A foot's patch changes only when the foot crosses a track breakpoint. Simulations
@@ -86,6 +87,15 @@ class CpuRollouts:
         is the same either way; the single call just saves the per-call overhead.
         """
         n_sub = self.robot.n_substeps
+        if pushes is not None:  # forces change within a control step: substep by substep
+            h = self.model.opt.timestep
+            sub_ids = None if ids.size == R else ids
+            for k in range(n_sub):
+                f = _push_force(pushes, t0 + k * h)
+                b.xfrc_applied[:, self.torso, :2] = f
+                self._place_patches(b, tr, planes, sub_ids)
+                b.step(sub_ids)
+            return
         foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
         gap = np.min(np.abs(foot_x[..., None] - self._xb[ids]), axis=(-1, -2))
         near = ids[gap < KINK_MARGIN]
@@ -100,15 +110,26 @@ class CpuRollouts:
                 self._place_patches(b, tr, planes, near_ids)
                 b.step(near_ids)
 
-    def run(self, params, track, joint_noise, n_steps: int) -> dict:
+    def run(self, params, track, joint_noise, n_steps: int, pushes=None, settle_s=1.0) -> dict:
         """Episodes of R policies: params (dict of (R, ...)), track breakpoints (R, K+1),
-        joint_noise (R, nu). Returns the per-rollout sums of `ars.rollout` as numpy."""
+        joint_noise (R, nu), optional pushes (R, P, 4) (or track["pushes"]): rows (t0 s,
+        fx N, fy N, dur s) of world-frame forces on the torso (as `env.LmpcEnv`; t0 = inf
+        for none). Returns the per-rollout sums of `ars.rollout` as numpy, and the
+        largest |lateral offset| (m), |torso roll| and |torso pitch| (rad) after
+        `settle_s` while the episode lives."""
         robot = self.robot
         p = {k: np.asarray(v, np.float64) for k, v in params.items()}
-        tr = {k: np.asarray(v, np.float64) for k, v in track.items()}
+        if pushes is None:
+            pushes = track.get("pushes")
+        tr = {k: np.asarray(v, np.float64) for k, v in track.items() if k != "pushes"}
         noise = np.asarray(joint_noise, np.float64)
         R = noise.shape[0]
+        if pushes is not None:
+            pushes = np.asarray(pushes, np.float64)
+            if pushes.ndim != 3 or pushes.shape[0] != R or pushes.shape[2] != 4:
+                raise ValueError(f"pushes must be (R={R}, P, 4), got shape {pushes.shape}")
         b = self._get_batch(R)
+        b.xfrc_applied[:] = 0.0
         every = np.arange(R)
         b.reset()
         planes = terrain.segment_planes(tr)
@@ -148,7 +169,9 @@ class CpuRollouts:
         s1 = np.zeros((R, n_obs))
         s2 = np.zeros((R, n_obs))
         distance = np.zeros(R)
-        for _ in range(n_steps):
+        peak = {k: np.zeros(R) for k in ("y", "roll", "pitch")}
+        settle_steps = int(round(settle_s / self.dt))
+        for k_step in range(n_steps):
             ids = np.flatnonzero(alive)
             if ids.size == 0:
                 break
@@ -160,7 +183,7 @@ class CpuRollouts:
                 bias[:, :, 1:3] = bias0 * scale[..., None]
             targets, ctrl_next = control.actuate(robot, action, ctrl, s, self.dt)
             b.ctrl[ids] = targets[ids]
-            self._step_control(b, tr, planes, ids, R)
+            self._step_control(b, tr, planes, ids, R, pushes, k_step * self.dt)
             s = sense()
             ctrl_next, obs_next = control.perceive(robot, ctrl_next, s, self.dt)
             pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
@@ -174,6 +197,12 @@ class CpuRollouts:
             s2 += dev * dev
             steps += alive
             distance = np.where(alive & finite, pose["x"] - x_start, distance)
+            live = alive & finite
+            for key in peak:
+                v = np.abs(pose[key])
+                if key != "y" and k_step + 1 < settle_steps:
+                    continue
+                peak[key] = np.where(live, np.maximum(peak[key], v), peak[key])
             ctrl = {
                 k: np.where(alive.reshape((R,) + (1,) * (v.ndim - 1)), v, ctrl[k])
                 for k, v in ctrl_next.items()
@@ -187,4 +216,13 @@ class CpuRollouts:
             "steps": steps,
             "s1": np.where(np.isfinite(s1), s1, 0.0),
             "s2": np.where(np.isfinite(s2), s2, 0.0),
+            "max_abs_y": peak["y"],
+            "max_abs_roll": peak["roll"],
+            "max_abs_pitch": peak["pitch"],
         }
+
+
+def _push_force(pushes, t):
+    """(R, 2) world-frame force at time t (s) of pushes (R, P, 4) = (t0, fx, fy, dur)."""
+    active = (t >= pushes[..., 0]) & (t < pushes[..., 0] + pushes[..., 3])
+    return np.sum(np.where(active[..., None], pushes[..., 1:3], 0.0), axis=1)
