@@ -61,7 +61,32 @@ RABBIT_BEHAVIOURS = {
     ),
 }
 
-TABLE = {"rabbit": RABBIT_BEHAVIOURS}
+def _digit_nominal(step, x_shift, y_out=0.0487):
+    """Digit's a0: per leg (step length, steering, x-, y-, z-shift), the feet y_out outside."""
+    return (step, 0.0, x_shift, y_out, 0.0, step, 0.0, x_shift, -y_out, 0.0)
+
+
+#: Digit: the robot's own feedback gains; the speed follows the ellipses' x-shift (about
+#: -0.1 m/s per cm: the swing foot is placed by the level-frame ellipse, and a foot put
+#: down ahead of the hip brakes), found by a grid over (step length, x-shift) on flat
+#: ground in the CPU runtime.
+DIGIT_BEHAVIOURS = {
+    "forward": Behaviour(description="the robot's own seed (step 3.2 cm, x-shift -2.4 cm)"),
+    "backward": Behaviour(
+        nominal_action=_digit_nominal(-0.10, 0.050),
+        nominal_velocity=-0.25,
+        progress=-100.0,
+        description="nominal step -0.10 m, ellipses 5 cm ahead of the hips: about -0.25 m/s",
+    ),
+    "in_place": Behaviour(
+        nominal_action=_digit_nominal(0.0, 0.018),
+        nominal_velocity=0.0,
+        progress=0.0,
+        description="nominal step 0 m, ellipses 1.8 cm ahead of the hips: zero mean speed",
+    ),
+}
+
+TABLE = {"rabbit": RABBIT_BEHAVIOURS, "digit": DIGIT_BEHAVIOURS}
 
 
 def behaviour(robot_name: str, name: str) -> Behaviour:

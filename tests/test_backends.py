@@ -127,3 +127,78 @@ def test_sharded_iteration_matches_one_device(tmp_path):
     # (about 1e-5 after an episode); a sharding bug would differ by the update itself (~1e-2)
     np.testing.assert_allclose(m2, m1, rtol=1e-4, atol=1e-4)
     assert not np.allclose(m1, policy.seed_params(ROBOT)["M"], atol=1e-3)  # it did update
+
+
+def test_pushes_act_the_same_in_both_backends(batch):
+    """A push (t0, fx, fy, dur) carried by the track dict acts in MJX and MuJoCo C alike,
+    and it changes the episode (a strong backward push slows the robot down)."""
+    pb, trk, noise = batch
+    n = noise.shape[0]
+    pushes = np.zeros((n, 1, 4))
+    pushes[:, 0] = (1.0, -60.0, 0.0, 0.3)
+    pushes[1:, 0, 0] = np.inf  # only the first rollout is pushed
+    trk_p = {**trk, "pushes": jnp.asarray(pushes)}
+    env = LmpcEnv.create(ROBOT)
+    j = jax.jit(lambda a, b, c: ars.batched_rollouts(env, a, b, c, 250))(pb, trk_p, noise)
+    c = CpuRollouts(ROBOT).run(*jax.device_get((pb, trk_p, noise)), 250)
+    free = CpuRollouts(ROBOT).run(*jax.device_get((pb, trk, noise)), 250)
+    np.testing.assert_array_equal(np.asarray(j["fell"]), c["fell"])
+    np.testing.assert_allclose(np.asarray(j["distance"]), c["distance"], rtol=0.03, atol=0.02)
+    # unpushed rollouts are untouched; the pushed one travels clearly less
+    np.testing.assert_array_equal(c["distance"][1:], free["distance"][1:])
+    assert c["distance"][0] < free["distance"][0] - 0.1
+
+
+def test_sampled_pushes_respect_the_config():
+    cfg = ars.PushConfig(
+        probability=0.5,
+        fx_n=(-10.0, 20.0),
+        fy_n=(0.0, 0.0),
+        duration_s=(0.1, 0.2),
+        start_s=(1.0, 2.0),
+    )
+    p = np.asarray(ars.sample_pushes(cfg, jax.random.PRNGKey(0), (400,)))
+    assert p.shape == (400, 1, 4)
+    on = np.isfinite(p[:, 0, 0])
+    assert 0.4 < on.mean() < 0.6
+    assert np.all((p[on, 0, 0] >= 1.0) & (p[on, 0, 0] <= 2.0))
+    assert np.all((p[:, 0, 1] >= -10.0) & (p[:, 0, 1] <= 20.0))
+    assert np.all(p[:, 0, 2] == 0.0)
+    assert np.all((p[:, 0, 3] >= 0.1) & (p[:, 0, 3] <= 0.2))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"probability": 1.5}, "probability=1.5"),
+        ({"fx_n": (50.0, -50.0)}, "fx_n=\\(50.0, -50.0\\)"),
+        ({"duration_s": (0.0, 0.2)}, "duration_s"),
+        ({"start_s": (-1.0, 2.0)}, "start_s"),
+    ],
+)
+def test_bad_push_config_names_the_value(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ars.PushConfig(**kwargs)
+
+
+def test_training_with_pushes_differs_only_by_the_pushes():
+    """With pushes off the iteration is the one without the feature (same keys); with them
+    on, the same directions and tracks are drawn and the pushes are added."""
+    N, T = 2, 1
+    pool = tracks.track_pool(tracks.TrackConfig())
+    params = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
+    state = ars.init_state(params, jax.random.PRNGKey(3), 0.02)
+    hyper = ars.ARSHyper.create()
+    off = ars.ask(
+        ars.ARSConfig(n_directions=N, tracks_per_direction=T), pool, (-1.0, 1.0), 4, state, hyper
+    )
+    cfg_on = ars.ARSConfig(
+        n_directions=N, tracks_per_direction=T, pushes=ars.PushConfig(probability=1.0)
+    )
+    on = ars.ask(cfg_on, pool, (-1.0, 1.0), 4, state, hyper)
+    np.testing.assert_array_equal(np.asarray(off[1]), np.asarray(on[1]))
+    np.testing.assert_array_equal(np.asarray(off[3]["x"]), np.asarray(on[3]["x"]))
+    p = np.asarray(on[3]["pushes"])
+    assert p.shape == ((2 * N + 1) * T, 1, 4) and np.all(np.isfinite(p[:, 0, 0]))
+    # a direction's + and - rollouts share their push
+    np.testing.assert_array_equal(p[:N], p[N : 2 * N])

@@ -38,17 +38,21 @@ def test_behaviour_changes_only_the_nominal_action_gains_and_reward():
         behaviours.apply(RABBIT, "moonwalk")
 
 
+@pytest.mark.parametrize("robot_name", ["rabbit", "digit"])
 @pytest.mark.parametrize("name", ["backward", "in_place"])
-def test_shipped_behaviour_policies_meet_their_criteria_in_the_c_runtime(name):
+def test_shipped_behaviour_policies_meet_their_criteria_in_the_c_runtime(robot_name, name):
     """The shipped files are the behaviour's seed, and hold their criterion over 8 s (the
     20 s criterion scaled: backwards at least 0.8 m; in place within 0.3 m)."""
-    path = os.path.join(ROOT, "policies", f"rabbit_{name}.json")
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot(robot_name)
+    path = os.path.join(ROOT, "policies", f"{robot_name}_{name}.json")
     pol = load_policy(path)
-    assert pol.robot == "rabbit" and pol.meta["behaviour"] == name
-    expected = behaviours.seed_params(RABBIT, name)
+    assert pol.robot == robot_name and pol.meta["behaviour"] == name
+    expected = behaviours.seed_params(robot, name)
     for k in ("M", "a0", "mu", "sigma"):
         np.testing.assert_allclose(pol.params[k], expected[k], atol=1e-12)
-    r = beh_exp.walk_mujoco(RABBIT, pol.params, 8.0)
+    r = beh_exp.walk_mujoco(robot, pol.params, 8.0)
     assert not r["fell"] and r["time_s"] == pytest.approx(8.0)
     if name == "backward":
         assert r["distance_m"] <= -0.8
