@@ -3,7 +3,8 @@
     python -m experiments.digit_slopes [--train.iterations 30 --train.run-dir runs/digit ...]
 
 Trains the 80-parameter policy with ARS from the seed (eqs. 1-4) on tracks of +-7, 11 and
-13 deg with plateaus (kept modest: Digit in MJX on a CPU is slow), exports the final policy
+13 deg with plateaus, half of the episodes with a random push (-150..130 N longitudinal,
+-50..50 N lateral, 0.1-0.3 s, `ars.PushConfig`), exports the final policy
 to `--train.export` (default policies/digit_slopes.json) and walks it on the acceptance
 tracks in both backends, printing distance, lateral drift and torso oscillation.
 """
@@ -17,7 +18,7 @@ import sys
 
 import numpy as np
 
-from lmpc_jax.ars import ARSConfig
+from lmpc_jax.ars import ARSConfig, PushConfig
 from lmpc_jax.tracks import TrackConfig
 from lmpc_jax.train import TrainConfig
 
@@ -31,7 +32,13 @@ class DigitSlopes:
         iterations=60,
         run_dir="runs/digit_slopes",
         export="policies/digit_slopes.json",
-        ars=ARSConfig(n_directions=8, tracks_per_direction=2, episode_seconds=8.0),
+        lr=0.03,
+        ars=ARSConfig(
+            n_directions=8,
+            tracks_per_direction=3,
+            episode_seconds=8.0,
+            pushes=PushConfig(probability=0.5),
+        ),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
         warmup_rollouts=8,
     )
