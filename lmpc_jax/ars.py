@@ -199,7 +199,8 @@ def rollout(env, params, track, joint_noise, n_steps: int):
     """
     pushes = track.get("pushes")
     track = {k: v for k, v in track.items() if k != "pushes"}
-    state = env.reset(jax.random.PRNGKey(0), track, pushes=pushes, joint_noise=joint_noise)
+    kw = {} if pushes is None else {"pushes": pushes}  # envs without pushes keep working
+    state = env.reset(jax.random.PRNGKey(0), track, joint_noise=joint_noise, **kw)
     n_obs = state.obs.shape[-1]
 
     def body(carry, _):

@@ -61,6 +61,7 @@ RABBIT_BEHAVIOURS = {
     ),
 }
 
+
 def _digit_nominal(step, x_shift, y_out=0.0487):
     """Digit's a0: per leg (step length, steering, x-, y-, z-shift), the feet y_out outside."""
     return (step, 0.0, x_shift, y_out, 0.0, step, 0.0, x_shift, -y_out, 0.0)
