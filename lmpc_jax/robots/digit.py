@@ -35,10 +35,14 @@ GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
 #: stance hip servoes the torso upright (stiffness about (1 - STANCE_LEVEL) kp) instead of
 #: sweeping the foot along the ellipse's stance line. The settings ramp from one to the
 #: other over RAMP of leg phase after touchdown and before lift-off.
-SWING_LEVEL = 1.0
-STANCE_LEVEL = 0.4591
+SWING_LEVEL = 0.948
+STANCE_LEVEL = 0.3459
 #: share of the stance leg's horizontal target taken from the foot's actual position
-STANCE_SERVO = 0.7898
+STANCE_SERVO = 0.8122
+#: swing foot placement ahead of the hip per m/s of estimated forward velocity (s), and
+#: sideways per m/s of lateral velocity (0: the paper's controller, no velocity feedback)
+VELOCITY_PLACEMENT = 0.1573
+LATERAL_PLACEMENT = 0.0
 #: width (leg phase) of the ramps between the stance and swing settings
 RAMP = 0.08
 #: share of the torso angles the ankle targets treat as levelled (0: the feet are kept
@@ -47,13 +51,13 @@ RAMP = 0.08
 ANKLE_LEVEL = 0.0
 #: share of the way the support-plane estimate moves to the terrain reading per control
 #: step (100 Hz): a first-order filter, time constant about 0.1 s
-SUPPORT_FILTER = 0.1048
+SUPPORT_FILTER = 0.0984
 #: fraction of the support pitch by which the ellipse is tilted along the slope
 ELLIPSE_TILT = 0.0
 #: fraction of the support slope the ellipse's stance line follows (shear: z += x tan(alpha))
 ELLIPSE_SHEAR = 0.0
 #: hip yaw per rad of steering angle at touchdown (0: hip yaw held, as in the paper's IK)
-YAW_STEERING = 0.5029
+YAW_STEERING = 0.3823
 #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
 PASSIVE_ANKLE_GAIN = 0.075
 #: the ankles are nearly passive for leg phases in [1 - before, 1) and [0, after)
@@ -91,6 +95,10 @@ def sensors(qpos, qvel, contact, terrain=None):
         "roll": roll,
         "pitch": pitch,
         "yaw": yaw,
+        # the state estimator's horizontal velocity (m/s) in the heading frame (the
+        # simulator's: MuJoCo's free joint gives it in the world frame)
+        "vx": xp.cos(yaw) * qvel[..., 0] + xp.sin(yaw) * qvel[..., 1],
+        "vy": -xp.sin(yaw) * qvel[..., 0] + xp.cos(yaw) * qvel[..., 1],
         "roll_rate": qvel[..., 3],
         "pitch_rate": qvel[..., 4],
         "yaw_rate": qvel[..., 5],
@@ -244,6 +252,11 @@ def joint_targets(action, phase, s):
     servo = STANCE_SERVO * w_st
     x = x + servo * (xa - x)
     y = y + servo * (ya - y)
+    # foot placement from the estimated velocity (Raibert): the swing foot lands ahead of
+    # the hip by VELOCITY_PLACEMENT x velocity, sideways by LATERAL_PLACEMENT x velocity
+    w_sw = 1.0 - w_st
+    x = x + w_sw * VELOCITY_PLACEMENT * s["vx"][..., None]
+    y = y + w_sw * LATERAL_PLACEMENT * s["vy"][..., None]
     roll = f * s["roll"][..., None]
     pitch = f * s["pitch"][..., None]
     xt, yt, zt = _level_to_pelvis(x, y, z, roll, pitch)
@@ -325,16 +338,16 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
 #: roll, support pitch. Rows per leg: step length (m), steering (rad), x-, y-, z-shift (m).
 _LEG_GAINS = np.array(
     [
-        [0.0, 1.0321, 0.0, 0.0, 0.0350, 0.0, 0.0, -0.2542],  # l = l0 + K_l theta + K_ldot theta_dot
-        [0.0, 0.0, -0.3575, 0.0, 0.0, 0.0, 0.0, 0.0],  # phi = K_phi (yaw - yaw_d)
-        [0.0, 0.1197, 0.0, 0.0, 0.0, 0.0, 0.0, -0.1657],  # x' = K_x theta + K_xa alpha
-        [-0.2539, 0.0, 0.0, 0.0082, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2768],  # z' = K_z alpha
+        [0.0, 0.6634, 0.0, 0.0, 0.0316, 0.0, 0.0, -0.1279],  # l = l0 + K_l theta + K_ldot theta_dot
+        [0.0, 0.0, -0.4338, 0.0, 0.0, 0.0, 0.0, 0.0],  # phi = K_phi (yaw - yaw_d)
+        [0.0, -0.036, 0.0, 0.0, 0.0, 0.0, 0.0, -0.055],  # x' = K_x theta + K_xa alpha
+        [-0.3989, 0.0, 0.0, 0.0074, 0.0, 0.0, 0.0, 0.0],  # y' = K_y psi + K_ydot psi_dot
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.3285],  # z' = K_z alpha
     ]
 )
-#: nominal action per leg: step length 3.2 cm, x-shift -2.4 cm, feet 4.9 cm outside the hips
-_LEFT_NOMINAL = np.array([0.0323, 0.0, -0.0236, 0.0487, 0.0])
-_RIGHT_NOMINAL = np.array([0.0323, 0.0, -0.0236, -0.0487, 0.0])
+#: nominal action per leg: step length 0.74 cm, x-shift -4.18 cm, feet 4.52 cm outside the hips
+_LEFT_NOMINAL = np.array([0.0074, 0.0, -0.0418, 0.0452, 0.0])
+_RIGHT_NOMINAL = np.array([0.0074, 0.0, -0.0418, -0.0452, 0.0])
 _LEG_SCALE = np.array([0.04, 0.05, 0.02, 0.02, 0.02])
 _LEG_LOW = np.array([-0.5, -0.35, -0.2, -0.15, -0.12])
 _LEG_HIGH = np.array([0.6, 0.35, 0.2, 0.15, 0.12])
