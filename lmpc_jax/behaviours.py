@@ -62,28 +62,28 @@ RABBIT_BEHAVIOURS = {
 }
 
 
-def _digit_nominal(step, x_shift, y_out=0.0487):
+def _digit_nominal(step, x_shift, y_out):
     """Digit's a0: per leg (step length, steering, x-, y-, z-shift), the feet y_out outside."""
     return (step, 0.0, x_shift, y_out, 0.0, step, 0.0, x_shift, -y_out, 0.0)
 
 
 #: Digit: the robot's own feedback gains; the speed follows the ellipses' x-shift (about
-#: -0.1 m/s per cm: the swing foot is placed by the level-frame ellipse, and a foot put
-#: down ahead of the hip brakes), found by a grid over (step length, x-shift) on flat
-#: ground in the CPU runtime.
+#: -0.045 m/s per cm: the swing foot is placed by the level-frame ellipse plus the velocity
+#: term, and a foot put down ahead of the hip brakes), found by a grid over (step length,
+#: x-shift) on flat ground in the CPU runtime.
 DIGIT_BEHAVIOURS = {
-    "forward": Behaviour(description="the robot's own seed (step 3.2 cm, x-shift -2.4 cm)"),
+    "forward": Behaviour(description="the robot's own seed (step 0.7 cm, x-shift -4.2 cm)"),
     "backward": Behaviour(
-        nominal_action=_digit_nominal(-0.10, 0.050),
-        nominal_velocity=-0.25,
+        nominal_action=_digit_nominal(-0.10, 0.040, 0.0452),
+        nominal_velocity=-0.2,
         progress=-100.0,
-        description="nominal step -0.10 m, ellipses 5 cm ahead of the hips: about -0.25 m/s",
+        description="nominal step -0.10 m, ellipses 4 cm ahead of the hips: about -0.19 m/s",
     ),
     "in_place": Behaviour(
-        nominal_action=_digit_nominal(0.0, 0.018),
+        nominal_action=_digit_nominal(0.0, 0.005, 0.0452),
         nominal_velocity=0.0,
         progress=0.0,
-        description="nominal step 0 m, ellipses 1.8 cm ahead of the hips: zero mean speed",
+        description="nominal step 0 m, ellipses 0.5 cm ahead of the hips: zero mean speed",
     ),
 }
 

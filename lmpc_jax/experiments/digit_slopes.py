@@ -3,8 +3,8 @@
     python -m experiments.digit_slopes [--train.iterations 30 --train.run-dir runs/digit ...]
 
 Trains the 80-parameter policy with ARS from the seed (eqs. 1-4) on tracks of +-7, 11 and
-13 deg with plateaus, half of the episodes with a random push (-150..130 N longitudinal,
--50..50 N lateral, 0.1-0.3 s, `ars.PushConfig`), exports the final policy
+13 deg with plateaus, 80 % of the episodes with a random push (-160..140 N longitudinal,
+-70..70 N lateral, 0.1-0.3 s, `ars.PushConfig`), exports the final policy
 to `--train.export` (default policies/digit_slopes.json) and walks it on the acceptance
 tracks in both backends, printing distance, lateral drift and torso oscillation.
 """
@@ -29,15 +29,16 @@ class DigitSlopes:
 
     train: TrainConfig = TrainConfig(
         robot="digit",
-        iterations=60,
+        iterations=80,
         run_dir="runs/digit_slopes",
         export="policies/digit_slopes.json",
-        lr=0.03,
+        lr=0.02,
+        noise=0.03,
         ars=ARSConfig(
             n_directions=8,
             tracks_per_direction=3,
             episode_seconds=8.0,
-            pushes=PushConfig(probability=0.5),
+            pushes=PushConfig(probability=0.8, fx_n=(-160.0, 140.0), fy_n=(-70.0, 70.0)),
         ),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
         warmup_rollouts=8,

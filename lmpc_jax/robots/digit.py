@@ -395,7 +395,7 @@ DIGIT = RobotSpec(
         height=200.0,
         velocity=5.0,
         progress=100.0,
-        nominal_velocity=0.5,
+        nominal_velocity=0.25,
         lateral=20.0,
     ),
     termination=Termination(
