@@ -196,3 +196,60 @@ def test_seed_walks_flat_ground_in_the_c_runtime():
     assert r.distance_m > 1.0
     assert r.max_abs_y_m < 0.3
     assert r.max_abs_roll_deg < 10.0
+
+
+def _standing_sensors(q_legs, vx=0.0, vy=0.0):
+    """Sensors of an upright, level torso with the given leg joints, on flat ground."""
+    qpos = np.zeros(19)
+    qpos[2], qpos[3] = 0.93, 1.0
+    qpos[7:] = q_legs
+    qvel = np.zeros(18)
+    qvel[0], qvel[1] = vx, vy
+    return digit.sensors(qpos, qvel, np.array([True, False]))
+
+
+def test_stance_target_blends_the_feet_actual_position():
+    """At mid-stance of the left leg (phase 0.25) with an upright torso, the left ankle's
+    horizontal target is the ellipse's moved STANCE_SERVO of the way to where the ankle
+    actually is (joint encoders + FK); its height stays the ellipse's."""
+    rng = np.random.default_rng(5)
+    action = np.asarray(ROBOT.nominal_action)
+    phase = np.asarray(0.25)
+    x_e, y_e, z_e = digit.foot_targets(action, phase, 0.0)
+    for _ in range(5):
+        q = np.zeros(12)
+        q[[0, 2, 3]] = rng.uniform([-0.1, -0.6, 0.3], [0.1, -0.2, 0.8])
+        s = _standing_sensors(q)
+        tgt = digit.joint_targets(action, phase, s)
+        xa, ya, _ = digit.leg_fk(q[0], q[2], q[3], q[1])
+        xt, yt, zt = digit.leg_fk(tgt[0], tgt[2], tgt[3], tgt[1])
+        b = digit.STANCE_SERVO
+        assert xt == pytest.approx(x_e[0] + b * (xa - x_e[0]), abs=1e-9)
+        assert yt == pytest.approx(y_e[0] + b * (ya - y_e[0]), abs=1e-9)
+        assert zt == pytest.approx(z_e[0], abs=1e-9)
+
+
+def test_velocity_moves_only_the_swing_foot():
+    """The estimated forward velocity moves the swing foot's target ahead of the hip by
+    VELOCITY_PLACEMENT x velocity; the stance leg's targets do not change."""
+    action = np.asarray(ROBOT.nominal_action)
+    phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing
+    q = np.zeros(12)
+    q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
+    t0 = digit.joint_targets(action, phase, _standing_sensors(q, vx=0.0))
+    t1 = digit.joint_targets(action, phase, _standing_sensors(q, vx=0.5))
+    np.testing.assert_allclose(t1[:6], t0[:6], atol=1e-12)
+    x0 = digit.leg_fk(t0[6], t0[8], t0[9], t0[7])[0]
+    x1 = digit.leg_fk(t1[6], t1[8], t1[9], t1[7])[0]
+    assert x1 - x0 == pytest.approx(0.5 * digit.VELOCITY_PLACEMENT, abs=1e-9)
+
+
+def test_support_plane_estimate_is_low_pass_filtered():
+    """A step in the terrain reading reaches the estimate as 1 - (1 - k)^n after n steps."""
+    k = digit.SUPPORT_FILTER
+    cs = {**control.initial_state(2, xp=np)}
+    s = {"terrain_pitch": np.asarray(0.2), "terrain_roll": np.asarray(0.0), "contact": None}
+    for _ in range(10):
+        cs = digit.support_update(cs, s, None)
+    assert float(cs["support_pitch"]) == pytest.approx(0.2 * (1 - (1 - k) ** 10), rel=1e-12)
+    assert 0.0 < k < 1.0

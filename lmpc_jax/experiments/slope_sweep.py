@@ -25,6 +25,15 @@ PAPER_RANGE_DEG = (-15.0, 20.0)  #: the paper's zero-shot range
 TRAINING_SLOPES_DEG = (7.0, 11.0, 13.0)  #: the paper's training set, +- each
 
 
+#: default walk length (s) per robot
+DEFAULT_SECONDS = {"rabbit": 20.0, "digit": 40.0}
+
+
+def seconds_for(cfg) -> float:
+    """The walk length of a sweep (s): cfg.seconds, or the robot's default."""
+    return float(cfg.seconds) if cfg.seconds is not None else DEFAULT_SECONDS.get(cfg.robot, 20.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class SlopeSweepConfig:
     """Walk a policy on slopes from slope_min to slope_max from several start positions."""
@@ -43,8 +52,9 @@ class SlopeSweepConfig:
     """flat run-up lengths before the slope, one walk each (m); 0: start on the slope"""
     slope_length_m: float = 5.0
     """length of the sloped segment (m, along the slope)"""
-    seconds: float = 20.0
-    """length of each walk (s)"""
+    seconds: float | None = None
+    """length of each walk (s); None: the robot's own (20 s Rabbit; 40 s Digit, whose slower
+    gait needs them to get past the end of the slope)"""
     backend: str = "mujoco"
     """mujoco (CPU runtime, one walk at a time) or mjx (all walks in one vmapped call)"""
     out: str | None = None
@@ -71,7 +81,8 @@ class SlopeSweepConfig:
             raise ValueError(f"run_ups={self.run_ups!r} must be numbers in [0, 100] m")
         if not math.isfinite(self.slope_length_m) or not 0 < self.slope_length_m <= 500:
             raise ValueError(f"slope_length_m={self.slope_length_m!r} must be in (0, 500] m")
-        check_seconds(self.seconds)
+        if self.seconds is not None:
+            check_seconds(self.seconds)
         if self.backend not in BACKENDS:
             raise ValueError(
                 f"backend {self.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
@@ -102,14 +113,13 @@ def walk_all(robot, params, cfg: SlopeSweepConfig, jobs):
         tracks = [parse_track(track_spec(s, r, cfg.slope_length_m)) for s, r in jobs]
         batch = getattr(ev, "evaluate_mjx_batch", None)
         if batch is not None:
-            return batch(robot, params, tracks, cfg.seconds)
-        return [ev.evaluate_mjx(robot, params, t, cfg.seconds) for t in tracks]
+            return batch(robot, params, tracks, seconds_for(cfg))
+        return [ev.evaluate_mjx(robot, params, t, seconds_for(cfg)) for t in tracks]
     from lmpc_jax.deploy import Runner
 
     runner = Runner(robot, params)
-    return [
-        runner.run(track_spec(s, r, cfg.slope_length_m), cfg.seconds).summary() for s, r in jobs
-    ]
+    secs = seconds_for(cfg)
+    return [runner.run(track_spec(s, r, cfg.slope_length_m), secs).summary() for s, r in jobs]
 
 
 def sweep(robot, params, cfg: SlopeSweepConfig, log=print) -> dict:
@@ -186,7 +196,7 @@ def markdown(robot_name, label, cfg, res, command) -> str:
         f"Policy: `{label}`. `{command}`",
         "",
         f"Track: flat run-up of {list(cfg.run_ups)} m, {cfg.slope_length_m:g} m of the slope, "
-        f"then flat; {cfg.seconds:g} s per walk, backend {cfg.backend}. Success: no fall and "
+        f"then flat; {seconds_for(cfg):g} s per walk, backend {cfg.backend}. Success: no fall and "
         "past the end of the slope.",
         "",
         (
@@ -261,7 +271,7 @@ def run(cfg: SlopeSweepConfig, log=print) -> dict:
         "robot": robot.name,
         "policy": label,
         "command": command_line(cfg),
-        "config": dataclasses.asdict(cfg),
+        "config": {**dataclasses.asdict(cfg), "seconds": seconds_for(cfg)},
         **res,
     }
     with open(out + ".json", "w") as f:
