@@ -29,7 +29,7 @@ class DigitSlopes:
 
     train: TrainConfig = TrainConfig(
         robot="digit",
-        iterations=80,
+        iterations=36,
         run_dir="runs/digit_slopes",
         export="policies/digit_slopes.json",
         lr=0.02,
@@ -37,7 +37,7 @@ class DigitSlopes:
         ars=ARSConfig(
             n_directions=8,
             tracks_per_direction=3,
-            episode_seconds=8.0,
+            episode_seconds=16.0,
             pushes=PushConfig(probability=0.8, fx_n=(-160.0, 140.0), fy_n=(-70.0, 70.0)),
         ),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
