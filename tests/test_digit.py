@@ -191,9 +191,10 @@ def test_batched_mjx_rollout_has_no_nan():
 def test_seed_walks_flat_ground_in_the_c_runtime():
     from lmpc_jax.deploy import Runner
 
-    r = Runner(ROBOT, policy.seed_params(ROBOT)).run("0:30", 5.0)
+    # the check: 10 s on flat ground without falling (the gait walks ~0.2 m/s)
+    r = Runner(ROBOT, policy.seed_params(ROBOT)).run("0:30", 10.0)
     assert not r.fell, r.summary()
-    assert r.distance_m > 1.0
+    assert r.distance_m > 1.5
     assert r.max_abs_y_m < 0.3
     assert r.max_abs_roll_deg < 10.0
 
