@@ -51,10 +51,12 @@ class PushRecoveryConfig:
     """push directions among +x, -x, +y, -y; None: +-x for a planar robot, all four in 3D"""
     forces: tuple[float, ...] | None = None
     """increasing force magnitudes tried in each cell (N); None: the robot's default grid"""
-    durations: tuple[float, ...] = (0.05, 0.1, 0.25, 0.5)
-    """push durations (s)"""
-    phases: int = 8
-    """push start phases per cell row, equally spaced over one gait cycle"""
+    durations: tuple[float, ...] | None = None
+    """push durations (s); None: the robot's default (0.05, 0.1, 0.25, 0.5 s for Rabbit;
+    0.1, 0.2, 0.3 s for Digit, the paper's range)"""
+    phases: int | None = None
+    """push start phases per cell row, equally spaced over one gait cycle; None: the
+    robot's default (8 for Rabbit, 4 for Digit)"""
     warmup_s: float = 2.0
     """walking time before the first push phase (s); pushes start at warmup + phase / f"""
     settle_s: float = 3.0
@@ -87,11 +89,15 @@ class PushRecoveryConfig:
                 raise ValueError(f"forces {self.forces!r} must be numbers in (0, {MAX_PUSH_N:g}] N")
             if f != sorted(set(f)):
                 raise ValueError(f"forces {self.forces!r} must be strictly increasing")
-        if not self.durations or any(
-            not math.isfinite(d) or not 0 < d <= 5 for d in self.durations
+        if (
+            self.durations is not None
+            and not self.durations
+            or any(not math.isfinite(d) or not 0 < d <= 5 for d in self.durations or ())
         ):
             raise ValueError(f"durations {self.durations!r} must be numbers in (0, 5] s")
-        if not isinstance(self.phases, int) or not 1 <= self.phases <= 64:
+        if self.phases is not None and (
+            not isinstance(self.phases, int) or not 1 <= self.phases <= 64
+        ):
             raise ValueError(f"phases={self.phases!r} must be an integer in 1..64")
         for name in ("warmup_s", "settle_s"):
             v = getattr(self, name)
@@ -124,6 +130,16 @@ def is_planar(robot) -> bool:
 
 def default_directions(robot) -> tuple[str, ...]:
     return ("+x", "-x") if is_planar(robot) else ("+x", "-x", "+y", "-y")
+
+
+def default_durations(robot) -> tuple[float, ...]:
+    """Push durations (s) of the sweep: the paper's 0.1-0.3 s for Digit, wider for Rabbit."""
+    return (0.1, 0.2, 0.3) if robot.name == "digit" else (0.05, 0.1, 0.25, 0.5)
+
+
+def default_phases(robot) -> int:
+    """Gait phases per sweep row (Digit's walks cost more: 4)."""
+    return 4 if robot.name == "digit" else 8
 
 
 def default_forces(robot) -> tuple[float, ...]:
@@ -343,15 +359,17 @@ def sweep(robot, params, cfg: PushRecoveryConfig, simulate=None, log=print) -> d
 
     directions = cfg.directions or default_directions(robot)
     forces = cfg.forces or default_forces(robot)
-    times = push_times(robot, cfg.warmup_s, cfg.phases)
-    base_seconds = max(t for _, t in times) + max(cfg.durations) + cfg.settle_s
+    durations = cfg.durations or default_durations(robot)
+    phases = cfg.phases or default_phases(robot)
+    times = push_times(robot, cfg.warmup_s, phases)
+    base_seconds = max(t for _, t in times) + max(durations) + cfg.settle_s
     baseline_fell = simulate(cfg.track, base_seconds, None)
     cells = []
     n_runs = 0
     t0 = time.time()
     for d in directions:
         ux, uy = DIRECTIONS[d]
-        for dur in cfg.durations:
+        for dur in durations:
             for phase, t in times:
                 seconds = t + dur + cfg.settle_s
                 outcomes = []
@@ -379,7 +397,7 @@ def sweep(robot, params, cfg: PushRecoveryConfig, simulate=None, log=print) -> d
     return {
         "directions": list(directions),
         "forces_n": [float(f) for f in forces],
-        "durations_s": list(cfg.durations),
+        "durations_s": list(durations),
         "phases": [p for p, _ in times],
         "push_times_s": [t for _, t in times],
         "settle_s": cfg.settle_s,
@@ -388,7 +406,7 @@ def sweep(robot, params, cfg: PushRecoveryConfig, simulate=None, log=print) -> d
         "walks": n_runs,
         "wall_s": round(time.time() - t0, 1),
         "cells": cells,
-        "summary": summarise(cells, directions, cfg.durations),
+        "summary": summarise(cells, directions, durations),
     }
 
 
