@@ -96,6 +96,10 @@ class ARSConfig:
     False is plain ARS V2, where a change of statistics changes the policy"""
     pushes: PushConfig = PushConfig()
     """random pushes in the training episodes (off by default)"""
+    mirror_symmetric: bool = False
+    """search only left-right mirror-symmetric policies (robots with a `mirror`): the
+    perturbations, hence the updates, are projected onto K = P_a K P_s, so a symmetric
+    seed stays symmetric and the gait cannot learn a turning bias"""
 
     def __post_init__(self):
         if not isinstance(self.n_directions, int) or self.n_directions < 1:
@@ -292,7 +296,15 @@ def init_state(params, key, lr) -> ARSState:
 JOINT_NOISE = 0.01
 
 
-def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSHyper):
+def mirror_project(M, mirror):
+    """(M + P_a M P_s) / 2 for M (..., m, n): the mirror-symmetric part (the whitening
+    and action scales are the same for mirrored entries, so it holds for M as for K)."""
+    obs_signs, perm, act_signs = (jnp.asarray(x) for x in mirror)
+    mirrored = act_signs[:, None] * M[..., perm, :] * obs_signs[None, :]
+    return 0.5 * (M + mirrored)
+
+
+def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSHyper, mirror=None):
     """Sample an iteration's directions, tracks and initial states.
 
     Returns (key, deltas (N, m, n), flat batch of R = (2N+1) T rollouts: params, tracks
@@ -305,6 +317,10 @@ def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSH
     M = params["M"]
     key, k_dir, k_trk, k_rst = jax.random.split(state.key, 4)
     deltas = jax.random.normal(k_dir, (N,) + M.shape)
+    if cfg.mirror_symmetric:
+        if mirror is None:
+            raise ValueError("mirror_symmetric needs a robot with a `mirror` description")
+        deltas = mirror_project(deltas, mirror)
     tracks = sample_tracks(k_trk, pool, (N + 1, T), start_range)
     noise = jax.random.uniform(k_rst, (N + 1, T, nu), minval=-JOINT_NOISE, maxval=JOINT_NOISE)
     Ms = jnp.concatenate([M + hyper.noise * deltas, M - hyper.noise * deltas, M[None]], 0)
@@ -388,7 +404,8 @@ def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState
 
     Returns (new_state, metrics dict of scalars).
     """
-    key, deltas, pb, trk, noise = ask(cfg, pool, start_range, env.nu, state, hyper)
+    mirror = getattr(env.robot, "mirror", None)
+    key, deltas, pb, trk, noise = ask(cfg, pool, start_range, env.nu, state, hyper, mirror)
     out = batched_rollouts(env, pb, trk, noise, n_episode_steps(env, cfg))
     return tell(cfg, std_floor, state, hyper, key, deltas, out)
 

@@ -66,7 +66,13 @@ class TrainConfig:
         from lmpc_jax import behaviours
         from lmpc_jax.robots import get_robot
 
-        behaviours.behaviour(get_robot(self.robot).name, self.behaviour)
+        robot = get_robot(self.robot)
+        behaviours.behaviour(robot.name, self.behaviour)
+        if self.ars.mirror_symmetric and robot.mirror is None:
+            raise ValueError(
+                f"ars.mirror_symmetric: robot {robot.name!r} has no left-right mirror "
+                "(a planar robot has nothing to mirror); drop the flag"
+            )
         if not isinstance(self.iterations, int) or self.iterations < 0:
             raise ValueError(f"iterations={self.iterations!r} must be an integer >= 0")
         for name in ("lr", "noise"):
@@ -156,7 +162,16 @@ def make_iteration(env, cfg: TrainConfig, pool, floor, backend: str):
     from lmpc_jax.rollout.cpu import CpuRollouts
 
     cpu = CpuRollouts(env.robot, env.model)
-    ask = jax.jit(functools.partial(ars.ask, cfg.ars, pool, cfg.tracks.start_range_m, env.nu))
+    ask = jax.jit(
+        functools.partial(
+            ars.ask,
+            cfg.ars,
+            pool,
+            cfg.tracks.start_range_m,
+            env.nu,
+            mirror=getattr(env.robot, "mirror", None),
+        )
+    )
     tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
     n_steps = ars.n_episode_steps(env, cfg.ars)
 

@@ -202,3 +202,37 @@ def test_training_with_pushes_differs_only_by_the_pushes():
     assert p.shape == ((2 * N + 1) * T, 1, 4) and np.all(np.isfinite(p[:, 0, 0]))
     # a direction's + and - rollouts share their push
     np.testing.assert_array_equal(p[:N], p[N : 2 * N])
+
+
+def test_mirror_symmetric_search_stays_symmetric():
+    """With ars.mirror_symmetric the perturbations are mirror-symmetric (K = P_a K P_s):
+    the Digit seed is symmetric, so every perturbed policy and update is too."""
+    from lmpc_jax.train import TrainConfig
+
+    digit = get_robot("digit")
+    rng = np.random.default_rng(0)
+    M = jnp.asarray(rng.normal(size=(10, 8)))
+    P = ars.mirror_project(M, digit.mirror)
+    np.testing.assert_allclose(np.asarray(ars.mirror_project(P, digit.mirror)), P, atol=1e-6)
+    obs_signs, perm, act_signs = digit.mirror
+    # the left leg's step-length gain on roll is minus the right leg's (roll flips sign)
+    np.testing.assert_allclose(P[0, 0], -P[5, 0], atol=1e-6)
+    np.testing.assert_allclose(P[0, 1], P[5, 1], atol=1e-6)  # pitch: the same
+
+    pool = tracks.track_pool(tracks.TrackConfig())
+    params = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(digit))
+    np.testing.assert_allclose(
+        np.asarray(ars.mirror_project(params["M"], digit.mirror)), params["M"], atol=1e-5
+    )
+    state = ars.init_state(params, jax.random.PRNGKey(1), 0.02)
+    cfg = ars.ARSConfig(n_directions=3, tracks_per_direction=1, mirror_symmetric=True)
+    _, deltas, pb, _, _ = ars.ask(
+        cfg, pool, (-1.0, 1.0), 12, state, ars.ARSHyper.create(), digit.mirror
+    )
+    np.testing.assert_allclose(
+        np.asarray(ars.mirror_project(deltas, digit.mirror)), deltas, atol=1e-6
+    )
+    with pytest.raises(ValueError, match="mirror"):
+        ars.ask(cfg, pool, (-1.0, 1.0), 12, state, ars.ARSHyper.create())
+    with pytest.raises(ValueError, match="'rabbit' has no left-right mirror"):
+        TrainConfig(robot="rabbit", ars=cfg).validate()

@@ -81,6 +81,11 @@ class RobotSpec:
     #: optional (phase, sensors) -> (nu,) factor on the actuators' PD gains kp and kd for
     #: the coming control step (e.g. nearly passive ankles at touchdown); None: fixed gains.
     actuator_gain_scale: Callable | None = None
+    #: optional left-right mirror of the policy's spaces: (obs signs (n,), action
+    #: permutation (m,), action signs (m,)). Mirroring the robot maps observation i to
+    #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric
+    #: policy satisfies K = P_a K P_s (see `ars.ARSConfig.mirror_symmetric`).
+    mirror: tuple | None = None
 
     @property
     def n_obs(self) -> int:

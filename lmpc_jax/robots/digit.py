@@ -415,4 +415,11 @@ DIGIT = RobotSpec(
     kinematics={"thigh": THIGH, "shin": SHIN, "hip_offset": HIP_OFFSET},
     terrain_sensing=True,
     actuator_gain_scale=actuator_gain_scale,
+    # left <-> right: roll, yaw, their rates and the support roll change sign; the legs
+    # swap, and each leg's steering and y-shift change sign
+    mirror=(
+        np.array([-1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0, 1.0]),
+        np.array([5, 6, 7, 8, 9, 0, 1, 2, 3, 4]),
+        np.array([1.0, -1.0, 1.0, -1.0, 1.0] * 2),
+    ),
 )
