@@ -29,7 +29,7 @@ class DigitSlopes:
 
     train: TrainConfig = TrainConfig(
         robot="digit",
-        iterations=36,
+        iterations=30,
         run_dir="runs/digit_slopes",
         export="policies/digit_slopes.json",
         lr=0.02,
@@ -39,6 +39,7 @@ class DigitSlopes:
             tracks_per_direction=3,
             episode_seconds=16.0,
             pushes=PushConfig(probability=0.8, fx_n=(-160.0, 140.0), fy_n=(-70.0, 70.0)),
+            mirror_symmetric=True,
         ),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
         warmup_rollouts=8,
