@@ -404,7 +404,7 @@ def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState
 
     Returns (new_state, metrics dict of scalars).
     """
-    mirror = getattr(env.robot, "mirror", None)
+    mirror = getattr(getattr(env, "robot", None), "mirror", None)
     key, deltas, pb, trk, noise = ask(cfg, pool, start_range, env.nu, state, hyper, mirror)
     out = batched_rollouts(env, pb, trk, noise, n_episode_steps(env, cfg))
     return tell(cfg, std_floor, state, hyper, key, deltas, out)
