@@ -45,9 +45,10 @@ VELOCITY_PLACEMENT = 0.1573
 LATERAL_PLACEMENT = 0.0
 #: width (leg phase) of the ramps between the stance and swing settings
 RAMP = 0.08
-#: share of the torso angles the ankle targets treat as levelled (0: the feet are kept
-#: parallel to the support plane for the pelvis as it is; below 1 the ankles also act
-#: on the torso)
+#: share of the measured torso roll and pitch the ankle targets compensate (1: the feet
+#: stay parallel to the support plane whatever the torso does; 0: they are parallel to it
+#: when the torso is upright and tilt with it otherwise, so the stance ankle also acts
+#: against torso tilt)
 ANKLE_LEVEL = 0.0
 #: share of the way the support-plane estimate moves to the terrain reading per control
 #: step (100 Hz): a first-order filter, time constant about 0.1 s
