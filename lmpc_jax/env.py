@@ -23,6 +23,7 @@ from brax.envs.base import State
 
 from lmpc_jax import control, terrain
 from lmpc_jax.reward import reward_and_done
+from lmpc_jax.scenario import push_rows_force
 
 #: padded number of pushes an episode can carry
 MAX_PUSHES = 4
@@ -78,9 +79,7 @@ class LmpcEnv:
         )
 
     def _push(self, d, pushes):
-        t = d.time
-        active = (t >= pushes[:, 0]) & (t < pushes[:, 0] + pushes[:, 3])
-        f = jnp.sum(jnp.where(active[:, None], pushes[:, 1:3], 0.0), axis=0)
+        f = push_rows_force(pushes, d.time)
         xfrc = d.xfrc_applied.at[self.torso_body, :2].set(f)
         return d.replace(xfrc_applied=xfrc)
 

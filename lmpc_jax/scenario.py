@@ -1,4 +1,7 @@
-"""Evaluation scenarios: pushes (and their spec parser) and episode metrics. numpy only."""
+"""Evaluation scenarios: pushes (and their spec parser) and episode metrics.
+
+numpy only, except `push_rows_force`, which is array-API generic (the MJX environment and
+the batched CPU rollouts both use it)."""
 
 from __future__ import annotations
 
@@ -72,6 +75,16 @@ def parse_push(spec: str) -> Push:
     if "t" not in values:
         raise PushSpecError(f"push spec {spec!r} needs a start time t=...")
     return Push(**values)
+
+
+def push_rows_force(pushes, time):
+    """World-frame force (fx, fy) (N), shape (..., 2), at `time` (s) of push rows
+    (..., P, 4) = (t0 s, fx N, fy N, dur s); rows with t0 = inf never act."""
+    from lmpc_jax._xp import namespace
+
+    xp = namespace(pushes)
+    active = (time >= pushes[..., 0]) & (time < pushes[..., 0] + pushes[..., 3])
+    return xp.sum(xp.where(active[..., None], pushes[..., 1:3], 0.0), axis=-2)
 
 
 def push_force(pushes, time: float) -> np.ndarray:

@@ -169,7 +169,7 @@ def make_iteration(env, cfg: TrainConfig, pool, floor, backend: str):
             pool,
             cfg.tracks.start_range_m,
             env.nu,
-            mirror=getattr(env.robot, "mirror", None),
+            mirror=env.robot.mirror,
         )
     )
     tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))

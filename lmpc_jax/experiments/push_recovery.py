@@ -89,10 +89,9 @@ class PushRecoveryConfig:
                 raise ValueError(f"forces {self.forces!r} must be numbers in (0, {MAX_PUSH_N:g}] N")
             if f != sorted(set(f)):
                 raise ValueError(f"forces {self.forces!r} must be strictly increasing")
-        if (
-            self.durations is not None
-            and not self.durations
-            or any(not math.isfinite(d) or not 0 < d <= 5 for d in self.durations or ())
+        if self.durations is not None and (
+            not self.durations
+            or any(not math.isfinite(d) or not 0 < d <= 5 for d in self.durations)
         ):
             raise ValueError(f"durations {self.durations!r} must be numbers in (0, 5] s")
         if self.phases is not None and (

@@ -15,6 +15,7 @@ from mujoco import batch as mjbatch
 
 from lmpc_jax import control, policy, terrain
 from lmpc_jax.reward import reward_and_done
+from lmpc_jax.scenario import push_rows_force
 
 #: a foot this far (m) from every track breakpoint cannot reach one within a control
 #: step (swing feet move a few cm per 10 ms)
@@ -87,15 +88,24 @@ class CpuRollouts:
         is the same either way; the single call just saves the per-call overhead.
         """
         n_sub = self.robot.n_substeps
-        if pushes is not None:  # forces change within a control step: substep by substep
+        if pushes is not None:
+            # simulations with a push acting during this control step go substep by
+            # substep (the force changes within it); the others take the path below
             h = self.model.opt.timestep
-            sub_ids = None if ids.size == R else ids
-            for k in range(n_sub):
-                f = _push_force(pushes, t0 + k * h)
-                b.xfrc_applied[:, self.torso, :2] = f
-                self._place_patches(b, tr, planes, sub_ids)
-                b.step(sub_ids)
-            return
+            t1 = t0 + n_sub * h
+            p = pushes[ids]
+            hit = np.any((p[..., 0] < t1) & (p[..., 0] + p[..., 3] > t0), axis=-1)
+            pushed, ids = ids[hit], ids[~hit]
+            b.xfrc_applied[ids, self.torso, :2] = 0.0
+            if pushed.size:
+                sub_ids = None if pushed.size == R else pushed
+                rows = pushes[pushed]
+                for k in range(n_sub):
+                    b.xfrc_applied[pushed, self.torso, :2] = push_rows_force(rows, t0 + k * h)
+                    self._place_patches(b, tr, planes, sub_ids)
+                    b.step(sub_ids)
+            if ids.size == 0:
+                return
         foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
         gap = np.min(np.abs(foot_x[..., None] - self._xb[ids]), axis=(-1, -2))
         near = ids[gap < KINK_MARGIN]
@@ -198,11 +208,9 @@ class CpuRollouts:
             steps += alive
             distance = np.where(alive & finite, pose["x"] - x_start, distance)
             live = alive & finite
-            for key in peak:
-                v = np.abs(pose[key])
-                if key != "y" and k_step + 1 < settle_steps:
-                    continue
-                peak[key] = np.where(live, np.maximum(peak[key], v), peak[key])
+            # the drift counts from the start, the torso angles after settle_s
+            for key in peak if k_step + 1 >= settle_steps else ("y",):
+                peak[key] = np.where(live, np.maximum(peak[key], np.abs(pose[key])), peak[key])
             ctrl = {
                 k: np.where(alive.reshape((R,) + (1,) * (v.ndim - 1)), v, ctrl[k])
                 for k, v in ctrl_next.items()
@@ -220,9 +228,3 @@ class CpuRollouts:
             "max_abs_roll": peak["roll"],
             "max_abs_pitch": peak["pitch"],
         }
-
-
-def _push_force(pushes, t):
-    """(R, 2) world-frame force at time t (s) of pushes (R, P, 4) = (t0, fx, fy, dur)."""
-    active = (t >= pushes[..., 0]) & (t < pushes[..., 0] + pushes[..., 3])
-    return np.sum(np.where(active[..., None], pushes[..., 1:3], 0.0), axis=1)
