@@ -34,20 +34,26 @@ def foot_contacts(robot, track_bp, foot_pos):
     """Contact switches from the feet's positions (..., n_legs, 3) over the track: bool."""
     from lmpc_jax import terrain
 
-    ground = terrain.height(track_bp, foot_pos[..., 0])
+    h = robot.foot_half_length
+    if h > 0:  # a flat sole: the plane it rests on (over a kink, above the track there)
+        ground = terrain.support_plane(track_bp, foot_pos[..., 0], h)[0][..., 2]
+    else:
+        ground = terrain.height(track_bp, foot_pos[..., 0])
     return foot_pos[..., 2] - robot.foot_radius - ground < CONTACT_CLEARANCE
 
 
 def terrain_reading(robot, track_bp, qpos, qvel, foot_pos):
     """What a robot with terrain perception reads from the track (rad): the support plane's
-    pitch and roll under the torso, and under each foot (..., n_legs). Tracks run along x,
-    so their roll is 0."""
+    pitch and roll under the torso (the chord of the track over robot.terrain_window on
+    either side), and under each foot (..., n_legs: the plane its sole rests on,
+    robot.foot_half_length); see `terrain.support_plane`. Tracks run along x, so their
+    roll is 0."""
     from lmpc_jax import terrain
 
     xp = namespace(qpos, foot_pos)
     x = robot.torso_pose(qpos, qvel)["x"]
-    pitch = terrain.slope_at(track_bp, x)
-    foot_pitch = terrain.slope_at(track_bp, foot_pos[..., 0])
+    pitch = terrain.support_plane(track_bp, x, robot.terrain_window)[2]
+    foot_pitch = terrain.support_plane(track_bp, foot_pos[..., 0], robot.foot_half_length)[2]
     return {
         "pitch": pitch,
         "roll": xp.zeros_like(pitch),

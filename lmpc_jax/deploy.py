@@ -108,10 +108,14 @@ class Runner:
         self.place_patches(data, track_bp)
 
     def place_patches(self, data, track_bp, planes=None):
-        """Put each foot's support patch on the track's plane under it."""
+        """Put each foot's support patch on the track's plane under it (the plane its sole
+        rests on where it spans a kink, `terrain.support_plane`)."""
         foot_x = data.site_xpos[self.foot_sites, 0]
-        if planes is None:
-            pos, quat = terrain.patch_pose(track_bp, foot_x)
+        h = self.robot.foot_half_length
+        if planes is None or (
+            h > 0 and np.min(np.abs(foot_x[:, None] - track_bp["x"][None, :])) < h
+        ):
+            pos, quat, _ = terrain.support_plane(track_bp, foot_x, h)
         else:  # the same planes, from the track's table (cheaper per substep)
             idx = terrain.segment_index(track_bp, foot_x)
             pos, quat = planes[0][idx], planes[1][idx]

@@ -72,7 +72,7 @@ class LmpcEnv:
     # -- physics ------------------------------------------------------------------
     def _place_patches(self, d, track):
         foot_x = d.site_xpos[self.foot_sites, 0]
-        pos, quat = terrain.patch_pose(track, foot_x)
+        pos, quat, _ = terrain.support_plane(track, foot_x, self.robot.foot_half_length)
         return d.replace(
             mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
             mocap_quat=d.mocap_quat.at[self.patch_mocap].set(quat),

@@ -4,7 +4,8 @@ A track is a sequence of segments ``(slope_deg, length_m)`` starting at x = 0, z
 before x = 0 and after the last segment. Positive slopes rise in +x (incline).
 
 Contact model: each foot touches its own *support patch*, a plane geom on a mocap body
-that is placed, every physics substep, on the track's tangent plane under that foot.
+that is placed, every physics substep, on the track's tangent plane under that foot
+(for flat soles spanning a kink, the plane the sole rests on: `support_plane`).
 For point feet on a piecewise-planar track this is the track itself (up to the foot
 radius at a kink), costs one plane contact per foot whatever the track's length, and
 lets one compiled model simulate any number of different tracks at once: a track is
@@ -209,6 +210,50 @@ def patch_pose(track_bp, x):
     return pos, quat
 
 
+def support_plane(track_bp, x, half_length: float = 0.0):
+    """The plane a flat sole of `half_length` (m, along x) centred at x rests on.
+
+    Returns ``(pos, quat, pitch)`` like `patch_pose`, plus the plane's pitch (rad, positive
+    uphill). Where no track breakpoint lies under the sole this is the segment's plane
+    (`patch_pose`, `slope_at`); where the sole spans a kink it is the plane through the
+    terrain under the heel and the toe (x -+ half_length), lifted onto any ridge between
+    them: a rigid sole over a valley rests on heel and toe, over a ridge on the ridge. The
+    plane turns continuously as a foot walks over a kink instead of jumping by the slope
+    change (which would lift or drop a flat foot's heel by up to half_length x tan(change)).
+    half_length 0 (point or round feet): exactly `patch_pose` and `slope_at`.
+
+    Works on one track or a batch, with x shaped as for `height` (e.g. (B, legs)).
+    """
+    pos, quat = patch_pose(track_bp, x)
+    pitch = slope_at(track_bp, x)
+    if half_length == 0.0:
+        return pos, quat, pitch
+    xp = namespace(track_bp["x"], x)
+    x = xp.asarray(x)
+    h = float(half_length)
+    za, zb = height(track_bp, x - h), height(track_bp, x + h)
+    s = (zb - za) / (2.0 * h)
+    xb = track_bp["x"]
+    extra = x.ndim - (xb.ndim - 1)
+    shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
+    xk, zk = xb.reshape(shape), track_bp["z"].reshape(shape)
+    lo = (x - h)[..., None]
+    under = (xk > lo) & (xk < (x + h)[..., None])
+    chord = za[..., None] + s[..., None] * (xk - lo)
+    lift = xp.max(xp.where(under, zk - chord, 0.0), axis=-1)
+    spans = xp.any(under, axis=-1)
+    z = za + s * h + xp.maximum(lift, 0.0)
+    a = xp.arctan(s)
+    zeros = xp.zeros_like(z)
+    pos_k = xp.stack([x, zeros, z], axis=-1)
+    quat_k = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
+    return (
+        xp.where(spans[..., None], pos_k, pos),
+        xp.where(spans[..., None], quat_k, quat),
+        xp.where(spans, a, pitch),
+    )
+
+
 def add_track_visual(
     spec,
     track: Track,
@@ -262,6 +307,17 @@ def segment_planes(track_bp):
     pos = xp.stack([x0, xp.zeros_like(x0), z0], axis=-1)
     quat = xp.stack([xp.cos(-a / 2), xp.zeros_like(a), xp.sin(-a / 2), xp.zeros_like(a)], -1)
     return pos, quat
+
+
+def kinks(track_bp):
+    """The breakpoints (..., K+1) where the slope changes; inf at the others (where two
+    segments of the same slope meet, or padding): only there can a patch change."""
+    xp = namespace(track_bp["x"])
+    sl = track_bp["slope"]
+    zero = xp.zeros_like(sl[..., :1])
+    before = xp.concatenate([zero, sl], axis=-1)
+    after = xp.concatenate([sl, zero], axis=-1)
+    return xp.where(before != after, track_bp["x"], xp.inf)
 
 
 def segment_index(track_bp, x):

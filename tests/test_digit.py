@@ -212,7 +212,8 @@ def _standing_sensors(q_legs, vx=0.0, vy=0.0):
 def test_stance_target_blends_the_feet_actual_position():
     """At mid-stance of the left leg (phase 0.25) with an upright torso, the left ankle's
     horizontal target is the ellipse's moved STANCE_SERVO of the way to where the ankle
-    actually is (joint encoders + FK); its height stays the ellipse's."""
+    actually is (joint encoders + FK); its height stays the ellipse's. (The hip roll
+    target also carries the STANCE_HIP_ROLL feedforward, taken out here.)"""
     rng = np.random.default_rng(5)
     action = np.asarray(ROBOT.nominal_action)
     phase = np.asarray(0.25)
@@ -223,7 +224,7 @@ def test_stance_target_blends_the_feet_actual_position():
         s = _standing_sensors(q)
         tgt = digit.joint_targets(action, phase, s)
         xa, ya, _ = digit.leg_fk(q[0], q[2], q[3], q[1])
-        xt, yt, zt = digit.leg_fk(tgt[0], tgt[2], tgt[3], tgt[1])
+        xt, yt, zt = digit.leg_fk(tgt[0] - digit.STANCE_HIP_ROLL, tgt[2], tgt[3], tgt[1])
         b = digit.STANCE_SERVO
         assert xt == pytest.approx(x_e[0] + b * (xa - x_e[0]), abs=1e-9)
         assert yt == pytest.approx(y_e[0] + b * (ya - y_e[0]), abs=1e-9)
@@ -254,3 +255,45 @@ def test_support_plane_estimate_is_low_pass_filtered():
         cs = digit.support_update(cs, s, None)
     assert float(cs["support_pitch"]) == pytest.approx(0.2 * (1 - (1 - k) ** 10), rel=1e-12)
     assert 0.0 < k < 1.0
+
+
+def test_stance_hip_roll_feedforward(monkeypatch):
+    """The stance hip's roll target is abducted by STANCE_HIP_ROLL (rad) at mid-stance
+    (left +, right - : both outward), ramped in over RAMP; the swing leg and every other
+    joint target are unchanged."""
+    action = np.asarray(ROBOT.nominal_action)
+    q = np.zeros(12)
+    q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
+    s = _standing_sensors(q)
+    assert digit.STANCE_HIP_ROLL > 0
+    for phase, left, right in ((0.25, 1.0, 0.0), (0.75, 0.0, -1.0), (0.04, 0.5, 0.0)):
+        with_ff = digit.joint_targets(action, np.asarray(phase), s)
+        monkeypatch.setattr(digit, "STANCE_HIP_ROLL", 0.0)
+        without = digit.joint_targets(action, np.asarray(phase), s)
+        monkeypatch.undo()
+        diff = with_ff - without
+        assert diff[0] == pytest.approx(left * digit.STANCE_HIP_ROLL, abs=1e-12)
+        assert diff[6] == pytest.approx(right * digit.STANCE_HIP_ROLL, abs=1e-12)
+        np.testing.assert_allclose(np.delete(diff, [0, 6]), 0.0, atol=1e-12)
+
+
+def test_terrain_reading_over_a_kink():
+    """Digit perceives the support plane as the chord of the track over TERRAIN_WINDOW on
+    either side of the torso, and under each foot the plane its sole rests on; a foot
+    resting on that plane across a kink reads as in contact."""
+    bp = terrain.breakpoints(terrain.parse_track("0:1,15:3"))
+    qpos = np.zeros(19)
+    qpos[3] = 1.0
+    qpos[0] = 1.0  # torso right above the kink
+    h = ROBOT.foot_half_length
+    plane, _, a = terrain.support_plane(bp, np.asarray([0.9, 1.05]), h)
+    feet = np.stack([plane[:, 0], [0.1, -0.1], plane[:, 2]], axis=-1)  # soles on the planes
+    r = control.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
+    w = digit.TERRAIN_WINDOW
+    chord = math.atan((w * math.tan(math.radians(15))) / (2 * w))
+    assert float(r["pitch"]) == pytest.approx(chord, abs=1e-12)
+    np.testing.assert_allclose(r["foot_pitch"], a, atol=1e-12)
+    assert 0 < a[0] < a[1] < math.radians(15)
+    assert control.foot_contacts(ROBOT, bp, feet).all()
+    # 2 cm above the plane is not
+    assert not control.foot_contacts(ROBOT, bp, feet + [0, 0, 0.02]).any()

@@ -58,3 +58,74 @@ def test_segment_planes_are_the_patch_planes():
     a = terrain.slope_at(bp, x)
     normal = np.stack([-np.sin(a), np.zeros_like(a), np.cos(a)], -1)
     np.testing.assert_allclose(np.sum((pos - tp[i]) * normal, -1), 0.0, atol=1e-12)
+
+
+def _plane_z(pos, pitch, x):
+    """Height of a support plane (point pos, pitch) above horizontal position x."""
+    return pos[..., 2] + np.tan(pitch) * (x - pos[..., 0])
+
+
+def test_sole_over_a_valley_rests_on_heel_and_toe():
+    bp = terrain.breakpoints(terrain.parse_track("0:1,15:2"))
+    h = 0.12
+    x = np.asarray([0.95, 1.0, 1.08])
+    pos, quat, pitch = terrain.support_plane(bp, x, h)
+    for end in (x - h, x + h):  # heel and toe are on the track
+        np.testing.assert_allclose(_plane_z(pos, pitch, end), terrain.height(bp, end), atol=1e-12)
+    # centred on the kink: half the slope change, as a chord (not 7.5 deg exactly)
+    assert math.degrees(pitch[1]) == pytest.approx(
+        math.degrees(math.atan(0.5 * math.tan(math.radians(15)))), abs=1e-9
+    )
+    # the quaternion is the pitch's rotation about y
+    np.testing.assert_allclose(-2 * np.arctan2(quat[:, 2], quat[:, 0]), pitch, atol=1e-12)
+
+
+def test_sole_over_a_ridge_rests_on_the_ridge():
+    bp = terrain.breakpoints(terrain.parse_track("0:1,-15:2"))
+    h = 0.12
+    x = np.linspace(0.9, 1.1, 9)
+    pos, _, pitch = terrain.support_plane(bp, x, h)
+    np.testing.assert_allclose(_plane_z(pos, pitch, 1.0), 0.0, atol=1e-12)  # on the ridge
+    under = np.linspace(-h, h, 41)[:, None] + x[None, :]
+    assert np.all(_plane_z(pos, pitch, under) >= terrain.height(bp, under) - 1e-12)
+
+
+def test_support_plane_turns_continuously_over_a_kink():
+    bp = terrain.breakpoints(terrain.parse_track("0:1,15:2,0:2,-15:2"))
+    x = np.arange(0.7, 1.3, 0.001)
+    _, _, pitch = terrain.support_plane(bp, x, 0.12)
+    assert np.max(np.abs(np.diff(np.degrees(pitch)))) < 0.1  # slope_at jumps by 15 deg
+    assert np.degrees(pitch[0]) == 0.0 and np.degrees(pitch[-1]) == pytest.approx(15.0)
+    # away from kinks and for point feet it is the segment's plane, exactly
+    for xs, h in ((np.asarray([0.5, 2.0, 3.5]), 0.12), (x, 0.0)):
+        pos, quat, a = terrain.support_plane(bp, xs, h)
+        pos0, quat0 = terrain.patch_pose(bp, xs)
+        np.testing.assert_array_equal(pos, pos0)
+        np.testing.assert_array_equal(quat, quat0)
+        np.testing.assert_array_equal(a, terrain.slope_at(bp, xs))
+
+
+def test_support_plane_batched_and_jax_agree():
+    import jax.numpy as jnp
+
+    tracks = [terrain.parse_track(s) for s in ("0:1,15:2", "0:1,-11:3,0:1", "0:4")]
+    batch = terrain.stack_tracks(tracks)
+    x = np.asarray([[0.93, 1.05], [1.02, 4.1], [0.0, 1.0]])  # (B, legs)
+    pos, quat, pitch = terrain.support_plane(batch, x, 0.12)
+    for i, t in enumerate(tracks):
+        one = terrain.breakpoints(t, batch["x"].shape[-1] - 1)
+        p1, q1, a1 = terrain.support_plane(one, x[i], 0.12)
+        np.testing.assert_allclose(pos[i], p1, atol=1e-12)
+        np.testing.assert_allclose(pitch[i], a1, atol=1e-12)
+        jb = {k: jnp.asarray(v) for k, v in one.items()}
+        pj, qj, aj = terrain.support_plane(jb, jnp.asarray(x[i]), 0.12)
+        np.testing.assert_allclose(np.asarray(pj), p1, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(aj), a1, atol=1e-6)
+
+
+def test_kinks_are_the_breakpoints_where_the_slope_changes():
+    bp = terrain.breakpoints(terrain.parse_track("0:1,15:2,15:1,0:2"), 6)
+    k = terrain.kinks(bp)
+    x = bp["x"]
+    np.testing.assert_array_equal(np.isfinite(k), [False, True, False, True, False, False, False])
+    np.testing.assert_array_equal(k[np.isfinite(k)], x[[1, 3]])

@@ -78,6 +78,13 @@ class RobotSpec:
     #: under the torso and under each foot), for robots that read the support plane from
     #: the terrain (perception) instead of estimating it from foot contacts.
     terrain_sensing: bool = False
+    #: half-length (m, along x) of a flat sole: where a sole spans a kink of the track its
+    #: support patch and the terrain reading under it are the plane it rests on
+    #: (`terrain.support_plane`); 0 for point or round feet (the segment's plane).
+    foot_half_length: float = 0.0
+    #: half-width (m, along x) of the stretch of track under the torso whose chord is the
+    #: perceived support plane (`terrain.support_plane`); 0: the slope right under it
+    terrain_window: float = 0.0
     #: optional (phase, sensors) -> (nu,) factor on the actuators' PD gains kp and kd for
     #: the coming control step (e.g. nearly passive ankles at touchdown); None: fixed gains.
     actuator_gain_scale: Callable | None = None

@@ -27,6 +27,10 @@ THIGH = 0.60  #: hip -> knee (the tarsus joint of the real leg), m
 SHIN = 0.41  #: knee -> ankle (tarsus), m
 HIP_OFFSET = 0.091  #: lateral offset of each hip from the pelvis centre, m
 ANKLE_HEIGHT = 0.05  #: ankle axis above the sole, m
+FOOT_HALF_LENGTH = 0.12  #: half-length of the box foot's sole (mjcf/digit.xml), m
+#: half-width of the stretch of track under the torso whose chord is the perceived
+#: support plane (m): the estimate turns over 0.3 m of walking across a kink
+TERRAIN_WINDOW = 0.15
 GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
 #: The ellipse frame of each leg is levelled by a fraction of the measured torso roll and
 #: pitch (1: gravity-aligned, 0: fixed to the pelvis). The swing leg's is fully levelled, so
@@ -37,6 +41,10 @@ GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
 #: other over RAMP of leg phase after touchdown and before lift-off.
 SWING_LEVEL = 0.948
 STANCE_LEVEL = 0.3459
+#: stance hip roll feedforward (rad, abduction positive), ramped in with the stance: the
+#: hip roll PD sags by about this much under the weight of the body over one leg, which
+#: rolled the torso +-2 deg towards the swing side every step
+STANCE_HIP_ROLL = 0.03
 #: share of the stance leg's horizontal target taken from the foot's actual position
 STANCE_SERVO = 0.8122
 #: swing foot placement ahead of the hip per m/s of estimated forward velocity (s), and
@@ -275,6 +283,7 @@ def joint_targets(action, phase, s):
         s["foot_pitch"],
         s["foot_roll"],
     )
+    hip_roll = hip_roll + STANCE_HIP_ROLL * w_st * xp.asarray([1.0, -1.0])
     cols = []
     for leg in (0, 1):
         cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]
@@ -415,6 +424,8 @@ DIGIT = RobotSpec(
     initial_qpos=initial_qpos,
     kinematics={"thigh": THIGH, "shin": SHIN, "hip_offset": HIP_OFFSET},
     terrain_sensing=True,
+    foot_half_length=FOOT_HALF_LENGTH,
+    terrain_window=TERRAIN_WINDOW,
     actuator_gain_scale=actuator_gain_scale,
     # left <-> right: roll, yaw, their rates and the support roll change sign; the legs
     # swap, and each leg's steering and y-shift change sign

@@ -17,7 +17,7 @@ from lmpc_jax import control, policy, terrain
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.scenario import push_rows_force
 
-#: a foot this far (m) from every track breakpoint cannot reach one within a control
+#: a foot this far (m) from every kink of the track cannot reach one within a control
 #: step (swing feet move a few cm per 10 ms)
 KINK_MARGIN = 0.15
 
@@ -60,7 +60,8 @@ class CpuRollouts:
 
         The plane under x is entry `count(breakpoints <= x)` of the track's plane table
         (terrain.segment_planes / segment_index), computed here with arrays prepared once
-        per batch because it runs every physics substep.
+        per batch because it runs every physics substep. Flat soles over a kink get the
+        plane they rest on instead (`terrain.support_plane`).
         """
         if ids is None:
             foot_x = b.site_xpos[:, self.foot_sites, 0]
@@ -71,6 +72,16 @@ class CpuRollouts:
             idx = np.count_nonzero(foot_x[..., None] >= self._xb[ids], axis=-1)
             rows = ids[:, None]
         pos, quat = planes[0][rows, idx], planes[1][rows, idx]
+        h = self.robot.foot_half_length
+        if h > 0:  # soles spanning a kink rest on the plane of terrain.support_plane
+            xk = self._xk if ids is None else self._xk[ids]
+            spans = np.any(np.abs(foot_x[..., None] - xk) < h, axis=-1)  # (R, legs)
+            if spans.any():
+                r, leg = np.nonzero(spans)
+                sims = r if ids is None else ids[r]
+                sub = {k: track[k][sims] for k in ("x", "z", "slope")}
+                p_k, q_k, _ = terrain.support_plane(sub, foot_x[r, leg], h)
+                pos[r, leg], quat[r, leg] = p_k, q_k
         if ids is None and self._patch_slice is not None:
             b.mocap_pos[:, self._patch_slice] = pos
             b.mocap_quat[:, self._patch_slice] = quat
@@ -81,10 +92,11 @@ class CpuRollouts:
     def _step_control(self, b, tr, planes, ids, R, pushes=None, t0=0.0):
         """The physics substeps of one control step for the simulations `ids`.
 
-        A foot's patch changes only when the foot crosses a track breakpoint. Simulations
-        whose feet are all farther than KINK_MARGIN from every breakpoint cannot cross one
-        within a control step, so their substeps run in one call (their patches placed
-        once); the others get their patches re-placed before every substep. The physics
+        A foot's patch changes only while its sole is over a kink of the track (within
+        robot.foot_half_length; for point feet, when it crosses one). Simulations whose
+        feet are all farther than KINK_MARGIN + foot_half_length from every kink cannot
+        reach one within a control step, so their substeps run in one call (their patches
+        placed once); the others get their patches re-placed before every substep. The physics
         is the same either way; the single call just saves the per-call overhead.
         """
         n_sub = self.robot.n_substeps
@@ -107,9 +119,10 @@ class CpuRollouts:
             if ids.size == 0:
                 return
         foot_x = b.site_xpos[ids][:, self.foot_sites, 0]
-        gap = np.min(np.abs(foot_x[..., None] - self._xb[ids]), axis=(-1, -2))
-        near = ids[gap < KINK_MARGIN]
-        far = ids[gap >= KINK_MARGIN]
+        gap = np.min(np.abs(foot_x[..., None] - self._xk[ids]), axis=(-1, -2))
+        margin = KINK_MARGIN + self.robot.foot_half_length
+        near = ids[gap < margin]
+        far = ids[gap >= margin]
         if far.size:
             far_ids = None if far.size == R else far
             self._place_patches(b, tr, planes, far_ids)
@@ -151,6 +164,7 @@ class CpuRollouts:
         b.forward()
         self._rows = every[:, None]
         self._xb = tr["x"][:, None, :]  # (R, 1, K+1) breakpoints, for the patch lookup
+        self._xk = terrain.kinks(tr)[:, None, :]  # the same, inf where the slope is unchanged
         self._place_patches(b, tr, planes, None)
         b.forward()
         ctrl = {
