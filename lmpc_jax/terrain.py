@@ -214,44 +214,45 @@ def support_plane(track_bp, x, half_length: float = 0.0):
     """The plane a flat sole of `half_length` (m, along x) centred at x rests on.
 
     Returns ``(pos, quat, pitch)`` like `patch_pose`, plus the plane's pitch (rad, positive
-    uphill). Where no track breakpoint lies under the sole this is the segment's plane
-    (`patch_pose`, `slope_at`); where the sole spans a kink it is the plane through the
-    terrain under the heel and the toe (x -+ half_length), lifted onto any ridge between
-    them: a rigid sole over a valley rests on heel and toe, over a ridge on the ridge. The
-    plane turns continuously as a foot walks over a kink instead of jumping by the slope
-    change (which would lift or drop a flat foot's heel by up to half_length x tan(change)).
-    half_length 0 (point or round feet): exactly `patch_pose` and `slope_at`.
+    uphill): the plane through the terrain under the heel and the toe (x -+ half_length),
+    lifted onto any ridge between them. Where no kink lies under the sole this is the
+    segment's plane (`patch_pose`, `slope_at`, up to rounding); over a valley a rigid sole
+    rests on heel and toe, over a ridge on the ridge. The plane turns continuously as a
+    foot walks over a kink instead of jumping by the slope change (which would lift or
+    drop a flat foot's heel by up to half_length x tan(change)). half_length 0 (point or
+    round feet): exactly `patch_pose` and `slope_at`.
 
-    Works on one track or a batch, with x shaped as for `height` (e.g. (B, legs)).
+    Works on one track or a batch, with x shaped as for `height` (e.g. (B, legs)); written
+    as sums over the segments (no gathers), as it runs every physics substep.
     """
-    pos, quat = patch_pose(track_bp, x)
-    pitch = slope_at(track_bp, x)
     if half_length == 0.0:
-        return pos, quat, pitch
+        pos, quat = patch_pose(track_bp, x)
+        return pos, quat, slope_at(track_bp, x)
     xp = namespace(track_bp["x"], x)
     x = xp.asarray(x)
     h = float(half_length)
-    za, zb = height(track_bp, x - h), height(track_bp, x + h)
-    s = (zb - za) / (2.0 * h)
-    xb = track_bp["x"]
+    xb, zb = track_bp["x"], track_bp["z"]
     extra = x.ndim - (xb.ndim - 1)
     shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
-    xk, zk = xb.reshape(shape), track_bp["z"].reshape(shape)
-    lo = (x - h)[..., None]
-    under = (xk > lo) & (xk < (x + h)[..., None])
+    xk, zk = xb.reshape(shape), zb.reshape(shape)
+    x0, dx = xk[..., :-1], xk[..., 1:] - xk[..., :-1]
+    grade = xp.where(dx > 0, (zk[..., 1:] - zk[..., :-1]) / xp.where(dx > 0, dx, 1.0), 0.0)
+    lo, hi = (x - h)[..., None], (x + h)[..., None]
+
+    def ground(u):  # the track's height at u (..., 1): flat before and after it
+        return zk[..., 0] + xp.sum(grade * xp.clip(u - x0, 0.0, dx), axis=-1)
+
+    za, zb_ = ground(lo), ground(hi)
+    s = (zb_ - za) / (2.0 * h)
+    under = (xk > lo) & (xk < hi)
     chord = za[..., None] + s[..., None] * (xk - lo)
     lift = xp.max(xp.where(under, zk - chord, 0.0), axis=-1)
-    spans = xp.any(under, axis=-1)
     z = za + s * h + xp.maximum(lift, 0.0)
     a = xp.arctan(s)
     zeros = xp.zeros_like(z)
-    pos_k = xp.stack([x, zeros, z], axis=-1)
-    quat_k = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
-    return (
-        xp.where(spans[..., None], pos_k, pos),
-        xp.where(spans[..., None], quat_k, quat),
-        xp.where(spans, a, pitch),
-    )
+    pos = xp.stack([x, zeros, z], axis=-1)
+    quat = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
+    return pos, quat, a
 
 
 def add_track_visual(

@@ -96,13 +96,18 @@ def test_support_plane_turns_continuously_over_a_kink():
     _, _, pitch = terrain.support_plane(bp, x, 0.12)
     assert np.max(np.abs(np.diff(np.degrees(pitch)))) < 0.1  # slope_at jumps by 15 deg
     assert np.degrees(pitch[0]) == 0.0 and np.degrees(pitch[-1]) == pytest.approx(15.0)
-    # away from kinks and for point feet it is the segment's plane, exactly
-    for xs, h in ((np.asarray([0.5, 2.0, 3.5]), 0.12), (x, 0.0)):
-        pos, quat, a = terrain.support_plane(bp, xs, h)
-        pos0, quat0 = terrain.patch_pose(bp, xs)
-        np.testing.assert_array_equal(pos, pos0)
-        np.testing.assert_array_equal(quat, quat0)
-        np.testing.assert_array_equal(a, terrain.slope_at(bp, xs))
+    # away from kinks it is the segment's plane; for point feet exactly
+    xs = np.asarray([-1.0, 0.5, 2.0, 3.5, 9.0])
+    pos, quat, a = terrain.support_plane(bp, xs, 0.12)
+    pos0, quat0 = terrain.patch_pose(bp, xs)
+    np.testing.assert_allclose(pos, pos0, atol=1e-12)
+    np.testing.assert_allclose(quat, quat0, atol=1e-12)
+    np.testing.assert_allclose(a, terrain.slope_at(bp, xs), atol=1e-12)
+    pos, quat, a = terrain.support_plane(bp, x, 0.0)
+    pos0, quat0 = terrain.patch_pose(bp, x)
+    np.testing.assert_array_equal(pos, pos0)
+    np.testing.assert_array_equal(quat, quat0)
+    np.testing.assert_array_equal(a, terrain.slope_at(bp, x))
 
 
 def test_support_plane_batched_and_jax_agree():
