@@ -151,8 +151,8 @@ def fig_slopes(robot, params, cfg: ReportConfig, path: str) -> dict:
                 round(float(pitch[settled].max()), 2),
             ],
             "roll_range_deg": [
-                round(float(np.degrees(np.min(tr["roll"]))), 2),
-                round(float(np.degrees(np.max(tr["roll"]))), 2),
+                round(float(np.degrees(np.min(np.asarray(tr["roll"])[settled]))), 2),
+                round(float(np.degrees(np.max(np.asarray(tr["roll"])[settled]))), 2),
             ],
             "hip_above_terrain_m": [round(float((z - g).min()), 3), round(float((z - g).max()), 3)],
             "speed_mps": segment_speeds(tr, track),

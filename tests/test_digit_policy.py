@@ -1,0 +1,46 @@
+"""The shipped Digit policy (policies/digit_slopes.json) meets the issue's torso and push
+requirements: a regression guard for controller, contact-model and recipe changes."""
+
+from pathlib import Path
+
+import pytest
+
+from lmpc_jax import evaluate, policy_file, terrain
+from lmpc_jax.deploy import Runner
+from lmpc_jax.experiments.digit_slopes import walk
+from lmpc_jax.robots import get_robot
+from lmpc_jax.scenario import Push
+
+ROBOT = get_robot("digit")
+POLICY = Path(__file__).resolve().parents[1] / "policies" / "digit_slopes.json"
+#: the issue's pushes: world-frame forces on the torso at t = 1.5 s for 0.2 s (N)
+PUSHES = [Push(1.5, fx, fy, 0.2) for fx, fy in ((-120, 0), (100, 0), (0, 40), (0, -40))]
+
+
+@pytest.fixture(scope="module")
+def params():
+    return policy_file.load_policy(POLICY).params
+
+
+@pytest.mark.parametrize("track", ["0:1,15:6,0:5", "0:1,-15:6,0:5"])
+def test_torso_within_3_deg_on_15_deg(params, track):
+    w = walk(ROBOT, params, track, 20.0, "mujoco")
+    assert not w["fell"]
+    assert w["distance_m"] > 3.0
+    assert w["max_abs_y_m"] < 0.5
+    assert w["max_abs_roll_deg_after_1s"] < 3.0
+    assert w["max_abs_pitch_deg_after_1s"] < 3.0
+
+
+def test_recovers_the_issues_pushes_in_both_backends(params):
+    runner = Runner(ROBOT, params)
+    for p in PUSHES:
+        r = runner.run("0:1", 5.0, pushes=(p,))
+        assert not r.fell, f"C runtime fell after {p}"
+    track = terrain.parse_track("0:1")
+    out = evaluate.evaluate_mjx_batch(
+        ROBOT, params, [track] * len(PUSHES), 5.0, [(p,) for p in PUSHES]
+    )
+    for p, o in zip(PUSHES, out, strict=True):
+        assert not o["fell"], f"MJX fell after {p}"
+        assert o["time_s"] == pytest.approx(5.0)
