@@ -41,6 +41,45 @@ class Termination:
     max_height: float  #: m
 
 
+@dataclasses.dataclass(frozen=True)
+class ExperimentDefaults:
+    """A robot's settings of the experiments (`lmpc_jax.experiments`) and of `lmpc train
+    ROBOT`: what a command uses when its flag is not given. Plain values only (this module
+    must not import the training code, nor JAX)."""
+
+    #: `lmpc train ROBOT`: overrides of `train.TrainConfig`'s defaults (robot= is the robot's
+    #: name); a dict value sets fields of that nested config, e.g. {"ars": {"n_directions": 8}}
+    train: dict = dataclasses.field(default_factory=dict)
+    #: push-recovery sweep: increasing force magnitudes tried in each cell (N)
+    push_forces_n: tuple[float, ...] = (20.0, 40.0, 60.0, 80.0, 100.0, 150.0, 200.0, 300.0)
+    #: push-recovery sweep: push durations (s)
+    push_durations_s: tuple[float, ...] = (0.1, 0.2, 0.3)
+    #: push-recovery sweep: push start phases, equally spaced over one gait cycle
+    push_phases: int = 4
+    #: the paper's push tests: dicts of `push_recovery.PushTest`'s fields (name, track, t,
+    #: fx, fy, dur, seconds, claim)
+    push_tests: tuple[dict, ...] = ()
+    #: slope sweep: lowest, highest slope and step between slopes (deg)
+    slope_range_deg: tuple[float, float, float] = (-20.0, 20.0, 1.0)
+    #: slope sweep: flat run-up lengths before the slope, one walk each (m)
+    slope_run_ups_m: tuple[float, ...] = (0.5, 1.5, 3.0)
+    #: slope sweep: length of the sloped segment (m, along the slope)
+    slope_length_m: float = 5.0
+    #: slope sweep: length of each walk (s)
+    slope_sweep_seconds: float = 20.0
+    #: acceptance: distance a 20 s walk must cover to pass (m)
+    acceptance_min_distance_m: float = 4.0
+    #: report, Fig. 3: the slope walks, (label, track)
+    report_slope_walks: tuple[tuple[str, str], ...] = (("10 deg incline", "0:1,10:4,0:10"),)
+    #: report, Fig. 3: the paper's claim of each slope walk ("{label}": the walk's label)
+    report_slope_claim: str = "Fig. 3: on {label}: torso regulated"
+    #: report, Fig. 4 right: also find the forward push whose peak torso pitch deviation
+    #: reaches this many degrees (deg); None: no such push
+    report_matched_push_deg: float | None = None
+    #: report: the paper's number of policy parameters, e.g. "9 (3x3)"; "": not in the paper
+    paper_n_params: str = ""
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class RobotSpec:
     """A robot: model file, joint map, observation/action spaces, gait, seed, reward."""
@@ -93,6 +132,8 @@ class RobotSpec:
     #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric
     #: policy satisfies K = P_a K P_s (see `ars.ARSConfig.mirror_symmetric`).
     mirror: tuple | None = None
+    #: the robot's settings of the experiments and of `lmpc train ROBOT`
+    experiments: ExperimentDefaults = dataclasses.field(default_factory=ExperimentDefaults)
 
     @property
     def n_obs(self) -> int:

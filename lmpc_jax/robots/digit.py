@@ -21,7 +21,7 @@ import numpy as np
 
 from lmpc_jax import gait, kinematics
 from lmpc_jax._xp import namespace
-from lmpc_jax.robots.base import Gait, RewardWeights, RobotSpec, Termination
+from lmpc_jax.robots.base import ExperimentDefaults, Gait, RewardWeights, RobotSpec, Termination
 
 THIGH = 0.60  #: hip -> knee (the tarsus joint of the real leg), m
 SHIN = 0.41  #: knee -> ankle (tarsus), m
@@ -433,5 +433,51 @@ DIGIT = RobotSpec(
         np.array([-1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0, 1.0]),
         np.array([5, 6, 7, 8, 9, 0, 1, 2, 3, 4]),
         np.array([1.0, -1.0, 1.0, -1.0, 1.0] * 2),
+    ),
+    experiments=ExperimentDefaults(
+        train={
+            "iterations": 30,
+            "run_dir": "runs/digit",
+            "ars": {"n_directions": 8, "tracks_per_direction": 1, "episode_seconds": 7.0},
+            "tracks": {
+                "run_up_m": 1.0,
+                "slope_length_m": (2.0, 3.0),
+                "start_range_m": (-0.5, 0.8),
+            },
+            "warmup_rollouts": 8,
+        },
+        # a coarse grid up to about 10 body weights (48 kg) per second of push
+        push_forces_n=(20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 150.0, 200.0, 250.0, 300.0)
+        + (400.0, 500.0, 650.0, 800.0),
+        push_durations_s=(0.1, 0.2, 0.3),  # the paper's range
+        push_phases=4,  # Digit's walks cost more
+        # the paper's longitudinal and lateral pushes at t = 1.5 s, for 0.1, 0.2 and 0.3 s
+        push_tests=tuple(
+            dict(
+                name=f"fx{fx:+g}_fy{fy:+g}_dur{dur:g}",
+                track="0:1",
+                t=1.5,
+                fx=fx,
+                fy=fy,
+                dur=dur,
+                seconds=8.0,
+                claim=claim,
+            )
+            for fx, fy, claim in (
+                (-120.0, 0.0, "pitch settles within ~0.5 deg (backward push)"),
+                (100.0, 0.0, "pitch settles within ~2 deg (forward push)"),
+                (0.0, -40.0, "roll settles within ~0.5 deg"),
+                (0.0, 40.0, "roll settles within ~0.5 deg"),
+            )
+            for dur in (0.1, 0.2, 0.3)
+        ),
+        slope_sweep_seconds=40.0,  # the slower gait needs them to get past the slope's end
+        acceptance_min_distance_m=3.0,
+        report_slope_walks=(
+            ("15 deg incline", "0:1,15:4,0:10"),
+            ("15 deg decline", "0:1,-15:4,0:10"),
+        ),
+        report_slope_claim="Fig. 3: Digit on {label}: torso within about +-3 deg",
+        paper_n_params="80 (10x8)",
     ),
 )

@@ -9,7 +9,7 @@ import numpy as np
 
 from lmpc_jax import gait, kinematics
 from lmpc_jax._xp import namespace
-from lmpc_jax.robots.base import Gait, RewardWeights, RobotSpec, Termination
+from lmpc_jax.robots.base import ExperimentDefaults, Gait, RewardWeights, RobotSpec, Termination
 
 THIGH = 0.40  # m
 SHIN = 0.40  # m
@@ -182,4 +182,58 @@ RABBIT = RobotSpec(
     torso_pose=torso_pose,
     initial_qpos=initial_qpos,
     kinematics={"thigh": THIGH, "shin": SHIN},
+    experiments=ExperimentDefaults(
+        train={
+            "iterations": 40,
+            "run_dir": "runs/rabbit",
+            "ars": {"n_directions": 16, "tracks_per_direction": 2, "episode_seconds": 10.0},
+        },
+        # a coarse grid up to about 10 body weights (32 kg) per second of push
+        push_forces_n=(5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, 100.0, 130.0, 160.0)
+        + (200.0, 250.0, 300.0, 400.0, 500.0, 650.0, 800.0, 1000.0),
+        push_durations_s=(0.05, 0.1, 0.25, 0.5),
+        push_phases=8,
+        push_tests=(
+            *(
+                dict(
+                    name=f"{fx:+g}N_0.25s_7deg",
+                    track="0:1,7:30",
+                    t=4.0,
+                    fx=fx,
+                    fy=0.0,
+                    dur=0.25,
+                    seconds=10.0,
+                    claim="recovers by taking back-steps (Fig. 4 left/centre)",
+                )
+                for fx in (5.0, -5.0)
+            ),
+            dict(
+                name="10N_impulse_flat",
+                track="0:1",
+                t=4.0,
+                fx=10.0,
+                fy=0.0,
+                dur=0.1,
+                seconds=10.0,
+                claim="recovers from ~12 deg of torso pitch (Fig. 4 right)",
+            ),
+            dict(
+                name="-100N_0.25s_7deg",
+                track="0:1,7:30",
+                t=4.0,
+                fx=-100.0,
+                fy=0.0,
+                dur=0.25,
+                seconds=10.0,
+                claim="(not the paper's: a backward push large enough for back-steps)",
+            ),
+        ),
+        slope_sweep_seconds=20.0,
+        acceptance_min_distance_m=4.0,
+        report_slope_walks=(("11 deg incline, plateau, decline", "0:1,11:3,0:2,-11:3,0:3"),),
+        report_slope_claim="Fig. 3 left: Rabbit on an 11 deg track (incline, plateau, decline) "
+        "keeps its torso regulated; slower up-slope, faster down-slope",
+        report_matched_push_deg=12.0,
+        paper_n_params="9 (3x3)",
+    ),
 )
