@@ -25,57 +25,11 @@ import optax
 from flax import struct
 
 from lmpc_jax import policy
-from lmpc_jax.tracks import sample_tracks
+from lmpc_jax.world.pushes import PushConfig
 
-
-def _check_range(name, rng, lo, hi, unit):
-    a, b = rng
-    if not (all(isinstance(v, (int, float)) for v in rng) and lo <= a <= b <= hi):
-        raise ValueError(
-            f"{name}={tuple(rng)!r} must be low <= high within [{lo:g}, {hi:g}] {unit}"
-        )
-
-
-@dataclasses.dataclass(frozen=True)
-class PushConfig:
-    """Random pushes in training episodes (domain randomisation against disturbances).
-
-    A pushed episode gets one world-frame force on the torso, (fx, fy) uniform in the
-    ranges, lasting `duration_s`, starting at `start_s` (uniform). The +/- rollouts of a
-    direction share their pushes, as they share tracks and initial states."""
-
-    probability: float = 0.0
-    """share of training episodes that get a push (0: none, the paper's training)"""
-    fx_n: tuple[float, float] = (-150.0, 130.0)
-    """range of the longitudinal force (N)"""
-    fy_n: tuple[float, float] = (-50.0, 50.0)
-    """range of the lateral force (N)"""
-    duration_s: tuple[float, float] = (0.1, 0.3)
-    """range of the push duration (s)"""
-    start_s: tuple[float, float] = (1.0, 5.0)
-    """range of the push start time (s)"""
-
-    def __post_init__(self):
-        if not (isinstance(self.probability, (int, float)) and 0.0 <= self.probability <= 1.0):
-            raise ValueError(f"pushes.probability={self.probability!r} must be in [0, 1]")
-        _check_range("pushes.fx_n", self.fx_n, -1000.0, 1000.0, "N")
-        _check_range("pushes.fy_n", self.fy_n, -1000.0, 1000.0, "N")
-        _check_range("pushes.duration_s", self.duration_s, 1e-3, 60.0, "s")
-        _check_range("pushes.start_s", self.start_s, 0.0, 600.0, "s")
-
-
-def sample_pushes(cfg: PushConfig, key, shape):
-    """Pushes (*shape, 1, 4) rows (t0 s, fx N, fy N, dur s); t0 = inf where none."""
-    k_on, k_t, k_f, k_d = jax.random.split(key, 4)
-    on = jax.random.uniform(k_on, shape) < cfg.probability
-    t0 = jax.random.uniform(k_t, shape, minval=cfg.start_s[0], maxval=cfg.start_s[1])
-    u = jax.random.uniform(k_f, shape + (2,))
-    lo = jnp.asarray([cfg.fx_n[0], cfg.fy_n[0]])
-    hi = jnp.asarray([cfg.fx_n[1], cfg.fy_n[1]])
-    f = lo + u * (hi - lo)
-    dur = jax.random.uniform(k_d, shape, minval=cfg.duration_s[0], maxval=cfg.duration_s[1])
-    row = jnp.concatenate([jnp.where(on, t0, jnp.inf)[..., None], f, dur[..., None]], -1)
-    return row[..., None, :]
+#: optax optimizers an ARS run can use (`ARSConfig.optimizer`): the update direction
+#: (the ARS estimate of the gradient of the return) is fed to them as a gradient
+OPTIMIZERS = ("sgd", "momentum", "adam")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +49,11 @@ class ARSConfig:
     a = a0 + K (s - mu) is unchanged (the update still happens in whitened space);
     False is plain ARS V2, where a change of statistics changes the policy"""
     pushes: PushConfig = PushConfig()
-    """random pushes in the training episodes (off by default)"""
+    """random pushes in the training episodes (off by default; sampled by the world,
+    `lmpc_jax.world.sample`, not by ARS)"""
+    optimizer: str = "sgd"
+    """optax optimizer of the update: sgd (the paper's ARS step), momentum (sgd, 0.9) or
+    adam"""
     mirror_symmetric: bool = False
     """search only left-right mirror-symmetric policies (robots with a `mirror`): the
     perturbations, hence the updates, are projected onto K = P_a K P_s, so a symmetric
@@ -110,6 +68,10 @@ class ARSConfig:
             )
         if not (self.episode_seconds > 0 and self.episode_seconds <= 600):
             raise ValueError(f"episode_seconds={self.episode_seconds!r} must be in (0, 600] s")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(
+                f"optimizer={self.optimizer!r} is unknown; choose one of: {', '.join(OPTIMIZERS)}"
+            )
 
 
 @struct.dataclass
@@ -163,8 +125,16 @@ class ARSState:
     iteration: jax.Array
 
 
-def make_optimizer(lr):
-    return optax.inject_hyperparams(optax.sgd)(learning_rate=lr)
+def make_optimizer(lr, name: str = "sgd"):
+    """The optax transformation of `ARSConfig.optimizer` with an injectable learning rate
+    (so `ARSHyper.lr` can be data, e.g. vmapped in a sweep)."""
+    if name == "sgd":
+        return optax.inject_hyperparams(optax.sgd)(learning_rate=lr)
+    if name == "momentum":
+        return optax.inject_hyperparams(optax.sgd)(learning_rate=lr, momentum=0.9)
+    if name == "adam":
+        return optax.inject_hyperparams(optax.adam)(learning_rate=lr)
+    raise ValueError(f"optimizer {name!r} is unknown; choose one of: {', '.join(OPTIMIZERS)}")
 
 
 def merge_stats(stats: ObsStats, n, s1, s2, center) -> ObsStats:
@@ -194,95 +164,16 @@ def renormalise(params, mu, sigma, preserve: bool):
     return policy.with_gains(new, K)
 
 
-def rollout(env, params, track, joint_noise, n_steps: int):
-    """One episode of the linear policy: per-rollout sums only (memory is O(1) in length).
-
-    joint_noise (nu,): initial joint offsets (rad); `track` may carry the episode's
-    "pushes" (P, 4) (see `sample_pushes`). Returns dict: ret, fell (bool), distance (m),
-    alive steps, obs sums s1, s2 about params['mu'].
-    """
-    pushes = track.get("pushes")
-    track = {k: v for k, v in track.items() if k != "pushes"}
-    kw = {} if pushes is None else {"pushes": pushes}  # envs without pushes keep working
-    state = env.reset(jax.random.PRNGKey(0), track, joint_noise=joint_noise, **kw)
-    n_obs = state.obs.shape[-1]
-
-    def body(carry, _):
-        st, acc = carry
-        alive = acc["alive"]
-        obs = st.obs
-        new = env.policy_step(st, params)
-        fell_now = new.done > 0
-        r = jnp.where(alive, new.reward, 0.0)
-        dev = jnp.where(alive, obs - params["mu"], 0.0)
-        acc = {
-            "ret": acc["ret"] + r,
-            "alive": alive & ~fell_now,
-            "steps": acc["steps"] + alive.astype(jnp.int32),
-            "s1": acc["s1"] + dev,
-            "s2": acc["s2"] + dev * dev,
-            "distance": jnp.where(alive, new.metrics["distance"], acc["distance"]),
-        }
-        # a fallen robot is frozen: its (possibly non-finite) state is never used again
-        st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
-        return (st, acc), None
-
-    acc0 = {
-        "ret": jnp.zeros(()),
-        "alive": jnp.ones((), bool),
-        "steps": jnp.zeros((), jnp.int32),
-        "s1": jnp.zeros(n_obs),
-        "s2": jnp.zeros(n_obs),
-        "distance": jnp.zeros(()),
-    }
-    (_, acc), _ = jax.lax.scan(body, (state, acc0), None, length=n_steps)
-    finite = jnp.isfinite(acc["ret"])
-    return {
-        "ret": jnp.where(finite, acc["ret"], 0.0),
-        "fell": ~acc["alive"],
-        "distance": jnp.where(jnp.isfinite(acc["distance"]), acc["distance"], 0.0),
-        "steps": acc["steps"],
-        "s1": jnp.where(jnp.isfinite(acc["s1"]), acc["s1"], 0.0),
-        "s2": jnp.where(jnp.isfinite(acc["s2"]), acc["s2"], 0.0),
-    }
-
-
-def batched_rollouts(env, params_batch, tracks, joint_noise, n_steps):
-    """vmap of `rollout` over a flat batch: params (R, ...), tracks (R, ...), noise (R, nu).
-
-    With several devices the batch is sharded over them (padded to a multiple of their
-    count); results are identical to one device's.
-    """
-    n_dev = jax.device_count()
-    R = joint_noise.shape[0]
-    fn = jax.vmap(lambda p, t, z: rollout(env, p, t, z, n_steps))
-    if n_dev == 1:
-        return fn(params_batch, tracks, joint_noise)
-    from jax.sharding import PartitionSpec
-
-    pad = (-R) % n_dev
-    mesh = jax.make_mesh((n_dev,), ("rollouts",), axis_types=(jax.sharding.AxisType.Auto,))
-
-    def prep(x):
-        return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
-
-    args = jax.tree_util.tree_map(prep, (params_batch, tracks, joint_noise))
-    # each device rolls out its share independently: no communication inside the episode
-    spec = PartitionSpec("rollouts")
-    out = jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(*args)
-    return jax.tree_util.tree_map(lambda x: x[:R], out)
-
-
 def n_episode_steps(env, cfg: ARSConfig) -> int:
     return max(1, int(round(cfg.episode_seconds / env.dt)))
 
 
-def init_state(params, key, lr) -> ARSState:
+def init_state(params, key, lr, optimizer: str = "sgd") -> ARSState:
     """ARS state from (numpy or jax) policy params."""
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
     n = params["mu"].shape[0]
     stats = ObsStats(count=jnp.zeros(()), mean=params["mu"], m2=jnp.zeros(n))
-    opt_state = make_optimizer(lr).init(params["M"])
+    opt_state = make_optimizer(lr, optimizer).init(params["M"])
     return ARSState(
         params=params,
         obs_stats=stats,
@@ -292,8 +183,13 @@ def init_state(params, key, lr) -> ARSState:
     )
 
 
-#: initial joint offsets of training episodes: uniform in +-JOINT_NOISE rad
-JOINT_NOISE = 0.01
+def state_template(params, optimizer: str = "sgd"):
+    """The abstract ARSState (shapes and dtypes, `jax.eval_shape`) of a run from `params`:
+    the target structure for restoring its checkpoints."""
+    return jax.eval_shape(
+        lambda p: init_state(p, jax.random.PRNGKey(0), 0.03, optimizer),
+        jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.float32), params),
+    )
 
 
 def mirror_project(M, mirror):
@@ -304,13 +200,14 @@ def mirror_project(M, mirror):
     return 0.5 * (M + mirrored)
 
 
-def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSHyper, mirror=None):
-    """Sample an iteration's directions, tracks and initial states.
+def ask(cfg: ARSConfig, state: ARSState, hyper: ARSHyper, mirror=None):
+    """The iteration's directions and the flat batch of perturbed policies.
 
-    Returns (key, deltas (N, m, n), flat batch of R = (2N+1) T rollouts: params, tracks
-    (with their "pushes" when cfg.pushes is on), joint noise (R, nu)). Rollout order:
-    +delta_0..N-1 (T tracks each), -delta_0..N-1, then the unperturbed M; a direction's
-    +/- share tracks, pushes and initial states.
+    Returns (asked, params (R, ...), world_keys): `asked` = (key, deltas (N, m, n)) for
+    `tell`; R = (2N+1) T rollouts in the order +delta_0..N-1 (T episodes each),
+    -delta_0..N-1, then the unperturbed M; `world_keys` = (k_tracks, k_starts), from which
+    the world sampler (`lmpc_jax.world.sample`) draws the (N+1, T) episode worlds that a
+    direction's +/- rollouts share (`rollout_worlds` puts them in rollout order).
     """
     N, T = cfg.n_directions, cfg.tracks_per_direction
     params = state.params
@@ -321,27 +218,28 @@ def ask(cfg: ARSConfig, pool, start_range, nu: int, state: ARSState, hyper: ARSH
         if mirror is None:
             raise ValueError("mirror_symmetric needs a robot with a `mirror` description")
         deltas = mirror_project(deltas, mirror)
-    tracks = sample_tracks(k_trk, pool, (N + 1, T), start_range)
-    noise = jax.random.uniform(k_rst, (N + 1, T, nu), minval=-JOINT_NOISE, maxval=JOINT_NOISE)
     Ms = jnp.concatenate([M + hyper.noise * deltas, M - hyper.noise * deltas, M[None]], 0)
-    which = jnp.concatenate([jnp.arange(N), jnp.arange(N), jnp.array([N])])  # (2N+1,)
     R = (2 * N + 1) * T
-    rows = jnp.repeat(which, T)
-    cols = jnp.tile(jnp.arange(T), 2 * N + 1)
-    if cfg.pushes.probability > 0:  # its own key: the other samples are those without pushes
-        k_push = jax.random.fold_in(k_rst, 1)
-        tracks = {**tracks, "pushes": sample_pushes(cfg.pushes, k_push, (N + 1, T))}
-    trk_flat = jax.tree_util.tree_map(lambda a: a[rows, cols], tracks)
     pb = {k: jnp.broadcast_to(v, (R,) + v.shape) for k, v in params.items() if k != "M"}
     pb["M"] = jnp.repeat(Ms, T, axis=0)
-    return key, deltas, pb, trk_flat, noise[rows, cols]
+    return (key, deltas), pb, (k_trk, k_rst)
 
 
-def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, key, deltas, out):
-    """The ARS update from the rollouts' sums `out` (each (R, ...)), then the statistics.
+def rollout_worlds(cfg: ARSConfig, worlds):
+    """Worlds (N+1, T, ...) -> the flat rollout order of `ask` (R, ...): a direction's +
+    and - rollouts get the same worlds, the unperturbed policy the last row."""
+    N, T = cfg.n_directions, cfg.tracks_per_direction
+    which = jnp.concatenate([jnp.arange(N), jnp.arange(N), jnp.array([N])])  # (2N+1,)
+    rows = jnp.repeat(which, T)
+    cols = jnp.tile(jnp.arange(T), 2 * N + 1)
+    return jax.tree_util.tree_map(lambda a: a[rows, cols], worlds)
 
-    Returns (new_state, metrics dict of scalars).
+
+def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, asked, out):
+    """The ARS update from the rollouts' sums `out` (each (R, ...): ret, steps, s1, s2,
+    fell, distance), then the statistics. Returns (new_state, metrics dict of scalars).
     """
+    key, deltas = asked
     N, T = cfg.n_directions, cfg.tracks_per_direction
     params = state.params
     M = params["M"]
@@ -358,7 +256,7 @@ def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, key, delta
     step = jnp.tensordot(sel * (r_plus - r_minus), deltas, axes=1) / (b * sigma_r)
     ok = jnp.all(jnp.isfinite(step))
     step = jnp.where(ok, step, 0.0)
-    opt = make_optimizer(hyper.lr)
+    opt = make_optimizer(hyper.lr, cfg.optimizer)
     opt_state = state.opt_state
     opt_state = opt_state._replace(hyperparams={**opt_state.hyperparams, "learning_rate": hyper.lr})
     updates, new_opt_state = opt.update(-step, opt_state, M)
@@ -399,27 +297,21 @@ def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, key, delta
     return new_state, metrics
 
 
-def iteration(env, cfg: ARSConfig, pool, start_range, std_floor, state: ARSState, hyper: ARSHyper):
-    """One ARS iteration (jit it whole): ask, rollouts vmapped and scanned in MJX, tell.
+def iteration(env, cfg: ARSConfig, sample_worlds, std_floor, state: ARSState, hyper: ARSHyper):
+    """One ARS iteration on MJX (jit it whole): ask, the worlds, the episodes (vmapped and
+    scanned, `lmpc_jax.episode.mjx`), tell. sample_worlds(world_keys, shape) -> worlds.
 
     Returns (new_state, metrics dict of scalars).
     """
+    from lmpc_jax.episode import mjx as episode
+
     mirror = getattr(getattr(env, "robot", None), "mirror", None)
-    key, deltas, pb, trk, noise = ask(cfg, pool, start_range, env.nu, state, hyper, mirror)
-    out = batched_rollouts(env, pb, trk, noise, n_episode_steps(env, cfg))
-    return tell(cfg, std_floor, state, hyper, key, deltas, out)
-
-
-def warmup_batch(params, key, pool, start_range, n_rollouts: int, nu: int):
-    """A batch of episodes of one policy (to warm-start the observation statistics).
-
-    Returns (params (R, ...), tracks (R, ...), joint noise (R, nu)).
-    """
-    k1, k2 = jax.random.split(key)
-    tracks = sample_tracks(k1, pool, (n_rollouts,), start_range)
-    noise = jax.random.uniform(k2, (n_rollouts, nu), minval=-JOINT_NOISE, maxval=JOINT_NOISE)
-    pb = {k: jnp.broadcast_to(v, (n_rollouts,) + v.shape) for k, v in params.items()}
-    return pb, tracks, noise
+    asked, pb, world_keys = ask(cfg, state, hyper, mirror)
+    worlds = rollout_worlds(
+        cfg, sample_worlds(world_keys, (cfg.n_directions + 1, cfg.tracks_per_direction))
+    )
+    out = episode.batched(env, pb, worlds, n_episode_steps(env, cfg))
+    return tell(cfg, std_floor, state, hyper, asked, out)
 
 
 def stats_of(out, center) -> ObsStats:

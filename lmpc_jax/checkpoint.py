@@ -58,7 +58,8 @@ def latest_step(directory: str):
 
 
 def restore(directory: str, template, log=print):
-    """Restore the newest readable checkpoint into the structure of `template` (ARSState).
+    """Restore the newest readable checkpoint into the structure of `template` (an ARSState
+    of arrays or an abstract one, `ars.state_template`).
 
     Returns (state, step), or (None, None) if there is no checkpoint. Damaged steps are
     skipped with a message.
@@ -72,7 +73,7 @@ def restore(directory: str, template, log=print):
     mgr = _manager(directory)
     steps = sorted(mgr.all_steps(), reverse=True)
     abstract = jax.tree_util.tree_map(
-        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), _tree(template)
+        lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), _tree(template)
     )
     try:
         for step in steps:

@@ -2,7 +2,8 @@
 
 This is what a robot's computer runs: `control.control_step` (the same code that is jitted
 in training) on numpy arrays, the phase clock, the support-plane estimate, and the joint
-PD law (applied by the model's actuators every physics substep).
+PD law (applied by the model's actuators every physics substep). The episode is the
+MuJoCo C batch episode (`lmpc_jax.episode.cpu`) with a batch of one.
 
     from lmpc_jax import deploy
     runner = deploy.Runner.from_file("policies/rabbit_slopes.json")
@@ -17,10 +18,11 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from lmpc_jax import control, terrain
+from lmpc_jax import terrain
+from lmpc_jax.episode.cpu import Episodes
 from lmpc_jax.policy_file import load_policy
 from lmpc_jax.robots import get_robot
-from lmpc_jax.scenario import Push, push_force
+from lmpc_jax.world.pushes import Push, push_rows
 
 
 @dataclass
@@ -49,78 +51,37 @@ class Result:
         }
 
 
-def fallen(robot, pose, ground_z) -> bool:
-    term = robot.termination
-    h = pose["z"] - ground_z
-    return bool(
-        abs(pose["pitch"]) > term.max_abs_pitch
-        or abs(pose["roll"]) > term.max_abs_roll
-        or h < term.min_height
-        or h > term.max_height
-    )
+TRACE_KEYS = ("t", "x", "z", "pitch", "roll", "yaw", "ground", "support_pitch", "action", "obs")
+
+
+def _batch_of_one(controller):
+    """A single-robot controller (e.g. the compiled C one) as a batched one (R = 1)."""
+
+    def step(robot, params, ctrl_state, s, dt):
+        one = {k: np.asarray(v)[0] for k, v in params.items()}
+        c1 = {k: np.asarray(v)[0] for k, v in ctrl_state.items()}
+        s1 = {k: np.asarray(v)[0] for k, v in s.items()}
+        targets, c1, obs, action = controller(robot, one, c1, s1, dt)
+        c = {k: np.asarray(v)[None] for k, v in c1.items()}
+        return np.asarray(targets)[None], c, np.asarray(obs)[None], np.asarray(action)[None]
+
+    return step
 
 
 class Runner:
-    """Runs a policy (numpy params) on a robot in MuJoCo C."""
+    """Runs a policy (numpy params) on a robot in MuJoCo C: a batch of one episode."""
 
     def __init__(self, robot, params, model: mujoco.MjModel | None = None):
         self.robot = robot
         self.params = {k: np.asarray(v, np.float64) for k, v in params.items()}
-        self.model = robot.load_model() if model is None else model
-        self.dt = robot.control_dt(self.model)
-        m = self.model
-        self.foot_sites = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites
-        ]
-        self.patch_mocap = [
-            m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)]
-            for n in robot.patch_bodies
-        ]
-        self.torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
-        self._kp = m.actuator_gainprm[:, 0].copy()
-        self._bias = m.actuator_biasprm[:, 1:3].copy()
-
-    def set_gain_scale(self, scale):
-        """Multiply the actuators' kp and kd by `scale` (nu,) (None: nominal gains)."""
-        m = self.model
-        if scale is None:
-            m.actuator_gainprm[:, 0] = self._kp
-            m.actuator_biasprm[:, 1:3] = self._bias
-            return
-        scale = np.asarray(scale, np.float64)
-        m.actuator_gainprm[:, 0] = self._kp * scale
-        m.actuator_biasprm[:, 1:3] = self._bias * scale[:, None]
+        self.episodes = Episodes(robot, model)
+        self.model = self.episodes.model
+        self.dt = self.episodes.dt
 
     @classmethod
     def from_file(cls, path: str):
         pol = load_policy(path)
         return cls(get_robot(pol.robot), pol.params)
-
-    def reset(self, data, track_bp, joint_noise=None):
-        mujoco.mj_resetData(self.model, data)
-        z0 = float(terrain.height(track_bp, np.asarray(0.0)))
-        slope0 = float(terrain.slope_at(track_bp, np.asarray(0.0)))
-        data.qpos[:] = self.robot.initial_qpos(np.asarray(0.0), np.asarray(z0), np.asarray(slope0))
-        if joint_noise is not None:
-            data.qpos[self.model.nq - self.model.nu :] += np.asarray(joint_noise)
-        self.place_patches(data, track_bp)
-        mujoco.mj_forward(self.model, data)
-        self.place_patches(data, track_bp)
-
-    def place_patches(self, data, track_bp, planes=None):
-        """Put each foot's support patch on the track's plane under it (the plane its sole
-        rests on where it spans a kink, `terrain.support_plane`)."""
-        foot_x = data.site_xpos[self.foot_sites, 0]
-        h = self.robot.foot_half_length
-        if planes is None or (
-            h > 0 and np.min(np.abs(foot_x[:, None] - track_bp["x"][None, :])) < h
-        ):
-            pos, quat, _ = terrain.support_plane(track_bp, foot_x, h)
-        else:  # the same planes, from the track's table (cheaper per substep)
-            idx = terrain.segment_index(track_bp, foot_x)
-            pos, quat = planes[0][idx], planes[1][idx]
-        data.mocap_pos[self.patch_mocap] = pos
-        data.mocap_quat[self.patch_mocap] = quat
 
     def run(
         self,
@@ -128,94 +89,60 @@ class Runner:
         seconds: float,
         pushes: tuple[Push, ...] = (),
         record: bool = False,
-        stop_on_fall: bool = True,
         joint_noise=None,
         controller=None,
+        watch=None,
     ) -> Result:
-        """Simulate `seconds` of walking on `track` (Track or spec string).
+        """Simulate `seconds` of walking on `track` (Track or spec string), stopping at a
+        fall. joint_noise: initial joint offsets (nu,) (None: none).
 
-        controller: replaces `control.control_step` (same signature and return value),
-        e.g. a compiled C controller (`lmpc_jax.codegen_c.CController`); None = numpy.
+        controller: replaces `control.control_step` for one robot (same signature and
+        return value), e.g. a compiled C controller (`lmpc_jax.codegen_c.CController`);
+        None = numpy. watch(batch): called before every physics substep (rendering).
         """
-        step = control.control_step if controller is None else controller
         if isinstance(track, str):
             track = terrain.parse_track(track)
         bp = terrain.breakpoints(track)
-        planes = terrain.segment_planes(bp)
-        m, robot = self.model, self.robot
-        data = mujoco.MjData(m)
-        self.reset(data, bp, joint_noise)
-        cstate = control.initial_state(robot.n_legs, xp=np)
-        n_ctrl = int(round(seconds / self.dt))
-        x_start = float(robot.torso_pose(data.qpos, data.qvel)["x"])
-        max_pitch = max_roll = max_y = 0.0
-        fell, t_end = False, 0.0
-        trace = (
-            {
-                k: []
-                for k in (
-                    "t",
-                    "x",
-                    "z",
-                    "pitch",
-                    "roll",
-                    "yaw",
-                    "ground",
-                    "support_pitch",
-                    "action",
-                    "obs",
-                )
-            }
-            if record
-            else {}
+        robot, nu = self.robot, self.model.nu
+        world = {
+            "track": {k: v[None] for k, v in bp.items()},
+            "joint_noise": np.zeros((1, nu))
+            if joint_noise is None
+            else np.reshape(np.asarray(joint_noise, np.float64), (1, nu)),
+        }
+        if pushes:
+            world["pushes"] = push_rows(pushes)[None]
+        trace = {k: [] for k in TRACE_KEYS} if record else {}
+
+        def on_step(k, r):
+            trace["t"].append(r["t"])
+            for key in ("x", "z", "pitch", "roll", "yaw"):
+                trace[key].append(float(r["pose"][key][0]))
+            trace["ground"].append(float(r["ground"][0]))
+            trace["support_pitch"].append(float(r["ctrl"]["support_pitch"][0]))
+            trace["action"].append(np.asarray(r["action"][0]).tolist())
+            trace["obs"].append(np.asarray(r["obs"][0]).tolist())
+
+        params = {k: v[None] for k, v in self.params.items()}
+        out = self.episodes.run(
+            params,
+            world,
+            max(1, int(round(seconds / self.dt))),
+            controller=None if controller is None else _batch_of_one(controller),
+            watch=watch,
+            on_step=on_step if record else None,
         )
-        for k in range(n_ctrl):
-            s = control.read_sensors(
-                robot, bp, data.qpos, data.qvel, data.site_xpos[self.foot_sites]
-            )
-            if robot.actuator_gain_scale is not None:
-                self.set_gain_scale(control.gain_scale(robot, cstate, s))
-            targets, cstate, obs, action = step(robot, self.params, cstate, s, self.dt)
-            data.ctrl[:] = targets
-            for _ in range(robot.n_substeps):
-                self.place_patches(data, bp, planes)
-                if pushes:
-                    data.xfrc_applied[self.torso, :3] = push_force(pushes, data.time)
-                mujoco.mj_step(m, data)
-            pose = robot.torso_pose(data.qpos, data.qvel)
-            ground = float(terrain.height(bp, np.asarray(pose["x"])))
-            t_end = (k + 1) * self.dt
-            finite = bool(np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
-            if finite:
-                max_pitch = max(max_pitch, abs(float(pose["pitch"])))
-                max_roll = max(max_roll, abs(float(pose["roll"])))
-                max_y = max(max_y, abs(float(pose["y"])))
-            if record:
-                trace["t"].append(t_end)
-                for key in ("x", "z", "pitch", "roll", "yaw"):
-                    trace[key].append(float(pose[key]))
-                trace["ground"].append(ground)
-                trace["support_pitch"].append(float(cstate["support_pitch"]))
-                trace["action"].append(np.asarray(action).tolist())
-                trace["obs"].append(np.asarray(obs).tolist())
-            if not finite or fallen(robot, pose, ground):
-                fell = True
-                if stop_on_fall:
-                    break
-        if robot.actuator_gain_scale is not None:
-            self.set_gain_scale(None)
-        pose = robot.torso_pose(data.qpos, data.qvel)
-        x_end = float(pose["x"]) if math.isfinite(float(pose["x"])) else x_start
-        dist = x_end - x_start
+        t_end = float(out["steps"][0]) * self.dt
+        dist = float(out["distance"][0])
         return Result(
             robot=robot.name,
             backend="mujoco",
-            fell=fell,
+            fell=bool(out["fell"][0]),
             time_s=t_end,
             distance_m=dist,
             mean_speed_mps=dist / t_end if t_end > 0 else 0.0,
-            max_abs_pitch_deg=math.degrees(max_pitch),
-            max_abs_roll_deg=math.degrees(max_roll),
-            max_abs_y_m=max_y,
+            max_abs_pitch_deg=math.degrees(float(out["max_abs_pitch"][0])),
+            max_abs_roll_deg=math.degrees(float(out["max_abs_roll"][0])),
+            max_abs_y_m=float(out["max_abs_y"][0]),
             trace=trace,
         )

@@ -21,12 +21,10 @@ import mujoco
 import numpy as np
 from brax.envs.base import State
 
-from lmpc_jax import control, terrain
+from lmpc_jax import control
 from lmpc_jax.reward import reward_and_done
-from lmpc_jax.scenario import push_rows_force
-
-#: padded number of pushes an episode can carry
-MAX_PUSHES = 4
+from lmpc_jax.world import actuators, contact, sensors, start
+from lmpc_jax.world.pushes import MAX_PUSHES, push_rows_force
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -53,7 +51,9 @@ class LmpcEnv:
                 for n in robot.patch_bodies
             ]
         )
-        torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        torso = mujoco.mj_name2id(
+            model, mujoco.mjtObj.mjOBJ_BODY, getattr(robot, "torso_body", "torso")
+        )
         return cls(
             robot=robot,
             model=model,
@@ -71,8 +71,7 @@ class LmpcEnv:
 
     # -- physics ------------------------------------------------------------------
     def _place_patches(self, d, track):
-        foot_x = d.site_xpos[self.foot_sites, 0]
-        pos, quat, _ = terrain.support_plane(track, foot_x, self.robot.foot_half_length)
+        pos, quat = contact.patch_poses(self.robot, track, d.site_xpos[self.foot_sites, 0])
         return d.replace(
             mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
             mocap_quat=d.mocap_quat.at[self.patch_mocap].set(quat),
@@ -84,34 +83,33 @@ class LmpcEnv:
         return d.replace(xfrc_applied=xfrc)
 
     def _sensors(self, d, track):
-        return control.read_sensors(self.robot, track, d.qpos, d.qvel, d.site_xpos[self.foot_sites])
+        return sensors.read_sensors(self.robot, track, d.qpos, d.qvel, d.site_xpos[self.foot_sites])
 
     def _model_with_gains(self, scale):
         """The MJX model with the actuators' kp and kd multiplied by `scale` (nu,)."""
         m = self.mjx_model
         if scale is None:
             return m
-        gain = m.actuator_gainprm.at[:, 0].multiply(scale)
-        bias = m.actuator_biasprm.at[:, 1].multiply(scale).at[:, 2].multiply(scale)
-        return m.replace(actuator_gainprm=gain, actuator_biasprm=bias)
+        kp, bias = actuators.scaled_gains(*actuators.nominal_gains(m), scale)
+        return m.replace(
+            actuator_gainprm=m.actuator_gainprm.at[:, 0].set(kp),
+            actuator_biasprm=m.actuator_biasprm.at[:, 1:3].set(bias),
+        )
 
     # -- API ----------------------------------------------------------------------
     def reset(self, key, track, pushes=None, joint_noise=None) -> State:
         """Start of an episode on `track` (breakpoint dict of jax arrays).
 
         The robot stands at x = 0 at phase 0. `key` perturbs the joints slightly
-        (uniform +-0.01 rad) unless `joint_noise` (nu,) gives the offsets. `pushes`:
-        (MAX_PUSHES, 4) rows of (t, fx, fy, dur), unused rows with t = inf.
+        (uniform +-world.start.JOINT_NOISE rad) unless `joint_noise` (nu,) gives the
+        offsets. `pushes`: (MAX_PUSHES, 4) rows of (t, fx, fy, dur), unused rows with t = inf.
         """
         robot = self.robot
         track = jax.tree_util.tree_map(jnp.asarray, track)
-        z0 = terrain.height(track, jnp.asarray(0.0))
-        s0 = terrain.slope_at(track, jnp.asarray(0.0))
-        qpos = robot.initial_qpos(jnp.asarray(0.0), z0, s0)
         nu = self.model.nu
         if joint_noise is None:
-            joint_noise = jax.random.uniform(key, (nu,), minval=-0.01, maxval=0.01)
-        qpos = qpos.at[self.model.nq - nu :].add(jnp.asarray(joint_noise))
+            joint_noise = start.sample_joint_noise(key, (nu,))
+        qpos = start.initial_qpos(robot, track, jnp.asarray(joint_noise), self.model.nq, nu)
         d = mjx.make_data(self.mjx_model)
         d = d.replace(qpos=qpos)
         d = mjx.forward(self.mjx_model, d)

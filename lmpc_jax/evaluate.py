@@ -1,9 +1,9 @@
 """Scenarios (a track, pushes, a length of time) -> metrics, in either backend.
 
-`mujoco`: the CPU runtime (`lmpc_jax.deploy`, C physics, numpy controller).
-`mjx`: the training environment (`lmpc_jax.env`, MJX physics, jitted controller).
-Both start from the same standing pose (plus the same joint offsets when a seed is given)
-and stop at the first fall, so their figures compare directly.
+`mujoco`: the CPU runtime (`lmpc_jax.deploy`: the MuJoCo C episode, numpy controller).
+`mjx`: the MJX episode (`lmpc_jax.episode.mjx`, jitted controller), a batch of scenarios
+in one compiled call. Both start from the same standing pose (plus the same joint offsets
+when a seed is given) and stop at the first fall, so their figures compare directly.
 """
 
 from __future__ import annotations
@@ -13,17 +13,18 @@ import math
 import numpy as np
 
 from lmpc_jax import terrain
-from lmpc_jax.scenario import Push
+from lmpc_jax.world.pushes import MAX_PUSHES, Push, push_rows
+from lmpc_jax.world.start import seeded_joint_noise
 
 BACKENDS = ("mujoco", "mjx")
 MAX_SECONDS = 3600.0
+#: what an evaluation reports (max_abs_pitch / roll over the whole walk)
+EVAL_METRICS = ("steps", "distance", "max_abs_pitch", "max_abs_roll", "max_abs_y")
 
 
 def joint_noise(seed, nu: int):
     """Initial joint offsets (rad) for a seeded evaluation; None without a seed."""
-    if seed is None:
-        return None
-    return np.random.default_rng(seed).uniform(-0.01, 0.01, size=nu)
+    return None if seed is None else seeded_joint_noise(seed, nu)
 
 
 def check_seconds(seconds) -> float:
@@ -34,6 +35,22 @@ def check_seconds(seconds) -> float:
     if not math.isfinite(s) or s <= 0 or s > MAX_SECONDS:
         raise ValueError(f"--seconds {seconds!r} must be a finite number in (0, {MAX_SECONDS:g}]")
     return s
+
+
+def summary(robot, backend: str, fell, steps, dt, distance, max_pitch, max_roll) -> dict:
+    """The metrics dict of one episode (angles in rad in, deg out)."""
+    t = float(steps) * dt
+    dist = float(distance)
+    return {
+        "robot": robot.name,
+        "backend": backend,
+        "fell": bool(fell),
+        "time_s": round(t, 4),
+        "distance_m": round(dist, 4),
+        "mean_speed_mps": round(dist / t, 4) if t > 0 else 0.0,
+        "max_abs_pitch_deg": round(math.degrees(float(max_pitch)), 3),
+        "max_abs_roll_deg": round(math.degrees(float(max_roll)), 3),
+    }
 
 
 def evaluate(
@@ -66,6 +83,20 @@ def evaluate_mjx(robot, params, track, seconds, pushes=(), seed=None) -> dict:
     return evaluate_mjx_batch(robot, params, [track], seconds, [tuple(pushes)], [seed])[0]
 
 
+def mjx_worlds(tracks, pushes, seeds, nu: int) -> dict:
+    """Stacked worlds of scenarios: tracks padded to the longest, pushes padded to
+    MAX_PUSHES rows, joint offsets from the seeds (zeros for None)."""
+    k = max(len(t.segments) for t in tracks)
+    for ps in pushes:
+        if len(ps) > MAX_PUSHES:
+            raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(ps)}")
+    return {
+        "track": terrain.stack_tracks(tracks, k),
+        "pushes": np.stack([push_rows(ps, MAX_PUSHES) for ps in pushes]),
+        "joint_noise": np.stack([seeded_joint_noise(s, nu) for s in seeds]),
+    }
+
+
 def evaluate_mjx_batch(robot, params, tracks, seconds, pushes=None, seeds=None) -> list[dict]:
     """Episodes of one policy on several scenarios in one compiled, vmapped MJX call.
 
@@ -75,61 +106,30 @@ def evaluate_mjx_batch(robot, params, tracks, seconds, pushes=None, seeds=None) 
     import jax
     import jax.numpy as jnp
 
-    from lmpc_jax.env import MAX_PUSHES, LmpcEnv
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import mjx as episode
 
     n = len(tracks)
     pushes = [()] * n if pushes is None else [tuple(p) for p in pushes]
     seeds = [None] * n if seeds is None else list(seeds)
     env = LmpcEnv.create(robot)
-    k = max(len(t.segments) for t in tracks)
-    bp = jax.tree_util.tree_map(jnp.asarray, terrain.stack_tracks(tracks, k))
-    push_arr = np.zeros((n, MAX_PUSHES, 4))
-    push_arr[:, :, 0] = np.inf
-    for j, ps in enumerate(pushes):
-        if len(ps) > MAX_PUSHES:
-            raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(ps)}")
-        for i, p in enumerate(ps):
-            push_arr[j, i] = (p.t, p.fx, p.fy, p.dur)
-    noise = np.stack([np.zeros(env.nu) if s is None else joint_noise(s, env.nu) for s in seeds])
+    worlds = jax.tree_util.tree_map(jnp.asarray, mjx_worlds(tracks, pushes, seeds, env.nu))
     n_steps = int(round(seconds / env.dt))
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
-
-    def episode(bp, push_arr, noise):
-        st = env.reset(jax.random.PRNGKey(0), bp, push_arr, joint_noise=noise)
-
-        def body(carry, _):
-            st, alive, steps, mp, mr, x = carry
-            new = env.policy_step(st, p)
-            pose = robot.torso_pose(new.pipeline_state.qpos, new.pipeline_state.qvel)
-            fin = jnp.isfinite(pose["pitch"]) & jnp.isfinite(pose["x"])
-            mp = jnp.where(alive & fin, jnp.maximum(mp, jnp.abs(pose["pitch"])), mp)
-            mr = jnp.where(alive & fin, jnp.maximum(mr, jnp.abs(pose["roll"])), mr)
-            x = jnp.where(alive & fin, pose["x"], x)
-            steps = steps + alive.astype(jnp.int32)
-            new_alive = alive & (new.done == 0)
-            st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
-            return (st, new_alive, steps, mp, mr, x), None
-
-        x0 = robot.torso_pose(st.pipeline_state.qpos, st.pipeline_state.qvel)["x"]
-        init = (st, jnp.ones((), bool), jnp.zeros((), jnp.int32), jnp.zeros(()), jnp.zeros(()), x0)
-        (st, alive, steps, mp, mr, x), _ = jax.lax.scan(body, init, None, length=n_steps)
-        return alive, steps, mp, mr, x - x0
-
-    out = jax.device_get(jax.jit(jax.vmap(episode))(bp, jnp.asarray(push_arr), jnp.asarray(noise)))
-    results = []
-    for alive, steps, mp, mr, dist in zip(*out, strict=True):
-        t = float(steps) * env.dt
-        dist = float(dist)
-        results.append(
-            {
-                "robot": robot.name,
-                "backend": "mjx",
-                "fell": bool(not alive),
-                "time_s": round(t, 4),
-                "distance_m": round(dist, 4),
-                "mean_speed_mps": round(dist / t, 4) if t > 0 else 0.0,
-                "max_abs_pitch_deg": round(math.degrees(float(mp)), 3),
-                "max_abs_roll_deg": round(math.degrees(float(mr)), 3),
-            }
+    run = jax.jit(
+        lambda p, w: episode.batched(env, p, w, n_steps, EVAL_METRICS, shared_params=True)
+    )
+    out = jax.device_get(run(p, worlds))
+    return [
+        summary(
+            robot,
+            "mjx",
+            out["fell"][j],
+            out["steps"][j],
+            env.dt,
+            out["distance"][j],
+            out["max_abs_pitch"][j],
+            out["max_abs_roll"][j],
         )
-    return results
+        for j in range(n)
+    ]

@@ -42,6 +42,7 @@ def sweep(
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.robots import get_robot
     from lmpc_jax.train import TrainConfig, seed_state
+    from lmpc_jax.world import sample
 
     robot = get_robot(robot_name)
     ars = ars or ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=5.0)
@@ -65,7 +66,7 @@ def sweep(
         seed_states[s] = seed_state(env, robot, cfg, pool, jax.random.PRNGKey(s), "mjx")
     states = [seed_states[c["seed"]] for c in configs]
     states = [
-        st.replace(opt_state=ars_mod.make_optimizer(c["lr"]).init(st.params["M"]))
+        st.replace(opt_state=ars_mod.make_optimizer(c["lr"], ars.optimizer).init(st.params["M"]))
         for st, c in zip(states, configs, strict=True)
     ]
     state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
@@ -74,9 +75,8 @@ def sweep(
         noise=jnp.asarray([c["noise"] for c in configs], jnp.float32),
         top_frac=jnp.asarray([c["top_frac"] for c in configs], jnp.float32),
     )
-    step = jax.jit(
-        jax.vmap(functools.partial(ars_mod.iteration, env, ars, pool, tracks.start_range_m, floor))
-    )
+    worlds = sample.sampler(pool, tracks.start_range_m, ars.pushes, env.nu)
+    step = jax.jit(jax.vmap(functools.partial(ars_mod.iteration, env, ars, worlds, floor)))
     rows = []
     it = range(iterations)
     if progress:

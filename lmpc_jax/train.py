@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from lmpc_jax.ars import ARSConfig
-from lmpc_jax.rollout import resolve_backend
+from lmpc_jax.episode import resolve_backend
 from lmpc_jax.tracks import TrackConfig
 
 
@@ -83,7 +83,7 @@ class TrainConfig:
             raise ValueError(f"top_frac={self.top_frac!r} must be in (0, 1]")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every={self.checkpoint_every!r} must be >= 1")
-        from lmpc_jax.rollout import BACKENDS
+        from lmpc_jax.episode import BACKENDS
 
         if self.backend not in BACKENDS:
             raise ValueError(
@@ -145,45 +145,41 @@ class MetricsLog:
         self._write_csv()
 
 
-def make_iteration(env, cfg: TrainConfig, pool, floor, backend: str):
+def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
     """The ARS iteration function (state, hyper) -> (state, metrics) for a backend.
 
-    mjx: the whole iteration is one jitted function. mujoco: the jitted `ask`, the
-    rollouts in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling and update.
+    mjx: the whole iteration is one jitted function. mujoco: the jitted `ask` and world
+    sampling, the episodes in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling
+    and update.
     """
     import jax
 
     from lmpc_jax import ars
 
     if backend == "mjx":
-        return jax.jit(
-            functools.partial(ars.iteration, env, cfg.ars, pool, cfg.tracks.start_range_m, floor)
-        )
-    from lmpc_jax.rollout.cpu import CpuRollouts
+        return jax.jit(functools.partial(ars.iteration, env, cfg.ars, sample_worlds, floor))
+    from lmpc_jax.episode.cpu import Episodes
+    from lmpc_jax.episode.metrics import TRAINING
 
-    cpu = CpuRollouts(env.robot, env.model)
-    ask = jax.jit(
-        functools.partial(
-            ars.ask,
-            cfg.ars,
-            pool,
-            cfg.tracks.start_range_m,
-            env.nu,
-            mirror=env.robot.mirror,
-        )
-    )
+    cpu = Episodes(env.robot, env.model)
+    shape = (cfg.ars.n_directions + 1, cfg.ars.tracks_per_direction)
+
+    @jax.jit
+    def ask(state, hyper):
+        asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
+        return asked, pb, ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
+
     tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
     n_steps = ars.n_episode_steps(env, cfg.ars)
 
     def step(state, hyper):
-        key, deltas, pb, trk, noise = ask(state, hyper)
-        pb, trk, noise = jax.device_get((pb, trk, noise))
-        out = cpu.run(pb, trk, noise, n_steps)
+        asked, pb, worlds = ask(state, hyper)
+        out = cpu.run(*jax.device_get((pb, worlds)), n_steps, metrics=TRAINING)
         out = {
             k: jax.numpy.asarray(v, jax.numpy.float32 if v.dtype.kind == "f" else None)
             for k, v in out.items()
         }
-        return tell(state, hyper, key, deltas, out)
+        return tell(state, hyper, asked, out)
 
     return step
 
@@ -191,39 +187,39 @@ def make_iteration(env, cfg: TrainConfig, pool, floor, backend: str):
 def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
     """The seed policy with observation statistics from its own rollouts, as ARSState.
 
-    The statistics come from `cfg.warmup_rollouts` episodes of the seed on the chosen
-    backend; the seed is then re-expressed in those units (its actions are unchanged).
+    The statistics come from `cfg.warmup_rollouts` episodes of the seed (worlds without
+    pushes) on the chosen backend; the seed is then re-expressed in those units (its
+    actions are unchanged).
     """
     import jax
     import jax.numpy as jnp
 
     from lmpc_jax import ars, policy
+    from lmpc_jax.world import sample
 
     seed = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(robot))
     k_stats, k_state = jax.random.split(key)
     n_steps = ars.n_episode_steps(env, cfg.ars)
     n = cfg.warmup_rollouts
-    sample = jax.jit(
-        functools.partial(
-            ars.warmup_batch,
-            pool=pool,
-            nu=env.nu,
-            start_range=cfg.tracks.start_range_m,
-            n_rollouts=n,
-        )
-    )
-    pb, trk, noise = sample(seed, k_stats)
+    worlds_of = sample.sampler(pool, cfg.tracks.start_range_m, None, env.nu)
+    worlds = jax.jit(lambda k: worlds_of(tuple(jax.random.split(k)), (n,)))(k_stats)
+    pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in seed.items()}
     if backend == "mjx":
-        out = jax.jit(functools.partial(ars.batched_rollouts, env, n_steps=n_steps))(pb, trk, noise)
-    else:
-        from lmpc_jax.rollout.cpu import CpuRollouts
+        from lmpc_jax.episode import mjx as episode
 
-        out = CpuRollouts(robot, env.model).run(*jax.device_get((pb, trk, noise)), n_steps)
+        out = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))(pb, worlds)
+    else:
+        from lmpc_jax.episode.cpu import Episodes
+        from lmpc_jax.episode.metrics import TRAINING
+
+        out = Episodes(robot, env.model).run(
+            *jax.device_get((pb, worlds)), n_steps, metrics=TRAINING
+        )
         out = {k: jnp.asarray(v) for k, v in out.items()}
     stats = ars.stats_of(out, seed["mu"])
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
-    state = ars.init_state(params, k_state, cfg.lr)
+    state = ars.init_state(params, k_state, cfg.lr, cfg.ars.optimizer)
     return state.replace(obs_stats=stats)
 
 
@@ -235,6 +231,7 @@ def train(cfg: TrainConfig, log=print):
     from lmpc_jax import ars, behaviours, checkpoint, policy_file, tracks
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.robots import get_robot
+    from lmpc_jax.world import sample as world_sample
 
     cfg.validate()
     if cfg.distributed:
@@ -246,6 +243,7 @@ def train(cfg: TrainConfig, log=print):
     robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)
+    sample_worlds = world_sample.sampler(pool, cfg.tracks.start_range_m, cfg.ars.pushes, env.nu)
     hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
     os.makedirs(cfg.run_dir, exist_ok=True)
     ckpt_dir = os.path.join(cfg.run_dir, "checkpoints")
@@ -257,7 +255,9 @@ def train(cfg: TrainConfig, log=print):
     backend = resolve_backend(cfg.backend)
     state, start = None, 0
     if cfg.resume:
-        restored, step = checkpoint.restore(ckpt_dir, seed_state_template(robot, cfg.lr), log=log)
+        restored, step = checkpoint.restore(
+            ckpt_dir, seed_state_template(robot, cfg.ars.optimizer), log=log
+        )
         if restored is None:
             log(f"no checkpoint in {ckpt_dir}: starting from the seed")
         else:
@@ -272,7 +272,7 @@ def train(cfg: TrainConfig, log=print):
         state = seed_state(env, robot, cfg, pool, key, backend)
     metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
-    step_fn = make_iteration(env, cfg, pool, floor, backend)
+    step_fn = make_iteration(env, cfg, sample_worlds, floor, backend)
     writer = None
     if cfg.tensorboard:
         from tensorboardX import SummaryWriter
@@ -358,10 +358,8 @@ def train(cfg: TrainConfig, log=print):
     return state, path
 
 
-def seed_state_template(robot, lr):
-    """An ARSState with the structure of a training state (for restoring checkpoints)."""
-    import jax
-
+def seed_state_template(robot, optimizer: str = "sgd"):
+    """The abstract ARSState of a training run of `robot` (for restoring checkpoints)."""
     from lmpc_jax import ars, policy
 
-    return ars.init_state(policy.seed_params(robot), jax.random.PRNGKey(0), lr)
+    return ars.state_template(policy.seed_params(robot), optimizer)

@@ -7,9 +7,12 @@ import pytest
 
 from lmpc_jax import ars, policy, tracks
 from lmpc_jax.env import LmpcEnv
+from lmpc_jax.episode import mjx as mjx_episode
+from lmpc_jax.episode import resolve_backend
+from lmpc_jax.episode.cpu import Episodes
 from lmpc_jax.robots import get_robot
-from lmpc_jax.rollout import resolve_backend
-from lmpc_jax.rollout.cpu import CpuRollouts
+from lmpc_jax.world import pushes as world_pushes
+from lmpc_jax.world import sample
 
 ROBOT = get_robot("rabbit")
 
@@ -23,14 +26,22 @@ def batch():
     p = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
     pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in p.items()}
     pb["M"] = pb["M"] + 0.05 * jax.random.normal(jax.random.PRNGKey(2), pb["M"].shape)
-    return pb, trk, noise
+    return pb, {"track": trk, "joint_noise": noise}
+
+
+def _mjx(env, pb, worlds, n):
+    return jax.jit(lambda a, b: mjx_episode.batched(env, a, b, n))(pb, worlds)
+
+
+def _cpu(pb, worlds, n):
+    return Episodes(ROBOT).run(*jax.device_get((pb, worlds)), n)
 
 
 def test_cpu_and_mjx_rollouts_agree(batch):
-    pb, trk, noise = batch
+    pb, worlds = batch
     env = LmpcEnv.create(ROBOT)
-    j = jax.jit(lambda a, b, c: ars.batched_rollouts(env, a, b, c, 300))(pb, trk, noise)
-    c = CpuRollouts(ROBOT).run(*jax.device_get((pb, trk, noise)), 300)
+    j = _mjx(env, pb, worlds, 300)
+    c = _cpu(pb, worlds, 300)
     np.testing.assert_array_equal(np.asarray(j["fell"]), c["fell"])
     np.testing.assert_allclose(np.asarray(j["distance"]), c["distance"], rtol=0.03, atol=0.02)
     np.testing.assert_allclose(np.asarray(j["ret"]), c["ret"], rtol=0.03)
@@ -48,7 +59,8 @@ def test_cpu_backend_iteration_updates_m():
     pool = tracks.track_pool(cfg.tracks)
     floor = jnp.asarray(ROBOT.obs_std_floor, jnp.float32)
     state = seed_state(env, ROBOT, cfg, pool, jax.random.PRNGKey(0), "mujoco")
-    step = make_iteration(env, cfg, pool, floor, "mujoco")
+    worlds = sample.sampler(pool, cfg.tracks.start_range_m, cfg.ars.pushes, env.nu)
+    step = make_iteration(env, cfg, worlds, floor, "mujoco")
     new, m = step(state, ars.ARSHyper.create())
     assert int(new.iteration) == 1
     assert not np.allclose(np.asarray(new.params["M"]), np.asarray(state.params["M"]))
@@ -93,6 +105,7 @@ def test_sharded_iteration_matches_one_device(tmp_path):
             "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'",
             "import jax, jax.numpy as jnp, numpy as np, functools",
             "from lmpc_jax import ars, policy, tracks",
+            "from lmpc_jax.world import sample",
             "from lmpc_jax.env import LmpcEnv",
             "from lmpc_jax.robots import get_robot",
             "assert jax.device_count() == 2",
@@ -100,7 +113,8 @@ def test_sharded_iteration_matches_one_device(tmp_path):
             "cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=1, episode_seconds=0.5)",
             "pool = tracks.track_pool(tracks.TrackConfig())",
             "st = ars.init_state(policy.seed_params(r), jax.random.PRNGKey(0), 0.03)",
-            "it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.0),",
+            "worlds = sample.sampler(pool, (-1.0, 1.0), None, env.nu)",
+            "it = jax.jit(functools.partial(ars.iteration, env, cfg, worlds,",
             "             jnp.asarray(r.obs_std_floor, jnp.float32)))",
             "st2, _ = it(st, ars.ARSHyper.create())",
             "import sys; np.save(sys.argv[1], np.asarray(st2.params['M']))",
@@ -130,18 +144,18 @@ def test_sharded_iteration_matches_one_device(tmp_path):
 
 
 def test_pushes_act_the_same_in_both_backends(batch):
-    """A push (t0, fx, fy, dur) carried by the track dict acts in MJX and MuJoCo C alike,
+    """A push (t0, fx, fy, dur) carried by the world acts in MJX and MuJoCo C alike,
     and it changes the episode (a strong backward push slows the robot down)."""
-    pb, trk, noise = batch
-    n = noise.shape[0]
+    pb, worlds = batch
+    n = worlds["joint_noise"].shape[0]
     pushes = np.zeros((n, 1, 4))
     pushes[:, 0] = (1.0, -60.0, 0.0, 0.3)
     pushes[1:, 0, 0] = np.inf  # only the first rollout is pushed
-    trk_p = {**trk, "pushes": jnp.asarray(pushes)}
+    pushed = {**worlds, "pushes": jnp.asarray(pushes)}
     env = LmpcEnv.create(ROBOT)
-    j = jax.jit(lambda a, b, c: ars.batched_rollouts(env, a, b, c, 250))(pb, trk_p, noise)
-    c = CpuRollouts(ROBOT).run(*jax.device_get((pb, trk_p, noise)), 250)
-    free = CpuRollouts(ROBOT).run(*jax.device_get((pb, trk, noise)), 250)
+    j = _mjx(env, pb, pushed, 250)
+    c = _cpu(pb, pushed, 250)
+    free = _cpu(pb, worlds, 250)
     np.testing.assert_array_equal(np.asarray(j["fell"]), c["fell"])
     np.testing.assert_allclose(np.asarray(j["distance"]), c["distance"], rtol=0.03, atol=0.02)
     # unpushed rollouts are untouched; the pushed one travels clearly less
@@ -150,14 +164,14 @@ def test_pushes_act_the_same_in_both_backends(batch):
 
 
 def test_sampled_pushes_respect_the_config():
-    cfg = ars.PushConfig(
+    cfg = world_pushes.PushConfig(
         probability=0.5,
         fx_n=(-10.0, 20.0),
         fy_n=(0.0, 0.0),
         duration_s=(0.1, 0.2),
         start_s=(1.0, 2.0),
     )
-    p = np.asarray(ars.sample_pushes(cfg, jax.random.PRNGKey(0), (400,)))
+    p = np.asarray(world_pushes.sample_pushes(cfg, jax.random.PRNGKey(0), (400,)))
     assert p.shape == (400, 1, 4)
     on = np.isfinite(p[:, 0, 0])
     assert 0.4 < on.mean() < 0.6
@@ -178,7 +192,7 @@ def test_sampled_pushes_respect_the_config():
 )
 def test_bad_push_config_names_the_value(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        ars.PushConfig(**kwargs)
+        world_pushes.PushConfig(**kwargs)
 
 
 def test_training_with_pushes_differs_only_by_the_pushes():
@@ -189,16 +203,19 @@ def test_training_with_pushes_differs_only_by_the_pushes():
     params = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
     state = ars.init_state(params, jax.random.PRNGKey(3), 0.02)
     hyper = ars.ARSHyper.create()
-    off = ars.ask(
-        ars.ARSConfig(n_directions=N, tracks_per_direction=T), pool, (-1.0, 1.0), 4, state, hyper
-    )
-    cfg_on = ars.ARSConfig(
-        n_directions=N, tracks_per_direction=T, pushes=ars.PushConfig(probability=1.0)
-    )
-    on = ars.ask(cfg_on, pool, (-1.0, 1.0), 4, state, hyper)
-    np.testing.assert_array_equal(np.asarray(off[1]), np.asarray(on[1]))
-    np.testing.assert_array_equal(np.asarray(off[3]["x"]), np.asarray(on[3]["x"]))
-    p = np.asarray(on[3]["pushes"])
+    cfg = ars.ARSConfig(n_directions=N, tracks_per_direction=T)
+
+    def ask(pushes):
+        asked, pb, keys = ars.ask(cfg, state, hyper)
+        worlds = sample.training_worlds(pool, (-1.0, 1.0), pushes, 4, keys, (N + 1, T))
+        return asked, pb, ars.rollout_worlds(cfg, worlds)
+
+    off = ask(None)
+    on = ask(world_pushes.PushConfig(probability=1.0))
+    assert "pushes" not in off[2]
+    np.testing.assert_array_equal(np.asarray(off[0][1]), np.asarray(on[0][1]))
+    np.testing.assert_array_equal(np.asarray(off[2]["track"]["x"]), np.asarray(on[2]["track"]["x"]))
+    p = np.asarray(on[2]["pushes"])
     assert p.shape == ((2 * N + 1) * T, 1, 4) and np.all(np.isfinite(p[:, 0, 0]))
     # a direction's + and - rollouts share their push
     np.testing.assert_array_equal(p[:N], p[N : 2 * N])
@@ -219,20 +236,17 @@ def test_mirror_symmetric_search_stays_symmetric():
     np.testing.assert_allclose(P[0, 0], -P[5, 0], atol=1e-6)
     np.testing.assert_allclose(P[0, 1], P[5, 1], atol=1e-6)  # pitch: the same
 
-    pool = tracks.track_pool(tracks.TrackConfig())
     params = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(digit))
     np.testing.assert_allclose(
         np.asarray(ars.mirror_project(params["M"], digit.mirror)), params["M"], atol=1e-5
     )
     state = ars.init_state(params, jax.random.PRNGKey(1), 0.02)
     cfg = ars.ARSConfig(n_directions=3, tracks_per_direction=1, mirror_symmetric=True)
-    _, deltas, pb, _, _ = ars.ask(
-        cfg, pool, (-1.0, 1.0), 12, state, ars.ARSHyper.create(), digit.mirror
-    )
+    (_, deltas), pb, _ = ars.ask(cfg, state, ars.ARSHyper.create(), digit.mirror)
     np.testing.assert_allclose(
         np.asarray(ars.mirror_project(deltas, digit.mirror)), deltas, atol=1e-6
     )
     with pytest.raises(ValueError, match="mirror"):
-        ars.ask(cfg, pool, (-1.0, 1.0), 12, state, ars.ARSHyper.create())
+        ars.ask(cfg, state, ars.ARSHyper.create())
     with pytest.raises(ValueError, match="'rabbit' has no left-right mirror"):
         TrainConfig(robot="rabbit", ars=cfg).validate()

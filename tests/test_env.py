@@ -3,9 +3,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from lmpc_jax import ars, policy, terrain, tracks
+from lmpc_jax import policy, terrain, tracks
 from lmpc_jax.deploy import Runner
 from lmpc_jax.env import LmpcEnv
+from lmpc_jax.episode import mjx as mjx_episode
 from lmpc_jax.evaluate import evaluate
 from lmpc_jax.robots import get_robot
 
@@ -25,7 +26,8 @@ def test_batched_rollout_has_no_nan(env):
     p = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
     pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in p.items()}
     pb["M"] = pb["M"] + 0.3 * jax.random.normal(jax.random.PRNGKey(2), pb["M"].shape)
-    out = jax.jit(lambda pb, t, z: ars.batched_rollouts(env, pb, t, z, 150))(pb, trk, noise)
+    worlds = {"track": trk, "joint_noise": noise}
+    out = jax.jit(lambda pb, w: mjx_episode.batched(env, pb, w, 150))(pb, worlds)
     for name, v in out.items():
         assert np.all(np.isfinite(np.asarray(v))), name
     assert np.all(np.asarray(out["steps"]) > 0)

@@ -1,5 +1,7 @@
-"""Rollout backends for ARS: MJX (vmap + scan, see `lmpc_jax.ars.batched_rollouts`) and
-MuJoCo C on all CPU cores (`cpu.CpuRollouts`, mujoco.batch driving the numpy controller)."""
+"""One episode per backend: `mjx.run` (MJX: vmapped, scanned, jitted) and `cpu.Episodes`
+(MuJoCo C: `mujoco.batch`, the numpy controller vectorised over the batch). Both step the
+same world (`lmpc_jax.world`) and controller (`lmpc_jax.control`) and keep the same
+per-episode sums (`metrics`). `cpu` does not import JAX."""
 
 BACKENDS = ("auto", "mjx", "mujoco")
 

@@ -1,0 +1,216 @@
+"""The MuJoCo C episode over a batch: `mujoco.batch` driving the numpy controller.
+
+The fastest path on a machine without an accelerator, and (as a batch of one) the
+single-robot runtime of `lmpc_jax.deploy`, the renderer and the viewer. It runs exactly
+the episode of `lmpc_jax.episode.mjx` (same world, same control step, same per-episode
+sums), vectorised over the batch in numpy, and steps only the simulations that have not
+fallen. Results match MJX up to float32-vs-float64 and solver differences. No JAX.
+
+Worlds are as in `episode.mjx`, batched: track (R, K+1), joint_noise (R, nu), optional
+pushes (R, P, 4).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from lmpc_jax import control, terrain
+from lmpc_jax.episode import metrics as em
+from lmpc_jax.reward import reward_and_done
+from lmpc_jax.world import actuators, sensors, start
+from lmpc_jax.world.contact import PatchTable
+from lmpc_jax.world.pushes import push_rows_force
+
+
+def body_id(model, name: str) -> int:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+
+class Episodes:
+    """Batched episodes of linear policies on one robot model, in MuJoCo C."""
+
+    def __init__(self, robot, model: mujoco.MjModel | None = None, nthread: int = 0):
+        self.robot = robot
+        self.model = robot.load_model() if model is None else model
+        self.nthread = nthread
+        self.dt = robot.control_dt(self.model)
+        m = self.model
+        self.foot_sites = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
+        )
+        self.patch_mocap = np.array([m.body_mocapid[body_id(m, n)] for n in robot.patch_bodies])
+        self.torso = body_id(m, getattr(robot, "torso_body", "torso"))
+        self._batch = None
+        lo = int(self.patch_mocap.min())
+        contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
+        self._patch_slice = slice(lo, lo + len(self.patch_mocap)) if contiguous else None
+
+    @property
+    def nu(self) -> int:
+        return int(self.model.nu)
+
+    def batch(self, n: int):
+        """The mujoco.batch.Batch of n simulations (kept between calls of the same size)."""
+        if self._batch is None or self._batch.nsim != n:
+            self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
+        return self._batch
+
+    # -- the world, every physics substep -------------------------------------------
+    def _place_patches(self, b, table, ids):
+        """Each foot's support patch on the track's plane under it (sims `ids`, or all)."""
+        foot_x = (
+            b.site_xpos[:, self.foot_sites, 0]
+            if ids is None
+            else b.site_xpos[ids][:, self.foot_sites, 0]
+        )
+        pos, quat = table.poses(foot_x, ids)
+        if ids is None and self._patch_slice is not None:
+            b.mocap_pos[:, self._patch_slice] = pos
+            b.mocap_quat[:, self._patch_slice] = quat
+        else:
+            rows = table.rows if ids is None else ids[:, None]
+            b.mocap_pos[rows, self.patch_mocap[None, :]] = pos
+            b.mocap_quat[rows, self.patch_mocap[None, :]] = quat
+
+    def _substeps(self, b, table, ids, R, pushes, t0, watch):
+        """The physics substeps of one control step for the simulations `ids`.
+
+        A foot's patch changes only while its sole is over a kink of the track. Simulations
+        that cannot reach one within the step run their substeps in one call (patches
+        placed once); the others, and those a push acts on (the force changes within the
+        step), go substep by substep. The physics is the same either way. Push forces
+        are taken at each simulation's own time. `watch(b)`, if given, is called before
+        every substep (all simulations then go substep by substep).
+        """
+        n_sub = self.robot.n_substeps
+        step_ids = [] if watch is None else [ids]
+        if watch is None and pushes is not None:
+            t1 = t0 + n_sub * self.model.opt.timestep
+            p = pushes[ids]
+            hit = np.any((p[..., 0] < t1 + 1e-9) & (p[..., 0] + p[..., 3] > t0 - 1e-9), axis=-1)
+            step_ids.append(ids[hit])
+            ids = ids[~hit]
+            b.xfrc_applied[ids, self.torso, :2] = 0.0
+        if watch is None and ids.size:
+            near = table.near_kink(b.site_xpos[ids][:, self.foot_sites, 0], ids)
+            step_ids.append(ids[near])
+            far = ids[~near]
+            if far.size:
+                far_ids = None if far.size == R else far
+                self._place_patches(b, table, far_ids)
+                b.step(far_ids, nstep=n_sub)
+        for sub in step_ids:
+            if sub.size == 0:
+                continue
+            sub_ids = None if sub.size == R else sub
+            for _ in range(n_sub):
+                if pushes is not None:
+                    b.xfrc_applied[sub, self.torso, :2] = push_rows_force(pushes[sub], b.time[sub])
+                self._place_patches(b, table, sub_ids)
+                if watch is not None:
+                    watch(b)
+                b.step(sub_ids)
+
+    def _sense(self, b, track):
+        return sensors.read_sensors(
+            self.robot, track, b.qpos.copy(), b.qvel.copy(), b.site_xpos[:, self.foot_sites]
+        )
+
+    # -- the episode ------------------------------------------------------------------
+    def run(
+        self,
+        params,
+        worlds,
+        n_steps: int,
+        metrics=em.ALL,
+        settle_steps: int = 0,
+        controller=None,
+        watch=None,
+        on_step=None,
+    ) -> dict:
+        """Episodes of R policies (params: dict of (R, ...)) in R worlds; returns the
+        requested per-episode sums (`lmpc_jax.episode.metrics`) and `fell`, numpy (R, ...).
+
+        controller: replaces `control.control_step` (same signature and return value,
+        batched over R); watch(batch): called before every physics substep; on_step(k,
+        record): called after every control step with the metrics record plus "ctrl",
+        "action", "ground" (m under the torso), "t" (s).
+        """
+        robot = self.robot
+        step_fn = control.control_step if controller is None else controller
+        p = {k: np.asarray(v, np.float64) for k, v in params.items()}
+        tr = {k: np.asarray(v, np.float64) for k, v in worlds["track"].items()}
+        noise = np.asarray(worlds["joint_noise"], np.float64)
+        R = noise.shape[0]
+        pushes = worlds.get("pushes")
+        if pushes is not None:
+            pushes = np.asarray(pushes, np.float64)
+            if pushes.ndim != 3 or pushes.shape[0] != R or pushes.shape[2] != 4:
+                raise ValueError(f"pushes must be (R={R}, P, 4), got shape {pushes.shape}")
+        b = self.batch(R)
+        b.reset()
+        b.xfrc_applied[:] = 0.0
+        b.qpos[:] = start.initial_qpos(robot, tr, noise, self.model.nq, self.nu)
+        b.forward()
+        table = PatchTable(robot, tr)
+        self._place_patches(b, table, None)
+        b.forward()
+        ctrl = {
+            k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
+            for k, v in control.initial_state(robot.n_legs, xp=np).items()
+        }
+        if robot.actuator_gain_scale is not None:
+            gain, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
+            kp0, bias0 = (a.copy() for a in actuators.nominal_gains(self.model))
+        s = self._sense(b, tr)
+        pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+        x_start = pose["x"].copy()
+        n_obs = robot.n_obs
+        acc = em.init(metrics, (R,), n_obs, np)
+        alive = np.ones(R, bool)
+        for k in range(n_steps):
+            ids = np.flatnonzero(alive)
+            if ids.size == 0:
+                break
+            if robot.actuator_gain_scale is not None:
+                scale = np.broadcast_to(control.gain_scale(robot, ctrl, s), (R, self.nu))
+                gain[:, :, 0], bias[:, :, 1:3] = actuators.scaled_gains(kp0, bias0, scale)
+            pose0 = pose
+            targets, ctrl_next, obs, action = step_fn(robot, p, ctrl, s, self.dt)
+            b.ctrl[ids] = targets[ids]
+            self._substeps(b, table, ids, R, pushes, k * self.dt, watch)
+            s = self._sense(b, tr)
+            pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+            reward, done = reward_and_done(robot, pose0, pose, tr)
+            finite = np.all(np.isfinite(b.qpos), axis=1) & np.all(np.isfinite(b.qvel), axis=1)
+            record = {
+                "alive": alive,
+                "live": alive & finite,
+                "obs": obs,
+                "reward": np.where(finite, reward, 0.0),
+                "pose": pose,
+                "x_start": x_start,
+                "center": p["mu"],
+                "peak_angles": k + 1 >= settle_steps,
+            }
+            acc = em.update(acc, record)
+            if on_step is not None:
+                ground = terrain.height(tr, pose["x"])
+                on_step(
+                    k,
+                    {
+                        **record,
+                        "ctrl": ctrl_next,
+                        "action": action,
+                        "ground": ground,
+                        "t": (k + 1) * self.dt,
+                    },
+                )
+            ctrl = {
+                key: np.where(alive.reshape((R,) + (1,) * (v.ndim - 1)), v, ctrl[key])
+                for key, v in ctrl_next.items()
+            }
+            alive = alive & ~(done | ~finite)
+        return em.finish(acc, alive)

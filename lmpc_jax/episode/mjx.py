@@ -1,0 +1,102 @@
+"""The MJX episode: one jitted scan over control steps, vmapped over a batch of worlds.
+
+Used by ARS (training rollouts), evaluation, the behaviour checks, the experiments and the
+sweeps. An episode is (env, policy params, world) -> per-episode sums (`metrics`): memory
+is O(1) in its length. A world is a dict:
+
+    track        breakpoints {"x", "z", "slope"} (K+1,) / (K,)
+    joint_noise  (nu,) initial joint offsets (rad)
+    pushes       (P, 4) rows (t0 s, fx N, fy N, dur s), t0 = inf for none (optional)
+
+A fallen robot is frozen: its (possibly non-finite) state is never used again.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from lmpc_jax.episode import metrics as em
+
+
+def n_steps_of(env, seconds: float) -> int:
+    """Control steps in `seconds` (at least one)."""
+    return max(1, int(round(seconds / env.dt)))
+
+
+def run(env, params, world, n_steps: int, metrics=em.TRAINING, settle_steps: int = 0):
+    """One episode of the linear policy `params`: dict of the requested `metrics` (see
+    `lmpc_jax.episode.metrics`) and `fell`. Torso roll / pitch peaks count from control
+    step `settle_steps` on (1-based: from the end of that step)."""
+    robot = env.robot
+    kw = {"pushes": world["pushes"]} if "pushes" in world else {}
+    state = env.reset(jax.random.PRNGKey(0), world["track"], joint_noise=world["joint_noise"], **kw)
+    x_start = state.info["x_start"]
+    acc0 = em.init(metrics, (), state.obs.shape[-1], jnp)
+
+    def body(carry, k):
+        st, alive, acc = carry
+        new = env.policy_step(st, params)
+        d = new.pipeline_state
+        finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        record = {
+            "alive": alive,
+            "live": alive & finite,
+            "obs": st.obs,
+            "reward": new.reward,
+            "pose": robot.torso_pose(d.qpos, d.qvel),
+            "x_start": x_start,
+            "center": params["mu"],
+            "peak_angles": k + 1 >= settle_steps,
+        }
+        acc = em.update(acc, record)
+        st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
+        return (st, alive & ~(new.done > 0), acc), None
+
+    init = (state, jnp.ones((), bool), acc0)
+    (_, alive, acc), _ = jax.lax.scan(body, init, jnp.arange(n_steps))
+    return em.finish(acc, alive)
+
+
+def batched(
+    env,
+    params,
+    worlds,
+    n_steps: int,
+    metrics=em.TRAINING,
+    settle_steps: int = 0,
+    shared_params: bool = False,
+):
+    """`run` vmapped over a flat batch: params (R, ...) (or one policy for all with
+    `shared_params`), worlds (R, ...).
+
+    With several devices the batch is sharded over them (padded to a multiple of their
+    count); results are identical to one device's.
+    """
+    n_dev = jax.device_count()
+    R = worlds["joint_noise"].shape[0]
+
+    def one(p, w):
+        return run(env, p, w, n_steps, metrics, settle_steps)
+
+    fn = jax.vmap(one, in_axes=(None if shared_params else 0, 0))
+    if n_dev == 1:
+        return fn(params, worlds)
+    from jax.sharding import PartitionSpec
+
+    pad = (-R) % n_dev
+    mesh = jax.make_mesh((n_dev,), ("rollouts",), axis_types=(jax.sharding.AxisType.Auto,))
+
+    def prep(x):
+        return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
+
+    worlds = jax.tree_util.tree_map(prep, worlds)
+    if not shared_params:
+        params = jax.tree_util.tree_map(prep, params)
+    # each device rolls out its share independently: no communication inside the episode
+    spec = PartitionSpec("rollouts")
+    in_specs = (PartitionSpec() if shared_params else spec, spec)
+    out = jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=spec, check_vma=False)(
+        params, worlds
+    )
+    return jax.tree_util.tree_map(lambda x: x[:R], out)

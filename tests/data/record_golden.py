@@ -1,0 +1,51 @@
+"""Record `lmpc evaluate --json` of every shipped policy on the README's tracks, both
+backends (the behaviour the refactor of issue 12 must keep). Run once before a change, on a clean checkout of the revision to keep:
+    git worktree add /tmp/golden_wt REV
+    LMPC_GOLDEN_ROOT=/tmp/golden_wt PYTHONPATH=/tmp/golden_wt \
+        python tests/data/record_golden.py > tests/data/golden_evaluate.json
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+#: the checkout to record (default: this one); PYTHONPATH must point there too
+ROOT = os.environ.get("LMPC_GOLDEN_ROOT", os.path.join(os.path.dirname(__file__), "..", ".."))
+
+CASES = [
+    ("rabbit_seed", "0:30", 10, [], None),
+    ("rabbit_slopes", "0:2,13:4,0:3,-13:4,0:3", 20, ["t=2.0,fx=10,fy=0,dur=0.25"], None),
+    ("rabbit_slopes", "0:1,11:3,0:2,-11:3,0:3", 20, [], None),
+    ("rabbit_slopes", "0:1,-15:3,0:2,15:3,0:3", 20, [], None),
+    ("rabbit_slopes", "0:1,13:3,0:2,-13:3,0:3", 20, [], 3),
+    ("rabbit_backward", "0:30", 20, [], None),
+    ("rabbit_in_place", "0:30", 20, [], None),
+    ("digit_slopes", "0:1,13:3,0:2,-13:3,0:3", 20, ["t=1.5,fx=0,fy=40,dur=0.2"], None),
+    ("digit_slopes", "0:1,15:6,0:5", 20, [], None),
+    ("digit_slopes", "0:1,-11:3,0:2,11:3,0:3", 20, [], 2),
+    ("digit_backward", "0:30", 20, [], None),
+    ("digit_in_place", "0:30", 20, [], None),
+]
+
+
+def main():
+    out = []
+    for backend in ("mujoco", "mjx"):
+        for name, track, secs, pushes, seed in CASES:
+            cmd = [sys.executable, "-m", "lmpc_jax.cli", "evaluate", f"policies/{name}.json", "--track", track,
+                   "--seconds", str(secs), "--backend", backend, "--json"]
+            for p in pushes:
+                cmd += ["--push", p]
+            if seed is not None:
+                cmd += ["--seed", str(seed)]
+            res = json.loads(subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT,
+                                            text=True).stdout)
+            out.append({"policy": name, "track": track, "seconds": secs, "pushes": pushes,
+                        "seed": seed, "result": res})
+            print(backend, name, track, res, file=sys.stderr, flush=True)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
