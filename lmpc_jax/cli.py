@@ -1,11 +1,12 @@
-"""`lmpc`: train, export, evaluate (and plot) from the command line.
+"""`lmpc`: train, export, evaluate, plot, render and view walking policies; run experiments.
 
-    lmpc train rabbit [--iterations 60 ...]      # TrainConfig fields as flags (tyro)
-    lmpc export RUN_DIR_OR_POLICY.json [--format json|c] [--out policies/NAME.json | DIR]
-    lmpc evaluate POLICY.json --track "0:2,13:4,0:3,-13:4,0:3" --seconds 20 \\
-        --backend mujoco [--push "t=2.0,fx=10,fy=0,dur=0.25" ...] [--seed N] --json
-    lmpc render POLICY.json --track SPEC --seconds 10 [--push SPEC ...] --out walk.mp4
-    lmpc view POLICY.json --track SPEC [--seconds 20] [--push SPEC ...]   # desktop viewer
+Each command's options are the fields of a frozen dataclass below (TrainConfig for `lmpc
+train`), read by lmpc_jax.clikit: `lmpc COMMAND --help` lists them with their types,
+defaults and docs. Values may start with '-' (`--track -10:10`, `--seed -1`).
+
+    lmpc train rabbit --iterations 60 --ars.n-directions 16 --run-dir runs/my_rabbit
+    lmpc evaluate POLICY.json --track "0:2,13:4,0:3,-13:4,0:3" --seconds 20 --json
+    lmpc export runs/my_rabbit --format c --out build/rabbit_c
 
 Bad input (malformed specs, out-of-range numbers, missing or invalid files, unknown
 robots) ends with exit code 2 and one line on stderr, never a traceback.
@@ -13,10 +14,14 @@ robots) ends with exit code 2 and one line on stderr, never a traceback.
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
+import difflib
 import json
 import os
 import sys
+from typing import Literal
+
+from lmpc_jax import clikit, config_cli
 
 EXIT_BAD_INPUT = 2
 
@@ -25,59 +30,117 @@ class BadInputError(Exception):
     pass
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT)
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _Episode:
+    policy: str = clikit.positional(metavar="POLICY")
+    """exported policy (.json)"""
+    track: str
+    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
+    before and after; |slope| <= 35 deg"""
+    push: tuple[str, ...] = clikit.repeated()
+    """'t=2.0,fx=10,fy=0,dur=0.25': a world-frame force (N) on the torso from time t (s)
+    for dur seconds"""
+
+    def validate(self):
+        self.episode()
+        seed = getattr(self, "seed", None)
+        if seed is not None and seed < 0:
+            raise ValueError(f"--seed {seed} must be an integer >= 0 (or None: no offsets)")
+
+    def episode(self):
+        """(track, seconds, pushes) of the specs (their errors are bad input)."""
+        from lmpc_jax.evaluate import check_seconds
+        from lmpc_jax.scenario import parse_push
+        from lmpc_jax.terrain import parse_track
+
+        pushes = tuple(parse_push(s) for s in self.push)
+        return parse_track(self.track), check_seconds(self.seconds), pushes
 
 
-def _bad_input_types():
-    from lmpc_jax.policy_file import PolicyFileError
-    from lmpc_jax.robots import UnknownRobotError
-    from lmpc_jax.scenario import PushSpecError
-    from lmpc_jax.terrain import TrackSpecError
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Evaluate(_Episode):
+    """Run a policy on a track and print its metrics."""
 
-    return (
-        PolicyFileError,
-        UnknownRobotError,
-        PushSpecError,
-        TrackSpecError,
-        BadInputError,
-        ValueError,
-        FileNotFoundError,
-        FileExistsError,
-        IsADirectoryError,
-        PermissionError,
-    )
+    seconds: float
+    """simulated time (s)"""
+    backend: Literal["mujoco", "mjx"] = "mujoco"
+    """mujoco (MuJoCo C, numpy controller) or mjx (MuJoCo XLA, jitted)"""
+    seed: int | None = None
+    """seed of small initial joint offsets (None: none)"""
+    json: bool = False
+    """print one JSON object"""
 
 
-def cmd_evaluate(argv):
-    p = _Parser(prog="lmpc evaluate", description="Run a policy on a track and print metrics.")
-    p.add_argument("policy", help="exported policy (.json)")
-    p.add_argument("--track", required=True, help="'slope_deg:length_m,...' from x = 0, flat after")
-    p.add_argument("--seconds", required=True, help="simulated time (s)")
-    p.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    p.add_argument(
-        "--push",
-        action="append",
-        default=[],
-        help="'t=2.0,fx=10,fy=0,dur=0.25' (N, world frame, on the torso); repeatable",
-    )
-    p.add_argument("--seed", type=int, default=None, help="seed of small initial joint offsets")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    a = p.parse_args(argv)
-    from lmpc_jax.evaluate import check_seconds, evaluate
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Render(_Episode):
+    """Render an episode (CPU runtime) to MP4 or GIF."""
+
+    seconds: float = 10.0
+    """simulated time (s)"""
+    out: str
+    """video file: .mp4 or .gif"""
+    fps: float = 25.0
+    """frames per second"""
+    width: int = 640
+    """pixels"""
+    height: int = 360
+    """pixels"""
+    seed: int | None = None
+    """seed of small initial joint offsets (None: none)"""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class View(_Episode):
+    """Watch an episode in MuJoCo's viewer (desktop)."""
+
+    seconds: float = 20.0
+    """simulated time (s)"""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Export:
+    """Export a run's newest checkpoint (or re-export a policy .json) as JSON or C99."""
+
+    run_dir: str = clikit.positional(metavar="RUN_DIR")
+    """a training run folder (with checkpoints/) or a policy .json"""
+    format: Literal["json", "c"] = "json"
+    """json: policies/<name>.json (+ .npz); c: a C99 header and source in the folder --out"""
+    out: str | None = None
+    """output path (json; None: policies/<name>.json) or folder (c; None: policies/<name>_c)"""
+    name: str | None = None
+    """policy name (None: the run folder's name, or the policy's)"""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Plot:
+    """Training curves of a run (PNG)."""
+
+    run_dir: str = clikit.positional(metavar="RUN_DIR")
+    """a training run folder"""
+    out: str | None = None
+    """PNG path (None: RUN_DIR/curves.png)"""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Experiment:
+    """Run an experiment, python -m lmpc_jax.experiments.NAME, from anywhere."""
+
+    name: str = clikit.positional(metavar="NAME")
+    """the experiment"""
+    args: tuple[str, ...] = clikit.remainder(metavar="OPTIONS")
+    """the experiment's own options (`lmpc experiment NAME --help` lists them)"""
+
+
+def run_evaluate(cfg: Evaluate):
+    from lmpc_jax.evaluate import evaluate
     from lmpc_jax.policy_file import load_policy
     from lmpc_jax.robots import get_robot
-    from lmpc_jax.scenario import parse_push
-    from lmpc_jax.terrain import parse_track
 
-    track = parse_track(a.track)
-    seconds = check_seconds(a.seconds)
-    pushes = tuple(parse_push(s) for s in a.push)
-    pol = load_policy(a.policy)
-    result = evaluate(get_robot(pol.robot), pol.params, track, seconds, a.backend, pushes, a.seed)
-    if a.json:
+    track, seconds, pushes = cfg.episode()
+    pol = load_policy(cfg.policy)
+    robot = get_robot(pol.robot)
+    result = evaluate(robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed)
+    if cfg.json:
         print(json.dumps(result))
     else:
         for k, v in result.items():
@@ -85,47 +148,28 @@ def cmd_evaluate(argv):
     return 0
 
 
-def cmd_export(argv):
-    p = _Parser(
-        prog="lmpc export",
-        description="Export a run's policy (or re-export a policy .json) as JSON or C99.",
-    )
-    p.add_argument("run_dir", help="a training run folder (with checkpoints/) or a policy .json")
-    p.add_argument(
-        "--format",
-        default="json",
-        choices=["json", "c"],
-        help="json: policies/<name>.json (+ .npz); c: a C99 header and source in --out DIR",
-    )
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output path (json, default policies/<name>.json) or folder (c, default "
-        "policies/<name>_c)",
-    )
-    p.add_argument("--name", default=None, help="policy name (default: the run folder's name)")
-    a = p.parse_args(argv)
+def run_export(cfg: Export):
     from lmpc_jax import policy_file
     from lmpc_jax.robots import get_robot
 
-    source = a.run_dir
+    source = cfg.run_dir
     if source.endswith(".json") and not os.path.isdir(source):
         pol = policy_file.load_policy(source)
         robot, params = get_robot(pol.robot), pol.params
-        name = a.name or pol.name or os.path.splitext(os.path.basename(source))[0]
+        name = cfg.name or pol.name or os.path.splitext(os.path.basename(source))[0]
         meta, what = {**pol.meta, "exported_from": source}, source
     else:
         robot, params, step = _restore_run(source)
-        name = a.name or os.path.basename(os.path.normpath(source))
+        name = cfg.name or os.path.basename(os.path.normpath(source))
         meta, what = {"iterations": int(step), "run_dir": source}, f"iteration {step} of {source}"
-    if a.format == "c":
+    if cfg.format == "c":
         from lmpc_jax import codegen_c
 
-        out = a.out or os.path.join("policies", f"{name}_c")
+        out = cfg.out or os.path.join("policies", f"{name}_c")
         header, src = codegen_c.write(out, robot, params, name=name)
         print(f"exported {what} as C99 to {header} and {src}")
         return 0
-    out = a.out or os.path.join("policies", f"{name}.json")
+    out = cfg.out or os.path.join("policies", f"{name}.json")
     path, npz = policy_file.save_policy(out, robot, params, name=name, meta=meta)
     print(f"exported {what} to {path} and {npz}")
     return 0
@@ -157,66 +201,26 @@ def _restore_run(run_dir):
     return robot, jax.tree_util.tree_map(np.asarray, state.params), step
 
 
-def cmd_train(argv):
-    from lmpc_jax import config_cli
-    from lmpc_jax.robots import ROBOTS
-    from lmpc_jax.train import TrainConfig, train
+def run_train(cfg):
+    from lmpc_jax.train import train
 
-    if not argv or argv[0].startswith("-"):
-        if argv and argv[0] in ("-h", "--help"):
-            print(
-                f"usage: lmpc train ROBOT [options]   (ROBOT: {', '.join(ROBOTS)})\n"
-                "options: see `lmpc train rabbit --help`"
-            )
-            return 0
-        raise BadInputError(f"lmpc train needs a robot first: one of {', '.join(ROBOTS)}")
-    robot = argv[0]
-    if robot not in ROBOTS:
-        raise BadInputError(f"unknown robot {robot!r}; choose one of: {', '.join(ROBOTS)}")
-    from lmpc_jax.experiments import defaults
-
-    default = defaults.train_config(robot)
-    cfg = config_cli.parse(TrainConfig, argv[1:], default, prog=f"lmpc train {robot}")
     _, path = train(cfg)
     print(f"policy exported to {path}")
     return 0
 
 
-def cmd_plot(argv):
-    p = _Parser(prog="lmpc plot", description="Training curves of a run (PNG).")
-    p.add_argument("run_dir")
-    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/curves.png)")
-    a = p.parse_args(argv)
+def _train_default(values):
+    """`lmpc train ROBOT` starts from ROBOT's recipe (rabbit's for `lmpc train --help`)."""
+    from lmpc_jax.experiments import defaults
+
+    return defaults.train_config(values.get(("robot",), "rabbit"))
+
+
+def run_plot(cfg: Plot):
     from lmpc_jax.plots import plot_run
 
-    path = plot_run(a.run_dir, a.out)
-    print(f"wrote {path}")
+    print(f"wrote {plot_run(cfg.run_dir, cfg.out)}")
     return 0
-
-
-def _episode_args(p):
-    p.add_argument("policy", help="exported policy (.json)")
-    p.add_argument("--track", required=True, help="'slope_deg:length_m,...' from x = 0, flat after")
-    p.add_argument(
-        "--push",
-        action="append",
-        default=[],
-        help="'t=2.0,fx=10,fy=0,dur=0.25' (N, world frame, on the torso); repeatable",
-    )
-
-
-def _episode(a):
-    from lmpc_jax.evaluate import check_seconds
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
-    from lmpc_jax.scenario import parse_push
-    from lmpc_jax.terrain import parse_track
-
-    track = parse_track(a.track)
-    seconds = check_seconds(a.seconds)
-    pushes = tuple(parse_push(s) for s in a.push)
-    pol = load_policy(a.policy)
-    return get_robot(pol.robot), pol.params, track, seconds, pushes
 
 
 def _unavailable(cmd, e):
@@ -224,24 +228,24 @@ def _unavailable(cmd, e):
     return 1
 
 
-def cmd_render(argv):
-    p = _Parser(prog="lmpc render", description="Render an episode (CPU runtime) to MP4 or GIF.")
-    _episode_args(p)
-    p.add_argument("--seconds", default="10", help="simulated time (s)")
-    p.add_argument("--out", required=True, help="video file: .mp4 or .gif")
-    p.add_argument("--fps", type=float, default=25.0, help="frames per second")
-    p.add_argument("--width", type=int, default=640, help="pixels")
-    p.add_argument("--height", type=int, default=360, help="pixels")
-    p.add_argument("--seed", type=int, default=None, help="seed of small initial joint offsets")
-    a = p.parse_args(argv)
+def _loaded(cfg: _Episode):
+    from lmpc_jax.policy_file import load_policy
+    from lmpc_jax.robots import get_robot
+
+    track, seconds, pushes = cfg.episode()
+    pol = load_policy(cfg.policy)
+    return get_robot(pol.robot), pol.params, track, seconds, pushes
+
+
+def run_render(cfg: Render):
     from lmpc_jax import render
     from lmpc_jax.evaluate import joint_noise
 
-    robot, params, track, seconds, pushes = _episode(a)
-    noise = joint_noise(a.seed, len(robot.joint_names))
+    robot, params, track, seconds, pushes = _loaded(cfg)
+    noise = joint_noise(cfg.seed, len(robot.joint_names))
     try:
         summary = render.render_video(
-            robot, params, track, seconds, a.out, pushes, a.fps, a.width, a.height, noise
+            robot, params, track, seconds, cfg.out, pushes, cfg.fps, cfg.width, cfg.height, noise
         )
     except render.RenderUnavailableError as e:
         return _unavailable("render", e)
@@ -249,14 +253,10 @@ def cmd_render(argv):
     return 0
 
 
-def cmd_view(argv):
-    p = _Parser(prog="lmpc view", description="Watch an episode in MuJoCo's viewer (desktop).")
-    _episode_args(p)
-    p.add_argument("--seconds", default="20", help="simulated time (s)")
-    a = p.parse_args(argv)
+def run_view(cfg: View):
     from lmpc_jax import render
 
-    robot, params, track, seconds, pushes = _episode(a)
+    robot, params, track, seconds, pushes = _loaded(cfg)
     try:
         summary = render.view(robot, params, track, seconds, pushes)
     except render.RenderUnavailableError as e:
@@ -265,58 +265,86 @@ def cmd_view(argv):
     return 0
 
 
-def cmd_experiment(argv):
-    """lmpc experiment NAME [options]: python -m lmpc_jax.experiments.NAME from anywhere."""
-    import importlib
+def experiment_names() -> tuple[str, ...]:
+    """The modules of lmpc_jax.experiments that `lmpc experiment NAME` runs."""
     import pkgutil
 
     import lmpc_jax.experiments as pkg
 
-    names = sorted(
-        m.name
-        for m in pkgutil.iter_modules(pkg.__path__)
-        if m.name != "defaults" and not m.name.startswith("_")
-    )
-    if not argv or argv[0] in ("-h", "--help"):
-        print(f"usage: lmpc experiment NAME [options]; NAME: {', '.join(names)}")
-        return 0 if argv else EXIT_BAD_INPUT
-    if argv[0] not in names:
-        raise BadInputError(f"unknown experiment {argv[0]!r}; choose one of: {', '.join(names)}")
-    mod = importlib.import_module(f"lmpc_jax.experiments.{argv[0]}")
-    return mod.main(argv[1:])
+    names = (m.name for m in pkgutil.iter_modules(pkg.__path__))
+    return tuple(sorted(n for n in names if n != "defaults" and not n.startswith("_")))
 
 
+def run_experiment(cfg: Experiment):
+    import importlib
+
+    return importlib.import_module(f"lmpc_jax.experiments.{cfg.name}").main(list(cfg.args))
+
+
+# name: (config class, None for TrainConfig; what runs it)
 COMMANDS = {
-    "train": cmd_train,
-    "export": cmd_export,
-    "evaluate": cmd_evaluate,
-    "plot": cmd_plot,
-    "render": cmd_render,
-    "view": cmd_view,
-    "experiment": cmd_experiment,
+    "train": (None, run_train),
+    "export": (Export, run_export),
+    "evaluate": (Evaluate, run_evaluate),
+    "plot": (Plot, run_plot),
+    "render": (Render, run_render),
+    "view": (View, run_view),
+    "experiment": (Experiment, run_experiment),
 }
+
+
+def command(name: str):
+    """(clikit.Command, default) of `lmpc NAME`."""
+    if name == "train":
+        from lmpc_jax.robots import ROBOTS
+        from lmpc_jax.train import TrainConfig
+
+        robot = {"positional": True, "required": True, "choices": ROBOTS, "metavar": "ROBOT"}
+        note = (
+            "Unset options keep ROBOT's recipe (lmpc_jax.experiments.defaults); the defaults "
+            "shown are ROBOT's (rabbit's when no ROBOT is given)."
+        )
+        cmd = clikit.Command(TrainConfig, "lmpc train", meta={"robot": robot}, epilog=note)
+        return cmd, _train_default
+    if name == "experiment":
+        meta = {"name": {"choices": experiment_names()}}
+        return clikit.Command(Experiment, "lmpc experiment", meta=meta), None
+    return clikit.Command(COMMANDS[name][0], f"lmpc {name}"), None
+
+
+def overview() -> str:
+    """`lmpc --help`: what it is, every command's usage line, and the notes."""
+    head, _, rest = __doc__.strip().partition("\n\n")
+    usages = [f"  {command(name)[0].usage()}" for name in COMMANDS]
+    return "\n".join([head, "", "usage:", *usages, "", rest])
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print(__doc__.strip())
+        print(overview())
         return 0 if argv else EXIT_BAD_INPUT
-    cmd, rest = argv[0], argv[1:]
-    if cmd not in COMMANDS:
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        close = difflib.get_close_matches(name, list(COMMANDS), n=1)
+        hint = f"did you mean {close[0]!r}? " if close else ""
         print(
-            f"lmpc: error: unknown command {cmd!r}; choose one of: {', '.join(COMMANDS)}",
+            f"lmpc: error: unknown command {name!r}; {hint}choose one of: {', '.join(COMMANDS)}",
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    prog = f"lmpc {name}"
     try:
-        return COMMANDS[cmd](rest)
-    except _bad_input_types() as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        print(f"lmpc {cmd}: error: {msg}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        cmd, default = command(name)
+        return COMMANDS[name][1](cmd.parse(rest, default))
+    except SystemExit as e:  # --help (0) and bad options (2)
+        if e.code is None or isinstance(e.code, int):
+            return e.code or 0
+        raise
+    except (*config_cli.bad_input_types(), BadInputError) as e:
+        return config_cli.fail(prog, e)
     except KeyboardInterrupt:
-        print(f"lmpc {cmd}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -1,58 +1,24 @@
-"""Frozen-dataclass configs as command lines (tyro), with one-line errors.
+"""Frozen-dataclass configs as command lines (lmpc_jax.clikit), with one-line errors.
 
-tyro draws its parse errors as a box of several lines; a researcher's scripts want one
-line naming the bad value and exit code 2. `parse` captures tyro's message, folds it
-into one line, and then runs the config's own `validate()` (out-of-range values).
+`parse(cls)` reads the config from the command line (nested dataclasses as dotted flags,
+`--ars.n-directions 8`), prints `--help` from the field docstrings, and exits 2 with one
+line on stderr for bad input, the config's own `validate()` included. `run_main` also turns
+the user's mistakes found while running (missing files, bad specs) into that one line.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
-import re
 import sys
 
-EXIT_BAD_INPUT = 2
-_BOX = re.compile(r"[│╭╮╰╯─┃━┏┓┗┛]+")
+from lmpc_jax import clikit
 
-
-def _one_line(text: str) -> str:
-    lines = [_BOX.sub("", ln).strip() for ln in text.splitlines()]
-    lines = [
-        ln
-        for ln in lines
-        if ln
-        and not ln.lower().startswith("for full helptext")
-        and not ln.lower().startswith("usage:")
-    ]
-    return " ".join(lines) if lines else "invalid arguments"
+EXIT_BAD_INPUT = clikit.EXIT_BAD_INPUT
 
 
 def parse(cls, args=None, default=None, prog: str | None = None):
-    """tyro.cli(cls) that exits 2 with one line on stderr for bad input."""
-    import tyro
-
-    err = io.StringIO()
-    try:
-        with contextlib.redirect_stderr(err):
-            kwargs = {"args": args, "prog": prog}
-            if default is not None:
-                kwargs["default"] = default
-            cfg = tyro.cli(cls, **kwargs)
-    except SystemExit as e:
-        if e.code in (0, None):
-            sys.stderr.write(err.getvalue())
-            raise
-        print(f"{prog or 'lmpc'}: error: {_one_line(err.getvalue())}", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT) from None
-    validate = getattr(cfg, "validate", None)
-    if callable(validate):
-        try:
-            validate()
-        except ValueError as e:
-            print(f"{prog or 'lmpc'}: error: {str(e).splitlines()[0]}", file=sys.stderr)
-            raise SystemExit(EXIT_BAD_INPUT) from None
-    return cfg
+    """The `cls` instance of the command line `args` (default sys.argv[1:]); unset fields
+    keep `default`'s values (an instance of `cls`) or the dataclass defaults."""
+    return clikit.Command(cls, prog or "lmpc").parse(args, default)
 
 
 def bad_input_types() -> tuple[type[BaseException], ...]:
@@ -67,6 +33,7 @@ def bad_input_types() -> tuple[type[BaseException], ...]:
         UnknownRobotError,
         PushSpecError,
         TrackSpecError,
+        clikit.UsageError,
         ValueError,
         FileNotFoundError,
         FileExistsError,
@@ -75,13 +42,18 @@ def bad_input_types() -> tuple[type[BaseException], ...]:
     )
 
 
+def fail(prog: str, e: BaseException) -> int:
+    """Print `prog: error: <first line of e>` on stderr; the exit code of bad input."""
+    msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line."""
     cfg = parse(cls, argv, prog=prog)
     try:
         fn(cfg)
     except bad_input_types() as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        print(f"{prog}: error: {msg}", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT) from None
+        raise SystemExit(fail(prog, e)) from None
     return 0

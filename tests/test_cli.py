@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from lmpc_jax import policy
+from lmpc_jax import cli, policy
 from lmpc_jax.policy_file import save_policy
 from lmpc_jax.robots import get_robot
 
@@ -134,12 +134,12 @@ def test_every_cli_rejects_bad_input_in_one_line(args, needle):
 
 def test_policy_files_of_the_wrong_version_or_shape(tmp_path, seed_file):
     doc = json.loads(open(seed_file).read())
-    v2 = dict(doc, format_version=2)
-    (tmp_path / "v2.json").write_text(json.dumps(v2))
+    v99 = dict(doc, format_version=99)  # a version no reader knows
+    (tmp_path / "v99.json").write_text(json.dumps(v99))
     shape = json.loads(json.dumps(doc))
     shape["policy"]["M"] = [[0.0] * 8] * 10
     (tmp_path / "shape.json").write_text(json.dumps(shape))
-    for name, needle in (("v2.json", "format_version"), ("shape.json", "shape")):
+    for name, needle in (("v99.json", "format_version"), ("shape.json", "shape")):
         for cmd in (
             ["evaluate", str(tmp_path / name), "--track", "0:2", "--seconds", "1"],
             ["export", str(tmp_path / name), "--format", "c", "--out", str(tmp_path / "c")],
@@ -149,3 +149,86 @@ def test_policy_files_of_the_wrong_version_or_shape(tmp_path, seed_file):
     (tmp_path / "unreadable.json").write_bytes(b"\xff\xfe\x00garbage")
     r = lmpc("evaluate", str(tmp_path / "unreadable.json"), "--track", "0:2", "--seconds", "1")
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("track", [["--track", "-10:10"], ["--track=-10:10"]])
+def test_evaluate_takes_a_track_that_starts_with_a_minus(seed_file, track):
+    r = lmpc("evaluate", seed_file, *track, "--seconds=1", "--seed", "0", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["time_s"] == pytest.approx(1.0) and out["robot"] == "rabbit"
+
+
+@pytest.mark.parametrize("name", [*cli.COMMANDS, "--help"])
+def test_every_command_has_help(capsys, name):
+    assert cli.main([name, "--help"] if name != "--help" else ["-h"]) == 0
+    text = capsys.readouterr().out
+    if name == "--help":
+        for other in cli.COMMANDS:
+            assert f"\n  lmpc {other} " in text
+        assert "lmpc evaluate POLICY --track STR --seconds FLOAT [options]" in text
+    else:
+        assert text.startswith(f"usage: lmpc {name}") and "-h, --help" in text
+
+
+def test_train_help_lists_the_train_config_with_the_robots_defaults(capsys):
+    assert cli.main(["train", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "usage: lmpc train ROBOT [options]" in text and "rabbit, digit" in text
+    for flag in ("--ars.n-directions INT", "--run-dir STR", "--ars.pushes.fx-n FLOAT FLOAT"):
+        assert flag in text
+    assert "--ars.mirror-symmetric, --ars.no-mirror-symmetric" in text
+    assert "--resume, --no-resume" in text and "--progress, --no-progress" in text
+    assert cli.main(["train", "digit", "--iterations", "2", "-h"]) == 0
+    text = capsys.readouterr().out
+    assert "--ars.n-directions INT" in text and "(default: 8)" in text  # digit's recipe
+    assert "(default: runs/digit)" in text
+
+
+def test_train_flags_parse_into_the_robots_recipe():
+    from lmpc_jax.experiments import defaults
+
+    cmd, default = cli.command("train")
+    argv = ["digit", "--ars.n-directions", "4", "--ars.pushes.probability", "0.8"]
+    argv += ["--tracks.start-range-m", "-0.5", "0.7", "--ars.mirror-symmetric", "--no-progress"]
+    argv += ["--export", "None", "--run-dir=runs/x", "--tracks.slopes-deg", "-7", "9"]
+    cfg = cmd.parse(argv, default)
+    recipe = defaults.train_config("digit")
+    assert cfg.robot == "digit" and cfg.ars.n_directions == 4 and cfg.ars.mirror_symmetric
+    assert cfg.ars.pushes.probability == 0.8 and cfg.tracks.start_range_m == (-0.5, 0.7)
+    assert cfg.tracks.slopes_deg == (-7.0, 9.0) and cfg.run_dir == "runs/x"
+    assert cfg.export is None and cfg.progress is False
+    assert cfg.ars.episode_seconds == recipe.ars.episode_seconds  # unset: digit's recipe
+    assert cfg.warmup_rollouts == recipe.warmup_rollouts and cfg.iterations == recipe.iterations
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (
+            ["evaluate", "P", "--track", "0:1", "--seconds", "abc"],
+            "--seconds 'abc' is not a number",
+        ),
+        (["evaluate", "P", "--track", "0:1", "--seconds", "1", "--seed", "-1"], "--seed -1"),
+        (["evaluate", "P", "--trak", "0:1", "--seconds", "1"], "did you mean --track?"),
+        (["evaluate", "--track", "0:1", "--seconds", "1"], "missing POLICY"),
+        (["evaluate", "P", "--seconds", "1"], "missing required option --track"),
+        (["evaluate", "P", "--track", "0:1", "--seconds", "1", "--json=perhaps"], "perhaps"),
+        (["render", "P", "--track", "0:1", "--out", "w.gif", "--width", "wide"], "wide"),
+        (["export"], "missing RUN_DIR"),
+        (["plot", "a", "b"], "unexpected argument 'b'"),
+        (["train"], "missing ROBOT"),
+        (["train", "rabbit", "--tracks.start-range-m", "1"], "takes 2 values"),
+        (["train", "rabbit", "--resume", "yes"], "--resume takes no value"),
+        (["train", "rabbit", "--resume=maybe"], "is not a boolean"),
+        (["train", "rabbit", "--ars.n-direction", "8"], "did you mean --ars.n-directions?"),
+        (["experiment"], "missing NAME"),
+        (["evalute"], "did you mean 'evaluate'?"),
+    ],
+)
+def test_bad_command_lines_exit_2_with_one_line(capsys, seed_file, args, needle):
+    args = [seed_file if a == "P" else a for a in args]
+    assert cli.main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and needle in captured.err, captured.err
+    assert "Traceback" not in captured.err
