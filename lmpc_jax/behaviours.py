@@ -7,7 +7,8 @@ gains K (physical units, a = a0 + K s) and the reward's nominal velocity v_nx (m
 progress weight W (per metre along +x), so that the seed policy (`policy.seed_params`) and
 a training (`TrainConfig.behaviour`) both follow it.
 
-Rabbit's figures come from a grid search of the seed in the CPU runtime
+Each robot's settings are data of its description (`RobotSpec.behaviours`: name ->
+`Behaviour`). Rabbit's figures come from a grid search of the seed in the CPU runtime
 (`python -m lmpc_jax.experiments.behaviours` checks them in both backends). The policy
 observes no velocity and no position: the walking speed is set by the x-shift of the
 ellipse (about 0.02 m/s per mm of x-shift near zero speed for Rabbit), so stepping in
@@ -20,6 +21,10 @@ import dataclasses
 
 import numpy as np
 
+#: What a behaviour changes in a robot description; each robot's settings are its
+#: description's `RobotSpec.behaviours` (name -> Behaviour).
+from lmpc_jax.robots.base import Behaviour
+
 BEHAVIOURS = ("forward", "backward", "in_place")
 
 
@@ -27,89 +32,53 @@ class UnknownBehaviourError(ValueError):
     pass
 
 
-@dataclasses.dataclass(frozen=True)
-class Behaviour:
-    """What a behaviour changes in a robot description (None: keep the robot's own)."""
+def _table(robot_name: str) -> dict:
+    from lmpc_jax.robots import UnknownRobotError, get_robot
 
-    nominal_action: tuple[float, ...] | None = None
-    """a0 (robot's action units: m for Rabbit's step length and shifts)"""
-    seed_gains: tuple[tuple[float, ...], ...] | None = None
-    """K (m, n), physical units (m/rad, m s/rad, m/rad for Rabbit)"""
-    nominal_velocity: float | None = None
-    """v_nx of the reward's velocity kernel (m/s)"""
-    progress: float | None = None
-    """W, reward per metre of torso travel along +x (negative rewards going backwards)"""
-    description: str = ""
+    try:
+        return dict(get_robot(robot_name).behaviours)
+    except UnknownRobotError:
+        return {}
 
 
-#: Rabbit: columns (pitch, pitch rate, support pitch), rows (step length, x-shift, z-shift).
-RABBIT_BEHAVIOURS = {
-    "forward": Behaviour(description="the robot's own seed (nominal step 0.10 m)"),
-    "backward": Behaviour(
-        nominal_action=(-0.10, 0.080, 0.0),
-        seed_gains=((1.6, 0.08, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-        nominal_velocity=-0.3,
-        progress=-100.0,
-        description="nominal step -0.10 m, ellipse 8 cm ahead of the hip: about -0.33 m/s",
-    ),
-    "in_place": Behaviour(
-        nominal_action=(0.0, 0.0549, 0.0),
-        seed_gains=((2.0, 0.10, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-        nominal_velocity=0.0,
-        progress=0.0,
-        description="nominal step 0 m, ellipse 5.49 cm ahead of the hip: zero mean speed",
-    ),
-}
+def __getattr__(name):
+    """TABLE (robot name -> its behaviours) and RABBIT_BEHAVIOURS / DIGIT_BEHAVIOURS, read
+    from the robot descriptions (`RobotSpec.behaviours`; kept for older callers)."""
+    from lmpc_jax.robots import ROBOTS
+
+    if name == "TABLE":
+        return {r: t for r in ROBOTS if (t := _table(r))}
+    if name.endswith("_BEHAVIOURS") and name[: -len("_BEHAVIOURS")].lower() in ROBOTS:
+        return _table(name[: -len("_BEHAVIOURS")].lower())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _digit_nominal(step, x_shift, y_out):
-    """Digit's a0: per leg (step length, steering, x-, y-, z-shift), the feet y_out outside."""
-    return (step, 0.0, x_shift, y_out, 0.0, step, 0.0, x_shift, -y_out, 0.0)
-
-
-#: Digit: the robot's own feedback gains; the speed follows the ellipses' x-shift (about
-#: -0.045 m/s per cm: the swing foot is placed by the level-frame ellipse plus the velocity
-#: term, and a foot put down ahead of the hip brakes), found by a grid over (step length,
-#: x-shift) on flat ground in the CPU runtime.
-DIGIT_BEHAVIOURS = {
-    "forward": Behaviour(description="the robot's own seed (step 0.7 cm, x-shift -4.2 cm)"),
-    "backward": Behaviour(
-        nominal_action=_digit_nominal(-0.10, 0.040, 0.0452),
-        nominal_velocity=-0.2,
-        progress=-100.0,
-        description="nominal step -0.10 m, ellipses 4 cm ahead of the hips: about -0.19 m/s",
-    ),
-    "in_place": Behaviour(
-        nominal_action=_digit_nominal(0.0, 0.005, 0.0452),
-        nominal_velocity=0.0,
-        progress=0.0,
-        description="nominal step 0 m, ellipses 0.5 cm ahead of the hips: zero mean speed",
-    ),
-}
-
-TABLE = {"rabbit": RABBIT_BEHAVIOURS, "digit": DIGIT_BEHAVIOURS}
-
-
-def behaviour(robot_name: str, name: str) -> Behaviour:
-    """The Behaviour `name` of robot `robot_name`; raises UnknownBehaviourError."""
+def _lookup(table, robot_name: str, name: str) -> Behaviour:
     if name not in BEHAVIOURS:
         raise UnknownBehaviourError(
             f"unknown behaviour {name!r}; choose one of: {', '.join(BEHAVIOURS)}"
         )
     if name == "forward":
         return Behaviour(description="the robot's own seed")
-    table = TABLE.get(robot_name, {})
     if name not in table:
+        from lmpc_jax.robots import ROBOTS
+
+        have = [r for r in ROBOTS if name in _table(r)]
         raise UnknownBehaviourError(
             f"behaviour {name!r} has no settings for robot {robot_name!r} "
-            f"(available: {', '.join(k for k, v in TABLE.items() if name in v) or 'none'})"
+            f"(available: {', '.join(have) or 'none'})"
         )
     return table[name]
 
 
+def behaviour(robot_name: str, name: str) -> Behaviour:
+    """The Behaviour `name` of robot `robot_name`; raises UnknownBehaviourError."""
+    return _lookup(_table(robot_name), robot_name, name)
+
+
 def apply(robot, name: str):
     """The robot description `robot` (RobotSpec) set up for behaviour `name`."""
-    b = behaviour(robot.name, name)
+    b = _lookup(robot.behaviours, robot.name, name)
     changes = {}
     if b.nominal_action is not None:
         a0 = np.asarray(b.nominal_action, np.float64)

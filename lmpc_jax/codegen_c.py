@@ -8,9 +8,12 @@ number is taken from the robot's description (`lmpc_jax.robots.*`), its MuJoCo m
 (control period, PD gains, torque limits) and the policy's parameters, never copied by
 hand, so a regenerated file always matches the numpy runtime.
 
-Robots plug in through `_ROBOT_PARTS`: a function that returns the robot-specific C (sensor
-layout, state, observation, support update, joint targets) and its constants; the shared
-pieces (policy, phase clock, PD law) are generated here for every robot.
+Robots plug in through their description: `RobotSpec.c_generator` names a function
+(robot, model) -> `RobotParts`, the robot-specific C (sensor layout, state, observation,
+support update, joint targets) with its constants, read from the description and its
+controller (so a swept controller exports as it runs; e.g. `robots/rabbit_c.py`); the
+shared pieces (policy, phase clock, PD law; `codegen_c_templates`) are generated here for
+every robot.
 
 `CController` loads a compiled library through ctypes and offers it with the signature of
 `control.control_step`, so `deploy.Runner.run(..., controller=CController(...))` runs a
@@ -20,16 +23,16 @@ MuJoCo episode on the generated C.
 from __future__ import annotations
 
 import ctypes
-import inspect
 import math
 import os
 import re
 import shutil
 import subprocess
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from lmpc_jax.codegen_c_templates import HEADER, SOURCE_HEAD, SOURCE_TAIL
 
 HEADER_NAME = "lmpc_controller.h"
 SOURCE_NAME = "lmpc_controller.c"
@@ -75,16 +78,16 @@ def lit(x: float) -> str:
     return f"LMPC_R({s})"
 
 
-def _vec(values) -> str:
+def vec(values) -> str:
     return "{" + ", ".join(lit(v) for v in np.asarray(values, np.float64).ravel()) + "}"
 
 
-def _mat(values) -> str:
+def mat(values) -> str:
     a = np.asarray(values, np.float64)
-    return "{\n" + ",\n".join("    " + _vec(row) for row in a) + "\n}"
+    return "{\n" + ",\n".join("    " + vec(row) for row in a) + "\n}"
 
 
-def _fill(template: str, **values) -> str:
+def fill(template: str, **values) -> str:
     """Replace @KEY@ placeholders; every placeholder must be given."""
     out = template
     for key, val in values.items():
@@ -96,380 +99,8 @@ def _fill(template: str, **values) -> str:
 
 
 # ---------------------------------------------------------------------------------------
-# Rabbit
-# ---------------------------------------------------------------------------------------
-
-_RABBIT_CODE = r"""
-/* ---- Rabbit: planar 2R legs (thigh @L1@ m, shin @L2@ m) -------------------------- */
-#define L1 @L1_LIT@
-#define L2 @L2_LIT@
-#define L1_SQ @L1SQ_LIT@
-#define L2_SQ @L2SQ_LIT@
-#define TWO_L1_L2 @TWOL1L2_LIT@
-#define IK_R_MIN @RMIN_LIT@ /* m: reach annulus minus the IK margin */
-#define IK_R_MAX @RMAX_LIT@
-#define HIP_HEIGHT @HIP_LIT@ /* h_d (m) */
-#define SWING_HEIGHT @SWING_LIT@ /* h_sf (m) */
-#define LEVEL_FRACTION_NEG @LEVEL_NEG_LIT@ /* -LEVEL_FRACTION */
-#define SLOPE_FOLLOW @SLOPE_FOLLOW_LIT@ /* share of the support slope the ellipse follows */
-#define MIN_CONTACT_SPACING @SPACING_LIT@ /* m */
-#define MAX_SUPPORT_PITCH @MAXSP_LIT@ /* rad */
-
-static const lmpc_real LEG_PHASE_OFFSET[LMPC_N_LEGS] = @OFFSETS@;
-
-/* Closed-form 2R inverse kinematics: hip and knee angles (rad, knee flexed >= 0) that put
- * the foot at (x, z) m from the hip in the torso frame; targets out of reach are pulled
- * onto the reachable annulus. */
-static void ik_2r(lmpc_real x, lmpc_real z, lmpc_real *q_hip, lmpc_real *q_knee)
-{
-    const lmpc_real r = clip(sqrt(x * x + z * z + LMPC_R(1e-12)), IK_R_MIN, IK_R_MAX);
-    const lmpc_real cos_knee = clip((r * r - L1_SQ - L2_SQ) / TWO_L1_L2, LMPC_R(-1.0),
-                                    LMPC_R(1.0));
-    const lmpc_real knee = acos(cos_knee);
-    /* direction of the foot from straight down, positive behind the hip */
-    const lmpc_real beta = atan2(-x, -z);
-    const lmpc_real gamma = atan2(L2 * sin(knee), L1 + L2 * cos(knee));
-    *q_hip = beta - gamma;
-    *q_knee = knee;
-}
-
-void lmpc_joint_targets(const lmpc_real action[LMPC_N_ACT], lmpc_real phase, lmpc_real pitch,
-                        lmpc_real support_pitch, lmpc_real q_target[LMPC_N_JOINTS])
-{
-    /* the ellipse frame is kept level by LEVEL_FRACTION of the torso pitch */
-    const lmpc_real rot = LEVEL_FRACTION_NEG * pitch;
-    const lmpc_real c = cos(rot), s = sin(rot);
-    /* and sheared to follow SLOPE_FOLLOW of the estimated support slope */
-    const lmpc_real shear = tan(support_pitch);
-    int leg;
-    for (leg = 0; leg < LMPC_N_LEGS; ++leg) {
-        const lmpc_real ph = wrap_phase(phase + LEG_PHASE_OFFSET[leg]);
-        const lmpc_real angle = TWO_PI * (LMPC_R(1.0) - ph);
-        /* semi-ellipse: flat stance for ph < 0.5, lifted swing after */
-        const lmpc_real x = LMPC_R(0.5) * action[0] * cos(angle);
-        const lmpc_real z = ph < LMPC_R(0.5) ? -HIP_HEIGHT
-                                             : -HIP_HEIGHT + SWING_HEIGHT * sin(angle);
-        /* the action shifts the ellipse: x' = action[1], z' = action[2] */
-        const lmpc_real xb = action[1] + x;
-        const lmpc_real zb = action[2] + z + SLOPE_FOLLOW * xb * shear;
-        const lmpc_real xt = xb * c + zb * s;
-        const lmpc_real zt = -xb * s + zb * c;
-        ik_2r(xt, zt, &q_target[2 * leg], &q_target[2 * leg + 1]);
-    }
-}
-
-/* Support-plane pitch from the forward kinematics of both feet at the start of double
- * support (a foot lands while the other is down): the slope of the line through the two
- * contacts in the gravity frame, positive uphill. Kept otherwise. */
-static void robot_support_update(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                                 const int contact[LMPC_N_LEGS])
-{
-    const int both = contact[0] != 0 && contact[1] != 0;
-    const int touchdown = both && !(st->contact[0] && st->contact[1]);
-    const lmpc_real pitch = sensors[LMPC_S_PITCH];
-    const lmpc_real c = cos(pitch), s = sin(pitch);
-    lmpc_real x[LMPC_N_LEGS], z[LMPC_N_LEGS];
-    int leg;
-    for (leg = 0; leg < LMPC_N_LEGS; ++leg) {
-        const lmpc_real q1 = sensors[LMPC_S_Q + 2 * leg];
-        const lmpc_real q2 = sensors[LMPC_S_Q + 2 * leg + 1];
-        const lmpc_real fx = -(L1 * sin(q1) + L2 * sin(q1 + q2));
-        const lmpc_real fz = -(L1 * cos(q1) + L2 * cos(q1 + q2));
-        x[leg] = fx * c + fz * s;
-        z[leg] = -fx * s + fz * c;
-    }
-    {
-        const lmpc_real dx = x[0] - x[1];
-        const lmpc_real dz = z[0] - z[1];
-        if (touchdown && fabs(dx) > MIN_CONTACT_SPACING) {
-            st->support_pitch = clip(atan(dz / dx), -MAX_SUPPORT_PITCH, MAX_SUPPORT_PITCH);
-        }
-    }
-    for (leg = 0; leg < LMPC_N_LEGS; ++leg) {
-        st->contact[leg] = contact[leg] != 0;
-    }
-}
-
-static void robot_observe(const lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                          lmpc_real obs[LMPC_N_OBS])
-{
-    obs[0] = sensors[LMPC_S_PITCH];
-    obs[1] = sensors[LMPC_S_PITCH_RATE];
-    obs[2] = st->support_pitch;
-}
-
-void lmpc_init(lmpc_state *st)
-{
-    int leg;
-    st->phase = LMPC_R(0.0);
-    st->support_pitch = LMPC_R(0.0);
-    for (leg = 0; leg < LMPC_N_LEGS; ++leg) {
-        st->contact[leg] = 1; /* the episode starts standing on both feet */
-    }
-}
-"""
-
-_RABBIT_DOC = """\
- * Robot: Rabbit, planar five-link biped. Joint order (targets, torques, sensors):
- *   0 left_hip, 1 left_knee, 2 right_hip, 3 right_knee (rad; hinges about +y; 0 = leg
- *   straight down from the torso, positive swings the distal link backwards, a flexed
- *   knee is positive). Leg 0 = left, leg 1 = right, half a gait cycle apart.
- * Torso pitch: rotation about +y of the torso from upright, positive leaning forward
- *   (x forward, z up). Pitch rate: its time derivative (rad/s).
- * Contacts: nonzero while the foot touches the ground (a switch, or the foot's
- *   clearance above the terrain below @CLEARANCE_MM@ mm).
- * Observation: (torso pitch rad, pitch rate rad/s, support-plane pitch rad)."""
-
-
-def _rabbit_parts(robot, model) -> RobotParts:
-    from lmpc_jax import control, kinematics
-    from lmpc_jax.robots import rabbit
-
-    l1, l2 = float(robot.kinematics["thigh"]), float(robot.kinematics["shin"])
-    # the same margin and expressions as kinematics.ik_2r, evaluated in Python doubles
-    margin = float(inspect.signature(kinematics.ik_2r).parameters["margin"].default)
-    code = _fill(
-        _RABBIT_CODE,
-        L1=f"{l1:g}",
-        L2=f"{l2:g}",
-        L1_LIT=lit(l1),
-        L2_LIT=lit(l2),
-        L1SQ_LIT=lit(l1 * l1),
-        L2SQ_LIT=lit(l2 * l2),
-        TWOL1L2_LIT=lit(2.0 * l1 * l2),
-        RMIN_LIT=lit(abs(l1 - l2) + margin),
-        RMAX_LIT=lit(l1 + l2 - margin),
-        HIP_LIT=lit(robot.gait.hip_height),
-        SWING_LIT=lit(robot.gait.swing_height),
-        LEVEL_NEG_LIT=lit(-rabbit.LEVEL_FRACTION),
-        # 0 in versions of the gait without the slope shear
-        SLOPE_FOLLOW_LIT=lit(getattr(rabbit, "SLOPE_FOLLOW", 0.0)),
-        SPACING_LIT=lit(rabbit.MIN_CONTACT_SPACING),
-        MAXSP_LIT=lit(rabbit.MAX_SUPPORT_PITCH),
-        OFFSETS=_vec([i / robot.n_legs for i in range(robot.n_legs)]),
-    )
-    return RobotParts(
-        sensors=(
-            ("pitch", 1, "rad", "torso pitch, positive leaning forward"),
-            ("pitch_rate", 1, "rad/s", "torso pitch rate"),
-            ("q", 4, "rad", "joint angles in joint order"),
-        ),
-        state_fields=(),
-        defines=(),
-        code=code,
-        doc=_fill(_RABBIT_DOC, CLEARANCE_MM=f"{control.CONTACT_CLEARANCE * 1000:g}"),
-    )
-
-
-#: robot name -> function (robot, model) -> RobotParts. A new robot adds its entry here.
-_ROBOT_PARTS: dict[str, Callable] = {"rabbit": _rabbit_parts}
-
-
-# ---------------------------------------------------------------------------------------
 # Shared pieces
 # ---------------------------------------------------------------------------------------
-
-_HEADER = r"""/* @HEADER_NAME@: the lmpc-jax walking controller as plain C99 (no heap, only libm).
- *
- * GENERATED by lmpc-jax @VERSION@ (lmpc_jax.codegen_c) from policy "@POLICY_NAME@"
- * for robot "@ROBOT@". Do not edit: regenerate with
- *     lmpc export POLICY.json --format c --out DIR
- *
- * Build: cc -std=c99 -O2 -ffp-contract=off -c @SOURCE_NAME@ (link with -lm). Do not use
- * -ffast-math or FMA contraction if the numbers must match the numpy runtime bit for bit
- * (they change the last bits only). Define LMPC_REAL=float before including this header
- * (and when compiling the source) for single precision.
- *
- * Use, at LMPC_CONTROL_HZ (every LMPC_CONTROL_DT seconds, the training's control period):
- *
- *     lmpc_state st;
- *     lmpc_init(&st);                        // standing on both feet, phase 0
- *     for (;;) {                             // every LMPC_CONTROL_DT s
- *         lmpc_real sensors[LMPC_N_SENSORS]; // fill per the layout below
- *         int contact[LMPC_N_LEGS];          // 1 = foot on the ground
- *         lmpc_real q_target[LMPC_N_JOINTS];
- *         lmpc_control(&st, sensors, contact, q_target);
- *         // then, at the servo rate (the training used LMPC_PD_HZ), either hand q_target
- *         // to the drives' position loops with the gains below, or compute torques:
- *         //   lmpc_pd_torque(q_target, q, qdot, tau);
- *     }
- *
- * One control step (identical to lmpc_jax.control.control_step):
- *   1. support-plane estimate: refreshed from the joint angles (forward kinematics) when
- *      both feet are down and were not both down at the previous step;
- *   2. observation s, normalised (s - mean) / std, policy
- *      a = clip(a0 + scale * (M (s - mean) / std), low, high);
- *   3. foot targets on the semi-ellipse at each leg's phase, shifted by the action,
- *      sheared to follow the support slope, rotated by the torso pitch, then 2R inverse
- *      kinematics -> joint targets q* (rad);
- *   4. the phase clock advances: phase <- (phase + LMPC_GAIT_HZ * LMPC_CONTROL_DT) mod 1.
- * lmpc_state holds everything that persists between steps; there are no mutable globals,
- * so one lmpc_state per robot makes the code reentrant.
- *
-@ROBOT_DOC@
- *
- * Sensor vector layout (lmpc_real sensors[LMPC_N_SENSORS]):
-@SENSOR_DOC@
- */
-#ifndef LMPC_CONTROLLER_H
-#define LMPC_CONTROLLER_H
-
-#ifdef __cplusplus
-extern "C" {
-#endif
-
-#ifndef LMPC_REAL
-#define LMPC_REAL double
-#endif
-typedef LMPC_REAL lmpc_real;
-
-#define LMPC_ROBOT "@ROBOT@"
-#define LMPC_POLICY_NAME "@POLICY_NAME_C@"
-#define LMPC_N_OBS @N_OBS@
-#define LMPC_N_ACT @N_ACT@
-#define LMPC_N_JOINTS @N_JOINTS@
-#define LMPC_N_LEGS @N_LEGS@
-#define LMPC_N_SENSORS @N_SENSORS@
-#define LMPC_CONTROL_DT @CONTROL_DT@ /* s, period of lmpc_control */
-#define LMPC_CONTROL_HZ @CONTROL_HZ@
-#define LMPC_PD_HZ @PD_HZ@ /* the PD law's rate in training (physics steps per second) */
-#define LMPC_GAIT_HZ @GAIT_HZ@ /* gait cycles per second */
-@SENSOR_DEFINES@
-@ROBOT_DEFINES@
-/* Controller state: everything that persists from one control step to the next. */
-typedef struct {
-    lmpc_real phase;         /* gait clock in [0, 1); leg i is at phase + i / LMPC_N_LEGS */
-    lmpc_real support_pitch; /* support-plane pitch estimate (rad, positive uphill) */
-    int contact[LMPC_N_LEGS]; /* contacts at the previous step (1 = down) */
-@STATE_FIELDS@} lmpc_state;
-
-/* Reset: phase 0 (leg 0 starts stance), flat support, both feet down. */
-void lmpc_init(lmpc_state *st);
-
-/* One control step: updates *st, writes the joint targets q* (rad, joint order). */
-void lmpc_control(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                  const int contact[LMPC_N_LEGS], lmpc_real q_target[LMPC_N_JOINTS]);
-
-/* lmpc_control that also reports the observation (LMPC_N_OBS) and action (LMPC_N_ACT);
- * either pointer may be NULL. */
-void lmpc_control_ex(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                     const int contact[LMPC_N_LEGS], lmpc_real q_target[LMPC_N_JOINTS],
-                     lmpc_real obs[], lmpc_real action[]);
-
-/* The policy alone: action (units of the action names) from an observation. */
-void lmpc_policy(const lmpc_real obs[LMPC_N_OBS], lmpc_real action[LMPC_N_ACT]);
-
-/* Foot trajectory + inverse kinematics alone: joint targets for an action at a phase,
- * torso pitch (rad) and support-plane pitch estimate (rad). */
-void lmpc_joint_targets(const lmpc_real action[LMPC_N_ACT], lmpc_real phase, lmpc_real pitch,
-                        lmpc_real support_pitch, lmpc_real q_target[LMPC_N_JOINTS]);
-
-/* Joint PD law (N m): tau = clip(kp (q* - q) - kd qdot, tau_low, tau_high), per joint,
- * with the gains and limits of the model the policy was trained on:
- * kp = @KP_DOC@ N m/rad, kd = @KD_DOC@ N m s/rad, |tau| <= @TAU_DOC@ N m. */
-void lmpc_pd_torque(const lmpc_real q_target[LMPC_N_JOINTS], const lmpc_real q[LMPC_N_JOINTS],
-                    const lmpc_real qdot[LMPC_N_JOINTS], lmpc_real tau[LMPC_N_JOINTS]);
-
-#ifdef __cplusplus
-}
-#endif
-
-#endif /* LMPC_CONTROLLER_H */
-"""
-
-_SOURCE_HEAD = r"""/* @SOURCE_NAME@: GENERATED by lmpc-jax @VERSION@ from policy "@POLICY_NAME@"
- * (robot "@ROBOT@"). Do not edit; see @HEADER_NAME@ for the interface. */
-#include "@HEADER_NAME@"
-
-#include <stddef.h>
-#include <tgmath.h> /* cos, sin, ... dispatch on lmpc_real (double or float) */
-
-#define LMPC_R(x) ((lmpc_real)(x))
-#define TWO_PI @TWO_PI@
-
-/* ---- policy (rows: actions @ACT_NAMES@; columns: observations @OBS_NAMES@) ---- */
-static const lmpc_real POLICY_M[LMPC_N_ACT][LMPC_N_OBS] = @M@;
-static const lmpc_real OBS_MEAN[LMPC_N_OBS] = @MU@;
-static const lmpc_real OBS_STD[LMPC_N_OBS] = @SIGMA@;
-static const lmpc_real ACT_NOMINAL[LMPC_N_ACT] = @A0@;
-static const lmpc_real ACT_SCALE[LMPC_N_ACT] = @SCALE@;
-static const lmpc_real ACT_LOW[LMPC_N_ACT] = @LOW@;
-static const lmpc_real ACT_HIGH[LMPC_N_ACT] = @HIGH@;
-
-/* ---- joint PD law (from the MuJoCo model's actuators) ---- */
-static const lmpc_real PD_KP[LMPC_N_JOINTS] = @KP@;
-static const lmpc_real PD_KD[LMPC_N_JOINTS] = @KD@;
-static const lmpc_real TAU_LOW[LMPC_N_JOINTS] = @TAU_LOW@;
-static const lmpc_real TAU_HIGH[LMPC_N_JOINTS] = @TAU_HIGH@;
-
-/* phase advance per control step: gait frequency (Hz) * control period (s) */
-#define PHASE_STEP @PHASE_STEP@
-
-static lmpc_real clip(lmpc_real x, lmpc_real lo, lmpc_real hi)
-{
-    return x < lo ? lo : (x > hi ? hi : x);
-}
-
-/* x mod 1 in [0, 1), as numpy's % (fmod, shifted up for negative x) */
-static lmpc_real wrap_phase(lmpc_real x)
-{
-    lmpc_real m = fmod(x, LMPC_R(1.0));
-    return m < LMPC_R(0.0) ? m + LMPC_R(1.0) : m;
-}
-
-void lmpc_policy(const lmpc_real obs[LMPC_N_OBS], lmpc_real action[LMPC_N_ACT])
-{
-    lmpc_real s[LMPC_N_OBS];
-    int i, j;
-    for (j = 0; j < LMPC_N_OBS; ++j) {
-        s[j] = (obs[j] - OBS_MEAN[j]) / OBS_STD[j];
-    }
-    for (i = 0; i < LMPC_N_ACT; ++i) {
-        lmpc_real acc = LMPC_R(0.0);
-        for (j = 0; j < LMPC_N_OBS; ++j) {
-            acc += POLICY_M[i][j] * s[j];
-        }
-        action[i] = clip(ACT_NOMINAL[i] + ACT_SCALE[i] * acc, ACT_LOW[i], ACT_HIGH[i]);
-    }
-}
-
-void lmpc_pd_torque(const lmpc_real q_target[LMPC_N_JOINTS], const lmpc_real q[LMPC_N_JOINTS],
-                    const lmpc_real qdot[LMPC_N_JOINTS], lmpc_real tau[LMPC_N_JOINTS])
-{
-    int j;
-    for (j = 0; j < LMPC_N_JOINTS; ++j) {
-        tau[j] = clip(PD_KP[j] * (q_target[j] - q[j]) - PD_KD[j] * qdot[j], TAU_LOW[j],
-                      TAU_HIGH[j]);
-    }
-}
-"""
-
-_SOURCE_TAIL = r"""
-void lmpc_control_ex(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                     const int contact[LMPC_N_LEGS], lmpc_real q_target[LMPC_N_JOINTS],
-                     lmpc_real obs[], lmpc_real action[])
-{
-    lmpc_real o[LMPC_N_OBS], a[LMPC_N_ACT];
-    int i;
-    robot_support_update(st, sensors, contact);
-    robot_observe(st, sensors, o);
-    lmpc_policy(o, a);
-    lmpc_joint_targets(a, st->phase, sensors[LMPC_S_PITCH], st->support_pitch, q_target);
-    st->phase = wrap_phase(st->phase + PHASE_STEP);
-    if (obs != NULL) {
-        for (i = 0; i < LMPC_N_OBS; ++i) obs[i] = o[i];
-    }
-    if (action != NULL) {
-        for (i = 0; i < LMPC_N_ACT; ++i) action[i] = a[i];
-    }
-}
-
-void lmpc_control(lmpc_state *st, const lmpc_real sensors[LMPC_N_SENSORS],
-                  const int contact[LMPC_N_LEGS], lmpc_real q_target[LMPC_N_JOINTS])
-{
-    lmpc_control_ex(st, sensors, contact, q_target, NULL, NULL);
-}
-"""
 
 
 def _c_string(s: str) -> str:
@@ -496,9 +127,24 @@ def pd_constants(model) -> dict[str, np.ndarray]:
 
 def sensor_layout(robot) -> tuple[tuple[str, int, str, str], ...]:
     """The flat sensor vector's blocks (key, size, unit, doc) for `robot`."""
-    if robot.name not in _ROBOT_PARTS:
+    return robot_parts(robot, None).sensors
+
+
+def robot_parts(robot, model) -> RobotParts:
+    """The robot's part of the C (`RobotSpec.c_generator`); ValueError (one line) for a
+    robot without one."""
+    if not robot.c_generator:
         raise ValueError(f"no C code generator for robot {robot.name!r}")
-    return _ROBOT_PARTS[robot.name](robot, None).sensors
+    from lmpc_jax.robots.base import load_attr
+
+    return load_attr(robot.c_generator)(robot, model)
+
+
+def _with_generator() -> list[str]:
+    """The registered robots that have a C code generator."""
+    from lmpc_jax.robots import ROBOTS, get_robot
+
+    return [r for r in ROBOTS if get_robot(r).c_generator]
 
 
 def generate(robot, params, name: str = "policy", model=None) -> CSource:
@@ -506,12 +152,12 @@ def generate(robot, params, name: str = "policy", model=None) -> CSource:
     M, mu, sigma, a0, scale, low, high), constants from the robot's MuJoCo `model`."""
     from lmpc_jax import __version__
 
-    if robot.name not in _ROBOT_PARTS:
+    if not robot.c_generator:
         raise ValueError(
-            f"no C code generator for robot {robot.name!r}; have: {', '.join(_ROBOT_PARTS)}"
+            f"no C code generator for robot {robot.name!r}; have: {', '.join(_with_generator())}"
         )
     model = robot.load_model() if model is None else model
-    parts = _ROBOT_PARTS[robot.name](robot, model)
+    parts = robot_parts(robot, model)
     p = {k: np.asarray(params[k], np.float64) for k in ("M", "mu", "sigma", "a0", "scale")}
     p["low"] = np.asarray(params["low"], np.float64)
     p["high"] = np.asarray(params["high"], np.float64)
@@ -543,8 +189,8 @@ def generate(robot, params, name: str = "policy", model=None) -> CSource:
         "POLICY_NAME": _c_string(name),
         "ROBOT": robot.name,
     }
-    header = _fill(
-        _HEADER,
+    header = fill(
+        HEADER,
         **common,
         POLICY_NAME_C=_c_string(name),
         ROBOT_DOC=parts.doc,
@@ -566,28 +212,28 @@ def generate(robot, params, name: str = "policy", model=None) -> CSource:
         TAU_DOC=uniform(pd["tau_high"]),
     )
     source = (
-        _fill(
-            _SOURCE_HEAD,
+        fill(
+            SOURCE_HEAD,
             **common,
             TWO_PI=lit(2.0 * math.pi),
             ACT_NAMES=", ".join(robot.act_names),
             OBS_NAMES=", ".join(robot.obs_names),
-            M=_mat(p["M"]),
-            MU=_vec(p["mu"]),
-            SIGMA=_vec(p["sigma"]),
-            A0=_vec(p["a0"]),
-            SCALE=_vec(p["scale"]),
-            LOW=_vec(p["low"]),
-            HIGH=_vec(p["high"]),
-            KP=_vec(pd["kp"]),
-            KD=_vec(pd["kd"]),
-            TAU_LOW=_vec(pd["tau_low"]),
-            TAU_HIGH=_vec(pd["tau_high"]),
+            M=mat(p["M"]),
+            MU=vec(p["mu"]),
+            SIGMA=vec(p["sigma"]),
+            A0=vec(p["a0"]),
+            SCALE=vec(p["scale"]),
+            LOW=vec(p["low"]),
+            HIGH=vec(p["high"]),
+            KP=vec(pd["kp"]),
+            KD=vec(pd["kd"]),
+            TAU_LOW=vec(pd["tau_low"]),
+            TAU_HIGH=vec(pd["tau_high"]),
             # the same product gait.advance evaluates: frequency * dt in doubles
             PHASE_STEP=lit(robot.gait.frequency * dt),
         )
         + parts.code
-        + _SOURCE_TAIL
+        + SOURCE_TAIL
     )
     return CSource(header=header, source=source)
 

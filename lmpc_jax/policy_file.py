@@ -1,15 +1,24 @@
 """The exported policy format: JSON (self-describing) plus a .npz of named arrays.
 
 Never pickled. `load_policy` validates everything (format version, robot, shapes, finite
-values) and raises `PolicyFileError` with one clear line otherwise. numpy only.
+values, controller constants) and raises `PolicyFileError` with one clear line otherwise.
+numpy only.
 
 The policy, in the orientation stored here (rows: actions, columns: observations):
 
     a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high)
+
+Format version 2 adds the `controller` section: the robot's controller constants
+(`RobotSpec.controller`, name -> number), so that a file fully determines its controller;
+`robot_of(pol)` is the robot description with them. Constants the section lacks (e.g. added
+to the description after the file was written) take the description's defaults. Version 1
+files (no section) still load: their controller is the description's defaults, the values
+they were made with.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import math
@@ -19,7 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 FORMAT = "lmpc-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: the format versions `load_policy` reads
+READABLE_VERSIONS = (1, 2)
 ORIENTATION = (
     "a = clip(a0 + scale * (M @ ((s - mean) / std)), low, high); M has one row per "
     "action and one column per observation"
@@ -37,6 +48,24 @@ class PolicyFile:
     name: str
     params: dict  # numpy arrays: M, mu, sigma, a0, scale, low, high
     meta: dict
+    #: the controller constants (an instance of the robot's `RobotSpec.controller` type);
+    #: None: the description's defaults
+    controller: object = None
+
+    def robot_spec(self):
+        """The robot description with this file's controller (`robot_of`)."""
+        return robot_of(self)
+
+
+def robot_of(pol: PolicyFile):
+    """The robot description (RobotSpec) of policy file `pol`, with its controller
+    constants: the registered description itself when they are its defaults."""
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot(pol.robot)
+    if pol.controller is None or pol.controller == robot.controller:
+        return robot
+    return dataclasses.replace(robot, controller=pol.controller)
 
 
 def to_document(robot, params, name: str, meta: dict | None = None, model=None) -> dict:
@@ -89,6 +118,7 @@ def to_document(robot, params, name: str, meta: dict | None = None, model=None) 
             "kd_nms_per_rad": kd,
             "torque_limit_nm": float(model.actuator_forcerange[0, 1]),
         },
+        "controller": {k: float(v) for k, v in robot.controller.constants().items()},
         "meta": meta or {},
     }
     return doc
@@ -139,10 +169,11 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
         raise PolicyFileError(f"{source}: not a JSON object")
     if doc.get("format") != FORMAT:
         raise PolicyFileError(f"{source}: format {doc.get('format')!r} is not {FORMAT!r}")
-    if doc.get("format_version") != FORMAT_VERSION:
+    version = doc.get("format_version")
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
         raise PolicyFileError(
-            f"{source}: format_version {doc.get('format_version')!r} is not "
-            f"supported; this lmpc-jax reads version {FORMAT_VERSION}"
+            f"{source}: format_version {version!r} is not supported; this lmpc-jax reads "
+            f"versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     robot_name = doc.get("robot")
     if robot_name not in ROBOTS:
@@ -194,8 +225,42 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
                 f"{robot_name} gait ({val!r})"
             )
     return PolicyFile(
-        robot=robot_name, name=str(doc.get("name", "")), params=params, meta=doc.get("meta", {})
+        robot=robot_name,
+        name=str(doc.get("name", "")),
+        params=params,
+        meta=doc.get("meta", {}),
+        controller=_controller(doc, robot, version, source),
     )
+
+
+def _controller(doc, robot, version, source):
+    """The controller constants of a document: its `controller` section over the
+    description's defaults (version 1: the defaults)."""
+    default = robot.controller
+    if version < 2:
+        if "controller" in doc:
+            raise PolicyFileError(f"{source}: a 'controller' section needs format_version 2")
+        return default
+    section = doc.get("controller")
+    if not isinstance(section, dict):
+        raise PolicyFileError(
+            f"{source}: 'controller' must be an object of the controller's constants"
+        )
+    known = default.constants()
+    unknown = sorted(k for k in section if k not in known)
+    if unknown:
+        raise PolicyFileError(
+            f"{source}: controller constants {unknown} are unknown for robot {robot.name!r}; "
+            f"known: {', '.join(known)}"
+        )
+    values = {}
+    for key, val in section.items():
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            raise PolicyFileError(
+                f"{source}: controller constant {key!r} must be a finite number, got {val!r}"
+            )
+        values[key] = float(val)
+    return dataclasses.replace(default, **values)
 
 
 def load_policy(path: str) -> PolicyFile:

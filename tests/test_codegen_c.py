@@ -210,3 +210,48 @@ def test_cli_export_bad_input(tmp_path, args):
     r = _lmpc(*args)
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_swept_controller_exports_its_constants(tmp_path, random_policy):
+    """The generated C reads Rabbit's controller constants from robot.controller: a swept
+    controller compiles to C that matches the swept numpy controller, not the default."""
+    import dataclasses
+
+    c = dataclasses.replace(
+        ROBOT.controller, level_fraction=0.8, slope_follow=0.3, min_contact_spacing=0.06
+    )
+    swept = dataclasses.replace(ROBOT, controller=c)
+    src = codegen_c.generate(swept, random_policy, name="x").source
+    for v in (-0.8, 0.3, 0.06):
+        assert codegen_c.lit(v) in src
+    ctrl = codegen_c.build(str(tmp_path / "swept"), swept, random_policy)
+    rng = np.random.default_rng(4)
+    moved = 0.0
+    for _ in range(200):
+        action = rng.uniform(-0.3, 0.3, ROBOT.n_act)
+        phase, pitch, slope = rng.uniform(0, 1), rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3)
+        s = {"pitch": np.asarray(pitch), "ctrl": {"support_pitch": np.asarray(slope)}}
+        expected = swept.joint_targets(action, np.asarray(phase), s)
+        got = ctrl.joint_targets(action, phase, pitch, slope)
+        np.testing.assert_allclose(got, expected, atol=1e-12, rtol=0)
+        moved = max(moved, float(np.max(np.abs(got - ROBOT.joint_targets(action, phase, s)))))
+    assert moved > 1e-3
+    # and over whole control steps (the support-plane estimate's spacing too)
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        s, cs = _random_case(rng)
+        tn, csn, _, _ = control.control_step(swept, random_policy, cs, s, ctrl.dt)
+        tc, csc, _, _ = ctrl(swept, random_policy, cs, s, ctrl.dt)
+        np.testing.assert_allclose(tc, tn, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(csc["support_pitch"], csn["support_pitch"], atol=1e-9)
+
+
+def test_robots_without_a_c_generator_are_refused(random_policy):
+    digit = get_robot("digit")
+    p = policy.seed_params(digit)
+    for call in (lambda: codegen_c.generate(digit, p), lambda: codegen_c.sensor_layout(digit)):
+        with pytest.raises(ValueError, match="no C code generator for robot 'digit'") as e:
+            call()
+        assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match="; have: rabbit$"):
+        codegen_c.generate(digit, p)

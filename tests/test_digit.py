@@ -1,5 +1,6 @@
 """The Digit-like biped: model facts, leg IK, ankle regulation, both backends."""
 
+import dataclasses
 import math
 
 import jax
@@ -8,10 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from lmpc_jax import ars, control, policy, terrain, tracks
+from lmpc_jax import control, policy, terrain, tracks
 from lmpc_jax.robots import digit, get_robot
 
 ROBOT = get_robot("digit")
+C = ROBOT.controller
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +27,7 @@ def _body(m, name):
 
 def test_model_masses_and_sizes(model):
     m = model
-    total = m.body_subtreemass[_body(m, "torso")]
+    total = m.body_subtreemass[_body(m, ROBOT.torso_body)]
     legs = [m.body_subtreemass[_body(m, f"{s}_hip_roll")] for s in ("left", "right")]
     assert 47.0 < total < 49.5
     for leg in legs:
@@ -111,8 +113,8 @@ def test_feet_parallel_to_the_support_plane(model, slope_deg):
 
 def test_ankles_nearly_passive_at_touchdown():
     s = {"pitch": np.asarray(0.0)}
-    at_left_touchdown = digit.actuator_gain_scale(np.asarray(0.01), s)
-    mid_stance = digit.actuator_gain_scale(np.asarray(0.25), s)
+    at_left_touchdown = ROBOT.actuator_gain_scale(np.asarray(0.01), s)
+    mid_stance = ROBOT.actuator_gain_scale(np.asarray(0.25), s)
     np.testing.assert_allclose(at_left_touchdown[digit.ANKLES[:2]], 0.075)
     np.testing.assert_allclose(at_left_touchdown[digit.ANKLES[2:]], 1.0)
     np.testing.assert_allclose(np.delete(at_left_touchdown, digit.ANKLES[:2]), 1.0)
@@ -173,6 +175,7 @@ def test_numpy_and_jax_controllers_agree():
 
 def test_batched_mjx_rollout_has_no_nan():
     from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import mjx as mjx_episode
 
     env = LmpcEnv.create(ROBOT)
     pool = tracks.track_pool(tracks.TrackConfig(slopes_deg=(13.0,), variants=1))
@@ -182,7 +185,8 @@ def test_batched_mjx_rollout_has_no_nan():
     p = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(ROBOT))
     pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in p.items()}
     pb["M"] = pb["M"] + 0.3 * jax.random.normal(jax.random.PRNGKey(2), pb["M"].shape)
-    out = jax.jit(lambda pb, t, z: ars.batched_rollouts(env, pb, t, z, 60))(pb, trk, noise)
+    worlds = {"track": trk, "joint_noise": noise}
+    out = jax.jit(lambda pb, w: mjx_episode.batched(env, pb, w, 60))(pb, worlds)
     for name, v in out.items():
         assert np.all(np.isfinite(np.asarray(v))), name
     assert np.all(np.asarray(out["steps"]) > 30)
@@ -211,21 +215,21 @@ def _standing_sensors(q_legs, vx=0.0, vy=0.0):
 
 def test_stance_target_blends_the_feet_actual_position():
     """At mid-stance of the left leg (phase 0.25) with an upright torso, the left ankle's
-    horizontal target is the ellipse's moved STANCE_SERVO of the way to where the ankle
+    horizontal target is the ellipse's moved stance_servo of the way to where the ankle
     actually is (joint encoders + FK); its height stays the ellipse's. (The hip roll
-    target also carries the STANCE_HIP_ROLL feedforward, taken out here.)"""
+    target also carries the stance_hip_roll feedforward, taken out here.)"""
     rng = np.random.default_rng(5)
     action = np.asarray(ROBOT.nominal_action)
     phase = np.asarray(0.25)
-    x_e, y_e, z_e = digit.foot_targets(action, phase, 0.0)
+    x_e, y_e, z_e = C.foot_targets(action, phase, 0.0)
     for _ in range(5):
         q = np.zeros(12)
         q[[0, 2, 3]] = rng.uniform([-0.1, -0.6, 0.3], [0.1, -0.2, 0.8])
         s = _standing_sensors(q)
-        tgt = digit.joint_targets(action, phase, s)
+        tgt = ROBOT.joint_targets(action, phase, s)
         xa, ya, _ = digit.leg_fk(q[0], q[2], q[3], q[1])
-        xt, yt, zt = digit.leg_fk(tgt[0] - digit.STANCE_HIP_ROLL, tgt[2], tgt[3], tgt[1])
-        b = digit.STANCE_SERVO
+        xt, yt, zt = digit.leg_fk(tgt[0] - C.stance_hip_roll, tgt[2], tgt[3], tgt[1])
+        b = C.stance_servo
         assert xt == pytest.approx(x_e[0] + b * (xa - x_e[0]), abs=1e-9)
         assert yt == pytest.approx(y_e[0] + b * (ya - y_e[0]), abs=1e-9)
         assert zt == pytest.approx(z_e[0], abs=1e-9)
@@ -233,52 +237,51 @@ def test_stance_target_blends_the_feet_actual_position():
 
 def test_velocity_moves_only_the_swing_foot():
     """The estimated forward velocity moves the swing foot's target ahead of the hip by
-    VELOCITY_PLACEMENT x velocity; the stance leg's targets do not change."""
+    velocity_placement x velocity; the stance leg's targets do not change."""
     action = np.asarray(ROBOT.nominal_action)
     phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing
     q = np.zeros(12)
     q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
-    t0 = digit.joint_targets(action, phase, _standing_sensors(q, vx=0.0))
-    t1 = digit.joint_targets(action, phase, _standing_sensors(q, vx=0.5))
+    t0 = ROBOT.joint_targets(action, phase, _standing_sensors(q, vx=0.0))
+    t1 = ROBOT.joint_targets(action, phase, _standing_sensors(q, vx=0.5))
     np.testing.assert_allclose(t1[:6], t0[:6], atol=1e-12)
     x0 = digit.leg_fk(t0[6], t0[8], t0[9], t0[7])[0]
     x1 = digit.leg_fk(t1[6], t1[8], t1[9], t1[7])[0]
-    assert x1 - x0 == pytest.approx(0.5 * digit.VELOCITY_PLACEMENT, abs=1e-9)
+    assert x1 - x0 == pytest.approx(0.5 * C.velocity_placement, abs=1e-9)
 
 
 def test_support_plane_estimate_is_low_pass_filtered():
     """A step in the terrain reading reaches the estimate as 1 - (1 - k)^n after n steps."""
-    k = digit.SUPPORT_FILTER
+    k = C.support_filter
     cs = {**control.initial_state(2, xp=np)}
     s = {"terrain_pitch": np.asarray(0.2), "terrain_roll": np.asarray(0.0), "contact": None}
     for _ in range(10):
-        cs = digit.support_update(cs, s, None)
+        cs = ROBOT.support_update(cs, s, None)
     assert float(cs["support_pitch"]) == pytest.approx(0.2 * (1 - (1 - k) ** 10), rel=1e-12)
     assert 0.0 < k < 1.0
 
 
-def test_stance_hip_roll_feedforward(monkeypatch):
-    """The stance hip's roll target is abducted by STANCE_HIP_ROLL (rad) at mid-stance
-    (left +, right - : both outward), ramped in over RAMP; the swing leg and every other
+def test_stance_hip_roll_feedforward():
+    """The stance hip's roll target is abducted by stance_hip_roll (rad) at mid-stance
+    (left +, right - : both outward), ramped in over `ramp`; the swing leg and every other
     joint target are unchanged."""
     action = np.asarray(ROBOT.nominal_action)
     q = np.zeros(12)
     q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
     s = _standing_sensors(q)
-    assert digit.STANCE_HIP_ROLL > 0
+    assert C.stance_hip_roll > 0
+    no_ff = dataclasses.replace(C, stance_hip_roll=0.0)
     for phase, left, right in ((0.25, 1.0, 0.0), (0.75, 0.0, -1.0), (0.04, 0.5, 0.0)):
-        with_ff = digit.joint_targets(action, np.asarray(phase), s)
-        monkeypatch.setattr(digit, "STANCE_HIP_ROLL", 0.0)
-        without = digit.joint_targets(action, np.asarray(phase), s)
-        monkeypatch.undo()
+        with_ff = ROBOT.joint_targets(action, np.asarray(phase), s)
+        without = no_ff.joint_targets(action, np.asarray(phase), s)
         diff = with_ff - without
-        assert diff[0] == pytest.approx(left * digit.STANCE_HIP_ROLL, abs=1e-12)
-        assert diff[6] == pytest.approx(right * digit.STANCE_HIP_ROLL, abs=1e-12)
+        assert diff[0] == pytest.approx(left * C.stance_hip_roll, abs=1e-12)
+        assert diff[6] == pytest.approx(right * C.stance_hip_roll, abs=1e-12)
         np.testing.assert_allclose(np.delete(diff, [0, 6]), 0.0, atol=1e-12)
 
 
 def test_terrain_reading_over_a_kink():
-    """Digit perceives the support plane as the chord of the track over TERRAIN_WINDOW on
+    """Digit perceives the support plane as the chord of the track over terrain_window on
     either side of the torso, and under each foot the plane its sole rests on; a foot
     resting on that plane across a kink reads as in contact."""
     bp = terrain.breakpoints(terrain.parse_track("0:1,15:3"))
@@ -289,7 +292,7 @@ def test_terrain_reading_over_a_kink():
     plane, _, a = terrain.support_plane(bp, np.asarray([0.9, 1.05]), h)
     feet = np.stack([plane[:, 0], [0.1, -0.1], plane[:, 2]], axis=-1)  # soles on the planes
     r = control.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
-    w = digit.TERRAIN_WINDOW
+    w = ROBOT.terrain_window
     chord = math.atan((w * math.tan(math.radians(15))) / (2 * w))
     assert float(r["pitch"]) == pytest.approx(chord, abs=1e-12)
     np.testing.assert_allclose(r["foot_pitch"], a, atol=1e-12)

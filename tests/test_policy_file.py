@@ -1,10 +1,17 @@
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from lmpc_jax import policy
-from lmpc_jax.policy_file import FORMAT_VERSION, PolicyFileError, load_policy, save_policy
+from lmpc_jax.policy_file import (
+    FORMAT_VERSION,
+    PolicyFileError,
+    load_policy,
+    robot_of,
+    save_policy,
+)
 from lmpc_jax.robots import get_robot
 
 ROBOT = get_robot("rabbit")
@@ -69,3 +76,90 @@ def test_missing_and_garbage_files(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(PolicyFileError, match="not valid JSON"):
         load_policy(bad)
+
+
+# ---- the controller section (format version 2) ----------------------------------------
+
+
+def _swept(robot, **constants):
+    return dataclasses.replace(robot, controller=dataclasses.replace(robot.controller, **constants))
+
+
+@pytest.mark.parametrize("robot_name", ["rabbit", "digit"])
+def test_controller_round_trips(tmp_path, robot_name):
+    robot = get_robot(robot_name)
+    name = {"rabbit": "slope_follow", "digit": "stance_servo"}[robot_name]
+    swept = _swept(robot, **{name: 0.123456789})
+    path, _ = save_policy(tmp_path / "p.json", swept, policy.seed_params(swept), name="p")
+    doc = json.loads(open(path).read())
+    assert doc["format_version"] == 2
+    assert doc["controller"] == swept.controller.constants()
+    pol = load_policy(path)
+    assert pol.controller == swept.controller
+    assert getattr(pol.controller, name) == 0.123456789
+    r = robot_of(pol)
+    assert r.controller == swept.controller and r is not robot
+    assert pol.robot_spec().controller == swept.controller
+    # everything else is the registered description
+    assert r.name == robot.name and r.joint_names == robot.joint_names
+    # a file with the description's own constants gives the registered description itself
+    path2, _ = save_policy(tmp_path / "q.json", robot, policy.seed_params(robot), name="q")
+    assert robot_of(load_policy(path2)) is robot
+
+
+def test_version_1_file_loads_with_the_default_controller(saved):
+    p, path, _ = saved
+
+    def to_v1(d):
+        d.update(format_version=1)
+        d.pop("controller")
+
+    _mutate(path, to_v1)
+    pol = load_policy(path)
+    assert pol.controller == ROBOT.controller
+    assert robot_of(pol) is ROBOT
+    for k in p:
+        np.testing.assert_array_equal(pol.params[k], p[k])
+
+
+@pytest.mark.parametrize(
+    "mutation, message",
+    [
+        (lambda d: d["controller"].update(stance_servo=0.5), r"\['stance_servo'\] are unknown"),
+        (lambda d: d["controller"].update(slope_follow="0.5"), "'slope_follow' must be a finite"),
+        (lambda d: d["controller"].update(slope_follow=True), "'slope_follow' must be a finite"),
+        (lambda d: d["controller"].update(slope_follow=None), "'slope_follow' must be a finite"),
+        (lambda d: d["controller"].update(slope_follow=[0.5]), "'slope_follow' must be a finite"),
+        (lambda d: d["controller"].update(level_fraction=float("nan")), "must be a finite"),
+        (lambda d: d["controller"].update(level_fraction=float("inf")), "must be a finite"),
+        (lambda d: d.update(controller=[0.9, 0.5]), "'controller' must be an object"),
+        (lambda d: d.pop("controller"), "'controller' must be an object"),
+        (lambda d: d.update(format_version=1), "needs format_version 2"),
+    ],
+)
+def test_bad_controller_sections_are_refused(saved, mutation, message):
+    _, path, _ = saved
+    _mutate(path, mutation)
+    with pytest.raises(PolicyFileError, match=message) as e:
+        load_policy(path)
+    assert "\n" not in str(e.value)
+
+
+def test_missing_controller_constants_take_the_defaults(saved):
+    _, path, _ = saved
+    _mutate(path, lambda d: d["controller"].pop("slope_follow"))
+    assert load_policy(path).controller == ROBOT.controller
+    _mutate(path, lambda d: d["controller"].update(min_contact_spacing=1))  # an int is a number
+    c = load_policy(path).controller
+    assert c.min_contact_spacing == 1.0 and isinstance(c.min_contact_spacing, float)
+
+
+def test_shipped_policies_load_with_the_description_defaults():
+    import glob
+    import os
+
+    files = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "policies", "*.json")))
+    assert len(files) >= 7
+    for path in files:
+        pol = load_policy(path)
+        assert robot_of(pol) is get_robot(pol.robot), path

@@ -3,10 +3,62 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import importlib
+from collections.abc import Callable, Mapping
 from importlib import resources
 
 import numpy as np
+
+
+def load_attr(target: str):
+    """The object named by "package.module:ATTR" (imported on first use)."""
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+class Controller:
+    """Base of a robot's controller: a frozen dataclass whose fields are its tuned constants
+    (floats) and whose methods are the control laws that read them. The constants are data
+    of the description: `dataclasses.replace(robot, controller=dataclasses.replace(
+    robot.controller, name=value))` is a working robot (numpy and JAX), and a policy file
+    records them (`policy_file`).
+
+    Methods (array-API generic: numpy on a robot, jax in training):
+
+    - joint_targets(action, phase, sensors) -> q* (..., nu)
+    - support_update(ctrl_state, sensors, touchdown) -> ctrl_state
+    - actuator_gain_scale(phase, sensors) -> (..., nu) factor on the actuators' kp and kd
+      for the coming control step (e.g. nearly passive ankles at touchdown); None (this
+      class attribute) for fixed gains.
+    """
+
+    actuator_gain_scale = None
+
+    def joint_targets(self, action, phase, s):
+        raise NotImplementedError
+
+    def support_update(self, ctrl_state, s, touchdown):
+        raise NotImplementedError
+
+    def constants(self) -> dict[str, float]:
+        """The tuned constants, field name -> value, in field order."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Behaviour:
+    """What a behaviour (`lmpc_jax.behaviours`) changes in a robot description (None: keep
+    the robot's own)."""
+
+    nominal_action: tuple[float, ...] | None = None
+    """a0 (robot's action units: m for Rabbit's step length and shifts)"""
+    seed_gains: tuple[tuple[float, ...], ...] | None = None
+    """K (m, n), physical units (m/rad, m s/rad, m/rad for Rabbit)"""
+    nominal_velocity: float | None = None
+    """v_nx of the reward's velocity kernel (m/s)"""
+    progress: float | None = None
+    """W, reward per metre of torso travel along +x (negative rewards going backwards)"""
+    description: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,8 +160,9 @@ class RobotSpec:
     foot_radius: float  #: contact sphere radius of the feet (m)
     sensors: Callable  #: (qpos, qvel, contact[, terrain]) -> dict of sensor arrays
     observe: Callable  #: (sensors, ctrl_state) -> obs (n,)
-    joint_targets: Callable  #: (action, phase, sensors) -> q* (nu,)
-    support_update: Callable  #: (ctrl_state, sensors, touchdown) -> ctrl_state
+    #: the controller: its constants and laws (`Controller`); `joint_targets`,
+    #: `support_update` and `actuator_gain_scale` below are its methods
+    controller: Controller
     torso_pose: Callable  #: (qpos, qvel) -> dict(x, y, z, roll, pitch, yaw, vx, vy)
     initial_qpos: Callable  #: (x, z_ground, slope) -> qpos (nq,)
     kinematics: dict = dataclasses.field(default_factory=dict)
@@ -124,16 +177,37 @@ class RobotSpec:
     #: half-width (m, along x) of the stretch of track under the torso whose chord is the
     #: perceived support plane (`terrain.support_plane`); 0: the slope right under it
     terrain_window: float = 0.0
-    #: optional (phase, sensors) -> (nu,) factor on the actuators' PD gains kp and kd for
-    #: the coming control step (e.g. nearly passive ankles at touchdown); None: fixed gains.
-    actuator_gain_scale: Callable | None = None
     #: optional left-right mirror of the policy's spaces: (obs signs (n,), action
     #: permutation (m,), action signs (m,)). Mirroring the robot maps observation i to
     #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric
     #: policy satisfies K = P_a K P_s (see `ars.ARSConfig.mirror_symmetric`).
     mirror: tuple | None = None
+    #: the MuJoCo body that carries the IMU and takes the pushes
+    torso_body: str = "torso"
+    #: "module:function" of the C code generator's robot part, (robot, model) ->
+    #: `codegen_c.RobotParts`; None: no C export for this robot
+    c_generator: str | None = None
+    #: settings of the behaviours (`lmpc_jax.behaviours`) other than forward walking:
+    #: name -> Behaviour
+    behaviours: Mapping[str, Behaviour] = dataclasses.field(default_factory=dict)
     #: the robot's settings of the experiments and of `lmpc train ROBOT`
     experiments: ExperimentDefaults = dataclasses.field(default_factory=ExperimentDefaults)
+
+    @property
+    def joint_targets(self) -> Callable:
+        """(action, phase, sensors) -> q* (nu,): the controller's law."""
+        return self.controller.joint_targets
+
+    @property
+    def support_update(self) -> Callable:
+        """(ctrl_state, sensors, touchdown) -> ctrl_state: the controller's estimate."""
+        return self.controller.support_update
+
+    @property
+    def actuator_gain_scale(self) -> Callable | None:
+        """Optional (phase, sensors) -> (nu,) factor on the actuators' PD gains kp and kd
+        for the coming control step; None: fixed gains."""
+        return self.controller.actuator_gain_scale
 
     @property
     def n_obs(self) -> int:

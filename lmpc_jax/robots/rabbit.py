@@ -1,30 +1,29 @@
 """Rabbit: the planar five-link biped. Policy 3x3: (pitch, pitch rate, support pitch) ->
-(step length, x-shift, z-shift); one ellipse, the legs half a cycle apart."""
+(step length, x-shift, z-shift); one ellipse, the legs half a cycle apart. The tuned
+constants of its controller are `RabbitController`'s fields (RABBIT.controller)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from lmpc_jax import gait, kinematics
 from lmpc_jax._xp import namespace
-from lmpc_jax.robots.base import ExperimentDefaults, Gait, RewardWeights, RobotSpec, Termination
+from lmpc_jax.robots.base import (
+    Behaviour,
+    Controller,
+    ExperimentDefaults,
+    Gait,
+    RewardWeights,
+    RobotSpec,
+    Termination,
+)
 
 THIGH = 0.40  # m
 SHIN = 0.40  # m
 GAIT = Gait(frequency=2.0, hip_height=0.72, swing_height=0.08)
-#: largest slope estimate accepted from foot contacts (rad)
-MAX_SUPPORT_PITCH = math.radians(30.0)
-#: the two contacts must be this far apart along x for a slope estimate (m)
-MIN_CONTACT_SPACING = 0.04
-#: fraction of the torso pitch by which the ellipse frame is kept level: 1 = gravity-aligned
-#: hip frame, 0 = torso frame. Below 1 the stance hips also push the torso upright.
-LEVEL_FRACTION = 0.9
-#: share of the estimated support slope by which the ellipse is sheared to follow it
-#: (z += SLOPE_FOLLOW * x * tan(alpha)): the swing foot clears an incline's rise and the
-#: stance keeps its height above a slope. 0 = the paper's flat ellipse (shifts only).
-SLOPE_FOLLOW = 0.5
 
 
 def sensors(qpos, qvel, contact):
@@ -54,23 +53,6 @@ def foot_targets(action, phase):
     return xb, zb
 
 
-def joint_targets(action, phase, s):
-    """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right knee.
-
-    The ellipse lives in a gravity-aligned frame at the hip, sheared by SLOPE_FOLLOW of the
-    estimated support slope (s["ctrl"]["support_pitch"], when given); it is rotated into
-    the torso frame by LEVEL_FRACTION of the measured pitch before the 2R inverse kinematics.
-    """
-    xp = namespace(action, phase, s["pitch"])
-    xb, zb = foot_targets(action, phase)
-    if "ctrl" in s:
-        zb = zb + SLOPE_FOLLOW * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
-    pitch = s["pitch"][..., None]
-    xt, zt = kinematics.rotate_pitch(xb, zb, -LEVEL_FRACTION * pitch)
-    q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
-    return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
-
-
 def feet_in_gravity_frame(s):
     """Both feet (x, z) relative to the hip in the gravity-aligned frame, (..., 2) each."""
     q = s["q"]
@@ -78,26 +60,61 @@ def feet_in_gravity_frame(s):
     return kinematics.rotate_pitch(x, z, s["pitch"][..., None])
 
 
-def support_update(ctrl_state, s, touchdown):
-    """Support-plane pitch from forward kinematics of the last two foot contacts.
+@dataclasses.dataclass(frozen=True)
+class RabbitController(Controller):
+    """Rabbit's controller: its tuned constants (fields) and laws (methods)."""
 
-    When double support begins (a foot lands while the other is still on the ground), the
-    slope of the line joining the two contact points, in the gravity frame, is the
-    support-plane pitch (positive uphill). Kept when the feet are too close along x to
-    tell (stepping in place) and between double supports.
-    """
-    xp = namespace(s["q"], ctrl_state["support_pitch"])
-    both = xp.all(s["contact"], axis=-1)
-    touchdown = both & ~xp.all(ctrl_state["contact"], axis=-1)
-    x, z = feet_in_gravity_frame(s)
-    dx = x[..., 0] - x[..., 1]
-    dz = z[..., 0] - z[..., 1]
-    ok = xp.abs(dx) > MIN_CONTACT_SPACING
-    estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
-    estimate = xp.clip(estimate, -MAX_SUPPORT_PITCH, MAX_SUPPORT_PITCH)
-    update = touchdown & ok
-    new = xp.where(update, estimate, ctrl_state["support_pitch"])
-    return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
+    #: fraction of the torso pitch by which the ellipse frame is kept level: 1 =
+    #: gravity-aligned hip frame, 0 = torso frame. Below 1 the stance hips also push the
+    #: torso upright.
+    level_fraction: float = 0.9
+    #: share of the estimated support slope by which the ellipse is sheared to follow it
+    #: (z += slope_follow * x * tan(alpha)): the swing foot clears an incline's rise and the
+    #: stance keeps its height above a slope. 0 = the paper's flat ellipse (shifts only).
+    slope_follow: float = 0.5
+    #: largest slope estimate accepted from foot contacts (rad)
+    max_support_pitch: float = math.radians(30.0)
+    #: the two contacts must be this far apart along x for a slope estimate (m)
+    min_contact_spacing: float = 0.04
+
+    def joint_targets(self, action, phase, s):
+        """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
+        knee.
+
+        The ellipse lives in a gravity-aligned frame at the hip, sheared by slope_follow of
+        the estimated support slope (s["ctrl"]["support_pitch"], when given); it is rotated
+        into the torso frame by level_fraction of the measured pitch before the 2R inverse
+        kinematics.
+        """
+        xp = namespace(action, phase, s["pitch"])
+        xb, zb = foot_targets(action, phase)
+        if "ctrl" in s:
+            zb = zb + self.slope_follow * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
+        pitch = s["pitch"][..., None]
+        xt, zt = kinematics.rotate_pitch(xb, zb, -self.level_fraction * pitch)
+        q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
+        return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
+
+    def support_update(self, ctrl_state, s, touchdown):
+        """Support-plane pitch from forward kinematics of the last two foot contacts.
+
+        When double support begins (a foot lands while the other is still on the ground),
+        the slope of the line joining the two contact points, in the gravity frame, is the
+        support-plane pitch (positive uphill). Kept when the feet are too close along x to
+        tell (stepping in place) and between double supports.
+        """
+        xp = namespace(s["q"], ctrl_state["support_pitch"])
+        both = xp.all(s["contact"], axis=-1)
+        touchdown = both & ~xp.all(ctrl_state["contact"], axis=-1)
+        x, z = feet_in_gravity_frame(s)
+        dx = x[..., 0] - x[..., 1]
+        dz = z[..., 0] - z[..., 1]
+        ok = xp.abs(dx) > self.min_contact_spacing
+        estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
+        estimate = xp.clip(estimate, -self.max_support_pitch, self.max_support_pitch)
+        update = touchdown & ok
+        new = xp.where(update, estimate, ctrl_state["support_pitch"])
+        return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
 
 
 def torso_pose(qpos, qvel):
@@ -129,6 +146,26 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
         axis=-1,
     )
 
+
+#: behaviours other than forward walking (`lmpc_jax.behaviours`), from a grid search of
+#: the seed in the CPU runtime. Columns of the seed gains: (pitch, pitch rate, support
+#: pitch); rows: (step length, x-shift, z-shift).
+BEHAVIOURS = {
+    "backward": Behaviour(
+        nominal_action=(-0.10, 0.080, 0.0),
+        seed_gains=((1.6, 0.08, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        nominal_velocity=-0.3,
+        progress=-100.0,
+        description="nominal step -0.10 m, ellipse 8 cm ahead of the hip: about -0.33 m/s",
+    ),
+    "in_place": Behaviour(
+        nominal_action=(0.0, 0.0549, 0.0),
+        seed_gains=((2.0, 0.10, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        nominal_velocity=0.0,
+        progress=0.0,
+        description="nominal step 0 m, ellipse 5.49 cm ahead of the hip: zero mean speed",
+    ),
+}
 
 RABBIT = RobotSpec(
     name="rabbit",
@@ -177,11 +214,12 @@ RABBIT = RobotSpec(
     foot_radius=0.02,
     sensors=sensors,
     observe=observe,
-    joint_targets=joint_targets,
-    support_update=support_update,
+    controller=RabbitController(),
     torso_pose=torso_pose,
     initial_qpos=initial_qpos,
     kinematics={"thigh": THIGH, "shin": SHIN},
+    c_generator="lmpc_jax.robots.rabbit_c:c_parts",
+    behaviours=BEHAVIOURS,
     experiments=ExperimentDefaults(
         train={
             "iterations": 40,

@@ -1,0 +1,176 @@
+"""The Digit-like biped's controller (`DigitController`: tuned constants and control laws)
+and gait. The policy's action per leg: step length, steering angle, x-, y-, z-shift; each
+leg has its own ellipse, the legs half a cycle apart."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from lmpc_jax import gait, kinematics
+from lmpc_jax._xp import namespace
+from lmpc_jax.robots.base import Controller, Gait
+from lmpc_jax.robots.digit_kinematics import (
+    ANKLE_HEIGHT,
+    ankle_targets,
+    leg_fk,
+    leg_ik,
+    level_to_pelvis,
+    pelvis_to_level,
+)
+
+GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
+N_PER_LEG = 5  #: step length, steering, x-, y-, z-shift
+
+
+def _per_leg(action, i):
+    xp = namespace(action)
+    return xp.stack([action[..., i], action[..., N_PER_LEG + i]], axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class DigitController(Controller):
+    """Digit's controller: its tuned constants (fields) and laws (methods).
+
+    The ellipse frame of each leg is levelled by a fraction of the measured torso roll and
+    pitch (1: gravity-aligned, 0: fixed to the pelvis). The swing leg's is fully levelled,
+    so the policy places the swing foot in the world frame; the stance leg's is partly
+    levelled and its horizontal target is mostly the foot's actual position (stance_servo),
+    so the stance hip servoes the torso upright (stiffness about (1 - stance_level) kp)
+    instead of sweeping the foot along the ellipse's stance line. The settings ramp from
+    one to the other over `ramp` of leg phase after touchdown and before lift-off.
+    """
+
+    #: share of the torso roll and pitch levelled out of the swing leg's ellipse frame
+    swing_level: float = 0.948
+    #: the same for the stance leg
+    stance_level: float = 0.3459
+    #: stance hip roll feedforward (rad, abduction positive), ramped in with the stance: the
+    #: hip roll PD sags by about this much under the weight of the body over one leg, which
+    #: rolled the torso +-2 deg towards the swing side every step
+    stance_hip_roll: float = 0.03
+    #: share of the stance leg's horizontal target taken from the foot's actual position
+    stance_servo: float = 0.8122
+    #: swing foot placement ahead of the hip per m/s of estimated forward velocity (s), and
+    #: sideways per m/s of lateral velocity (0: the paper's controller, no velocity feedback)
+    velocity_placement: float = 0.1573
+    lateral_placement: float = 0.0
+    #: width (leg phase) of the ramps between the stance and swing settings
+    ramp: float = 0.08
+    #: share of the measured torso roll and pitch the ankle targets compensate (1: the feet
+    #: stay parallel to the support plane whatever the torso does; 0: they are parallel to
+    #: it when the torso is upright and tilt with it otherwise, so the stance ankle also acts
+    #: against torso tilt)
+    ankle_level: float = 0.0
+    #: share of the way the support-plane estimate moves to the terrain reading per control
+    #: step (100 Hz): a first-order filter, time constant about 0.1 s
+    support_filter: float = 0.0984
+    #: fraction of the support pitch by which the ellipse is tilted along the slope
+    ellipse_tilt: float = 0.0
+    #: fraction of the support slope the ellipse's stance line follows (z += x tan(alpha))
+    ellipse_shear: float = 0.0
+    #: hip yaw per rad of steering angle at touchdown (0: hip yaw held, as in the paper's IK)
+    yaw_steering: float = 0.3823
+    #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
+    passive_ankle_gain: float = 0.075
+    #: the ankles are nearly passive for leg phases in [1 - before, 1) and [0, after)
+    passive_before: float = 0.04
+    passive_after: float = 0.08
+
+    def support_update(self, ctrl_state, s, touchdown):
+        """The support plane is read from the terrain under the torso (perception) and
+        low-pass filtered: each control step moves the estimate support_filter of the way
+        to the reading (1: the raw reading, which jumps where the torso crosses a slope
+        change)."""
+        k = self.support_filter
+        return {
+            **ctrl_state,
+            "support_pitch": ctrl_state["support_pitch"]
+            + k * (s["terrain_pitch"] - ctrl_state["support_pitch"]),
+            "support_roll": ctrl_state["support_roll"]
+            + k * (s["terrain_roll"] - ctrl_state["support_roll"]),
+            "contact": s["contact"],
+        }
+
+    def foot_targets(self, action, phase, support_pitch=0.0):
+        """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame
+        (heading of the torso, z up), from the ellipses (tilted by ellipse_tilt * support
+        pitch)."""
+        xp = namespace(action, phase)
+        phases = gait.leg_phases(phase, 2)
+        x, z = gait.ellipse(
+            phases, _per_leg(action, 0), GAIT.hip_height - ANKLE_HEIGHT, GAIT.swing_height
+        )
+        xb, yb, zb = gait.transform(
+            x, z, _per_leg(action, 1), _per_leg(action, 2), _per_leg(action, 3), _per_leg(action, 4)
+        )
+        alpha = xp.asarray(support_pitch)[..., None]
+        xb, zb = kinematics.rotate_pitch(xb, zb, -self.ellipse_tilt * alpha)
+        zb = zb + self.ellipse_shear * xb * xp.tan(alpha)
+        return xb, yb, zb
+
+    def joint_targets(self, action, phase, s):
+        """Joint targets q* (rad), (..., 12): per leg (left, right) hip roll, hip yaw, hip
+        pitch, knee, ankle pitch, ankle roll.
+
+        The ellipses live in the level hip frame; the stance foot's horizontal target is
+        blended with its actual position (stance_servo); each leg's target is rotated into
+        the pelvis frame by its share (swing_level / stance_level) of the measured torso
+        roll and pitch before the leg IK.
+        """
+        xp = namespace(action, phase, s["pitch"])
+        x, y, z = self.foot_targets(action, phase, s["terrain_pitch"])
+        ph = gait.leg_phases(phase, 2)
+        # stance weight: 1 through the stance (leg phase < 0.5), ramping at both ends
+        w_st = xp.clip(xp.minimum(ph, 0.5 - ph) / self.ramp, 0.0, 1.0) * (ph < 0.5)
+        f = self.swing_level + (self.stance_level - self.swing_level) * w_st
+        # the feet's actual positions (joint encoders, FK) in the level frame
+        q = s["q"]
+        xa, ya, za = leg_fk(q[..., [0, 6]], q[..., [2, 8]], q[..., [3, 9]], q[..., [1, 7]])
+        xa, ya, _ = pelvis_to_level(xa, ya, za, s["roll"][..., None], s["pitch"][..., None])
+        servo = self.stance_servo * w_st
+        x = x + servo * (xa - x)
+        y = y + servo * (ya - y)
+        # foot placement from the estimated velocity (Raibert): the swing foot lands ahead
+        # of the hip by velocity_placement x velocity, sideways by lateral_placement x
+        # velocity
+        w_sw = 1.0 - w_st
+        x = x + w_sw * self.velocity_placement * s["vx"][..., None]
+        y = y + w_sw * self.lateral_placement * s["vy"][..., None]
+        roll = f * s["roll"][..., None]
+        pitch = f * s["pitch"][..., None]
+        xt, yt, zt = level_to_pelvis(x, y, z, roll, pitch)
+        # hip yaw: the swing foot turns to yaw_steering x its steering angle by touchdown
+        # and back to 0 over the stance, which turns the pelvis (a locked hip yaw cannot
+        # steer)
+        w = 0.5 * (1.0 + xp.cos(gait.TWO_PI * gait.leg_phases(phase, 2)))
+        yaw = self.yaw_steering * _per_leg(action, 1) * w
+        hip_roll, q_hip, q_knee = leg_ik(xt, yt, zt, yaw)
+        a_pitch, a_roll = ankle_targets(
+            hip_roll,
+            q_hip,
+            q_knee,
+            self.ankle_level * s["roll"][..., None],
+            self.ankle_level * s["pitch"][..., None],
+            s["foot_pitch"],
+            s["foot_roll"],
+        )
+        hip_roll = hip_roll + self.stance_hip_roll * w_st * xp.asarray([1.0, -1.0])
+        cols = []
+        for leg in (0, 1):
+            cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]
+            cols += [a_pitch[..., leg], a_roll[..., leg]]
+        return xp.stack(cols, axis=-1)
+
+    def actuator_gain_scale(self, phase, s):
+        """Factor on kp, kd per actuator (..., 12): the ankles of a leg drop to
+        passive_ankle_gain for leg phases around touchdown (swing -> stance at phase 0), 1
+        elsewhere."""
+        xp = namespace(phase, s["pitch"])
+        ph = gait.leg_phases(phase, 2)
+        passive = (ph >= 1.0 - self.passive_before) | (ph < self.passive_after)
+        ankle = xp.where(passive, self.passive_ankle_gain, 1.0)
+        one = xp.ones_like(ankle)
+        cols = []
+        for leg in (0, 1):
+            cols += [one[..., leg]] * 4 + [ankle[..., leg]] * 2
+        return xp.stack(cols, axis=-1)
