@@ -20,8 +20,7 @@ import numpy as np
 
 from lmpc_jax import terrain
 from lmpc_jax.episode.cpu import Episodes
-from lmpc_jax.policy_file import load_policy
-from lmpc_jax.robots import get_robot
+from lmpc_jax.policy_file import load_policy, robot_of
 from lmpc_jax.world.pushes import Push, push_rows
 
 
@@ -81,7 +80,7 @@ class Runner:
     @classmethod
     def from_file(cls, path: str):
         pol = load_policy(path)
-        return cls(get_robot(pol.robot), pol.params)
+        return cls(robot_of(pol), pol.params)
 
     def run(
         self,

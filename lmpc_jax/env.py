@@ -52,7 +52,7 @@ class LmpcEnv:
             ]
         )
         torso = mujoco.mj_name2id(
-            model, mujoco.mjtObj.mjOBJ_BODY, getattr(robot, "torso_body", "torso")
+            model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body
         )
         return cls(
             robot=robot,

@@ -1,10 +1,11 @@
 """See it walk: offscreen video (MP4 or GIF) and the interactive viewer of a CPU-runtime
 episode (`deploy.Runner`, MuJoCo C physics, numpy controller).
 
-The episode is the runtime's own `Runner.run`; a subclass only watches the physics state
-where `Runner` places the support patches (every substep), so the video shows exactly the
-episode that `lmpc evaluate --backend mujoco` measures. The model is the robot's MJCF with
-the track added as visual-only boxes (`terrain.add_track_visual`): that changes no physics.
+The episode is the runtime's own `Runner.run` (the MuJoCo C batch episode with a batch of
+one); its `watch` hook shows the physics state before every substep, so the video shows
+exactly the episode that `lmpc evaluate --backend mujoco` measures. The model is the
+robot's MJCF with the track added as visual-only boxes (`terrain.add_track_visual`): that
+changes no physics.
 
 Headless OpenGL: `choose_gl_backend` probes EGL, then OSMesa, each in a subprocess
 (MuJoCo fixes its GL backend when it is imported, and a failed probe must not poison
@@ -144,36 +145,33 @@ def render_model(robot, track, width: int = 640, height: int = 360):
     return spec.compile()
 
 
-def _sampling_runner(robot, params, model, frame_dt: float, on_sample=None):
-    """A deploy.Runner that records the state at every frame time (and calls on_sample)."""
-    from lmpc_jax import deploy
+class _Sampler:
+    """A `Runner.run(watch=...)` hook: keeps the state (time, qpos, mocap pose) at every
+    frame time (the state before the first physics substep at or after it) and calls
+    on_sample(model, data) with an MjData holding it."""
 
-    class SamplingRunner(deploy.Runner):
-        # place_patches runs before every physics substep with the live MjData: the one
-        # place where the runtime's own loop shows its state, so it is watched, not copied.
-        def place_patches(self, data, *args, **kwargs):
-            super().place_patches(data, *args, **kwargs)
-            sample = (
-                float(data.time),
-                data.qpos.copy(),
-                data.mocap_pos.copy(),
-                data.mocap_quat.copy(),
-            )
-            if self.samples and abs(self.samples[-1][0] - sample[0]) < 1e-12:
-                # the same instant again (reset places the patches twice): keep the newest
-                self.samples[-1] = sample
-            elif data.time + 1e-9 >= self.next_t:
-                self.samples.append(sample)
-                self.next_t = data.time + frame_dt - 1e-9
-            else:
-                return
-            if on_sample is not None:
-                on_sample(self.model, data)
+    def __init__(self, model, frame_dt: float, on_sample=None):
+        self.model, self.frame_dt, self.on_sample = model, frame_dt, on_sample
+        self.samples = []
+        self.next_t = 0.0
+        self.data = None
 
-    runner = SamplingRunner(robot, params, model=model)
-    runner.samples = []
-    runner.next_t = 0.0
-    return runner
+    def __call__(self, b) -> None:
+        t = float(b.time[0])
+        if t + 1e-9 < self.next_t:
+            return
+        self.samples.append((t, b.qpos[0].copy(), b.mocap_pos[0].copy(), b.mocap_quat[0].copy()))
+        self.next_t = t + self.frame_dt - 1e-9
+        if self.on_sample is not None:
+            import mujoco
+
+            if self.data is None:
+                self.data = mujoco.MjData(self.model)
+            d = self.data
+            d.time, d.qpos[:], d.qvel[:] = t, b.qpos[0], b.qvel[0]
+            d.mocap_pos[:], d.mocap_quat[:] = b.mocap_pos[0], b.mocap_quat[0]
+            mujoco.mj_forward(self.model, d)
+            self.on_sample(self.model, d)
 
 
 def record_episode(
@@ -193,10 +191,14 @@ def record_episode(
 
     if isinstance(track, str):
         track = terrain.parse_track(track)
+    from lmpc_jax.deploy import Runner
+
     model = render_model(robot, track) if model is None else model
-    runner = _sampling_runner(robot, params, model, 1.0 / fps)
-    result = runner.run(track, seconds, pushes=tuple(pushes), joint_noise=joint_noise)
-    ordered = runner.samples
+    sampler = _Sampler(model, 1.0 / fps)
+    result = Runner(robot, params, model=model).run(
+        track, seconds, pushes=tuple(pushes), joint_noise=joint_noise, watch=sampler
+    )
+    ordered = sampler.samples
     return Episode(
         t=np.array([s[0] for s in ordered]),
         qpos=np.stack([s[1] for s in ordered]),
@@ -296,7 +298,9 @@ class FrameRenderer:
         self.camera.distance = 3.2
         self.camera.azimuth = 90.0  # looking along +y: the robot walks left to right
         self.camera.elevation = -8.0
-        self.torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self.torso = mujoco.mj_name2id(
+            model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body
+        )
 
     def close(self) -> None:
         self.renderer.close()
@@ -310,7 +314,7 @@ class FrameRenderer:
         import mujoco
 
         from lmpc_jax import terrain
-        from lmpc_jax.scenario import push_force
+        from lmpc_jax.world.pushes import push_rows, push_rows_force
 
         d = self.data
         d.qpos[:] = qpos
@@ -322,8 +326,8 @@ class FrameRenderer:
         x = float(pose["x"])
         self.camera.lookat[:] = [x, float(pose["y"]), float(pose["z"]) - 0.15]
         self.renderer.update_scene(d, camera=self.camera)
-        force = push_force(self.pushes, t)
-        arrow = push_arrow(force[:2], d.xipos[self.torso])
+        force = push_rows_force(push_rows(self.pushes), t)
+        arrow = push_arrow(force, d.xipos[self.torso])
         if arrow is not None:
             _add_arrow(self.renderer.scene, *arrow)
         rgb = self.renderer.render()
@@ -512,12 +516,16 @@ def view(robot, params, track, seconds: float, pushes=(), realtime: float = 1.0)
         if lag > 0:
             time.sleep(lag)
 
-    runner = _sampling_runner(robot, params, model, dt, on_sample)
+    from lmpc_jax.deploy import Runner
+
+    sampler = _Sampler(model, dt, on_sample)
     try:
-        result = runner.run(track, seconds, pushes=tuple(pushes))
+        result = Runner(robot, params, model=model).run(
+            track, seconds, pushes=tuple(pushes), watch=sampler
+        )
         summary = result.summary()
     except _ViewerClosedError:
-        summary = {"closed_at_s": round(float(runner.samples[-1][0]), 3)}
+        summary = {"closed_at_s": round(float(sampler.samples[-1][0]), 3)}
     finally:
         if state["handle"] is not None:
             state["handle"].close()

@@ -11,6 +11,7 @@ import pytest
 
 from lmpc_jax import control, policy, terrain, tracks
 from lmpc_jax.robots import digit, get_robot
+from lmpc_jax.world import sensors
 
 ROBOT = get_robot("digit")
 C = ROBOT.controller
@@ -154,7 +155,7 @@ def test_numpy_and_jax_controllers_agree():
 
     def step(xp, qpos, qvel, feet, phase):
         bp = {k: xp.asarray(v) for k, v in track.items()}
-        s = control.read_sensors(ROBOT, bp, xp.asarray(qpos), xp.asarray(qvel), xp.asarray(feet))
+        s = sensors.read_sensors(ROBOT, bp, xp.asarray(qpos), xp.asarray(qvel), xp.asarray(feet))
         cs = {**control.initial_state(2, xp=xp), "phase": xp.asarray(phase)}
         pp = {k: xp.asarray(v) for k, v in p.items()}
         out = control.control_step(ROBOT, pp, cs, s, 0.01)
@@ -291,12 +292,12 @@ def test_terrain_reading_over_a_kink():
     h = ROBOT.foot_half_length
     plane, _, a = terrain.support_plane(bp, np.asarray([0.9, 1.05]), h)
     feet = np.stack([plane[:, 0], [0.1, -0.1], plane[:, 2]], axis=-1)  # soles on the planes
-    r = control.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
+    r = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
     w = ROBOT.terrain_window
     chord = math.atan((w * math.tan(math.radians(15))) / (2 * w))
     assert float(r["pitch"]) == pytest.approx(chord, abs=1e-12)
     np.testing.assert_allclose(r["foot_pitch"], a, atol=1e-12)
     assert 0 < a[0] < a[1] < math.radians(15)
-    assert control.foot_contacts(ROBOT, bp, feet).all()
+    assert sensors.foot_contacts(ROBOT, bp, feet).all()
     # 2 cm above the plane is not
-    assert not control.foot_contacts(ROBOT, bp, feet + [0, 0, 0.02]).any()
+    assert not sensors.foot_contacts(ROBOT, bp, feet + [0, 0, 0.02]).any()

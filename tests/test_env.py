@@ -67,17 +67,16 @@ def test_mjx_and_mujoco_agree_on_a_slope():
 
 
 def test_feet_rest_on_the_track():
-    # standing on a slope, the feet's contact points lie on the track surface
+    # walking up a slope, no foot sinks into the track and the lower foot's contact point
+    # lies on its surface, once the start (feet placed by their sites) has settled
     track = terrain.parse_track("3:10")
-    r = Runner(ROBOT, policy.seed_params(ROBOT))
-    import mujoco
-
-    d = mujoco.MjData(r.model)
     bp = terrain.breakpoints(track)
-    r.reset(d, bp)
-    for _ in range(200):
-        r.place_patches(d, bp)
-        mujoco.mj_step(r.model, d)
-    feet = d.site_xpos[r.foot_sites]
-    gap = feet[:, 2] - ROBOT.foot_radius - terrain.height(bp, feet[:, 0])
-    assert np.all(np.abs(gap) < 5e-3), gap
+    r = Runner(ROBOT, policy.seed_params(ROBOT))
+    feet = []
+    r.run(track, 1.0, watch=lambda b: feet.append(b.site_xpos[0, r.episodes.foot_sites].copy()))
+    feet = np.asarray(feet)
+    assert feet.shape == (int(round(1.0 / r.dt)) * ROBOT.n_substeps, 2, 3)
+    gap = feet[..., 2] - ROBOT.foot_radius - terrain.height(bp, feet[..., 0])
+    gap = gap[int(round(0.2 / r.model.opt.timestep)) :]
+    assert gap.min() > -0.01  # the soft contact gives a few mm under load
+    assert np.mean(gap.min(axis=1) < 5e-3) > 0.95

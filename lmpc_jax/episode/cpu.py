@@ -41,7 +41,7 @@ class Episodes:
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
         )
         self.patch_mocap = np.array([m.body_mocapid[body_id(m, n)] for n in robot.patch_bodies])
-        self.torso = body_id(m, getattr(robot, "torso_body", "torso"))
+        self.torso = body_id(m, robot.torso_body)
         self._batch = None
         lo = int(self.patch_mocap.min())
         contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
@@ -107,7 +107,9 @@ class Episodes:
             sub_ids = None if sub.size == R else sub
             for _ in range(n_sub):
                 if pushes is not None:
-                    b.xfrc_applied[sub, self.torso, :2] = push_rows_force(pushes[sub], b.time[sub])
+                    b.xfrc_applied[sub, self.torso, :2] = push_rows_force(
+                        pushes[sub], b.time[sub][:, None]
+                    )
                 self._place_patches(b, table, sub_ids)
                 if watch is not None:
                     watch(b)

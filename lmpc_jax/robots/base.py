@@ -166,7 +166,7 @@ class RobotSpec:
     torso_pose: Callable  #: (qpos, qvel) -> dict(x, y, z, roll, pitch, yaw, vx, vy)
     initial_qpos: Callable  #: (x, z_ground, slope) -> qpos (nq,)
     kinematics: dict = dataclasses.field(default_factory=dict)
-    #: True: `sensors` also takes `terrain=` (control.terrain_reading: the track's slope
+    #: True: `sensors` also takes `terrain=` (world.sensors.terrain_reading: the track's slope
     #: under the torso and under each foot), for robots that read the support plane from
     #: the terrain (perception) instead of estimating it from foot contacts.
     terrain_sensing: bool = False

@@ -3,7 +3,7 @@
 Policy 10x8 = 80 parameters: (torso roll, pitch, yaw, their rates (gyro), support-plane roll
 and pitch) -> per leg (step length, steering angle, x-, y-, z-shift); each leg has its own
 ellipse, the legs half a cycle apart. The support plane is read from the terrain (the
-paper reads it from the simulator for Digit), see `control.terrain_reading`.
+paper reads it from the simulator for Digit), see `world.sensors.terrain_reading`.
 
 Leg IK (the paper's Sec. II-A, solved in closed form for this model, `digit_kinematics`):
 the ankle target relative to the hip is a virtual leg of roll (hip roll, from the lateral

@@ -133,7 +133,8 @@ DOC = """\
 def c_parts(robot, model) -> RobotParts:
     """Rabbit's part of the generated C (`RobotSpec.c_generator`): its constants from the
     description, the controller's from robot.controller (`RabbitController`)."""
-    from lmpc_jax import control, kinematics
+    from lmpc_jax import kinematics
+    from lmpc_jax.world import sensors
 
     c = robot.controller
     l1, l2 = float(robot.kinematics["thigh"]), float(robot.kinematics["shin"])
@@ -167,5 +168,5 @@ def c_parts(robot, model) -> RobotParts:
         state_fields=(),
         defines=(),
         code=code,
-        doc=fill(DOC, CLEARANCE_MM=f"{control.CONTACT_CLEARANCE * 1000:g}"),
+        doc=fill(DOC, CLEARANCE_MM=f"{sensors.CONTACT_CLEARANCE * 1000:g}"),
     )

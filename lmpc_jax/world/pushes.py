@@ -85,7 +85,8 @@ def parse_push(spec: str) -> Push:
 
 def push_rows_force(pushes, time):
     """World-frame force (fx, fy) (N), shape (..., 2), at `time` (s) of push rows
-    (..., P, 4) = (t0 s, fx N, fy N, dur s); rows with t0 = inf never act."""
+    (..., P, 4) = (t0 s, fx N, fy N, dur s); rows with t0 = inf never act. time: a scalar
+    or (..., 1) (one time per batch entry)."""
     from lmpc_jax._xp import namespace
 
     xp = namespace(pushes)

@@ -1,5 +1,6 @@
 """Record `lmpc evaluate --json` of every shipped policy on the README's tracks, both
-backends (the behaviour the refactor of issue 12 must keep). Run once before a change, on a clean checkout of the revision to keep:
+backends (the behaviour the refactor of issue 12 must keep). Run once before a change, on a
+clean checkout of the revision to keep:
     git worktree add /tmp/golden_wt REV
     LMPC_GOLDEN_ROOT=/tmp/golden_wt PYTHONPATH=/tmp/golden_wt \
         python tests/data/record_golden.py > tests/data/golden_evaluate.json
@@ -33,16 +34,37 @@ def main():
     out = []
     for backend in ("mujoco", "mjx"):
         for name, track, secs, pushes, seed in CASES:
-            cmd = [sys.executable, "-m", "lmpc_jax.cli", "evaluate", f"policies/{name}.json", "--track", track,
-                   "--seconds", str(secs), "--backend", backend, "--json"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "lmpc_jax.cli",
+                "evaluate",
+                f"policies/{name}.json",
+                "--track",
+                track,
+                "--seconds",
+                str(secs),
+                "--backend",
+                backend,
+                "--json",
+            ]
             for p in pushes:
                 cmd += ["--push", p]
             if seed is not None:
                 cmd += ["--seed", str(seed)]
-            res = json.loads(subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT,
-                                            text=True).stdout)
-            out.append({"policy": name, "track": track, "seconds": secs, "pushes": pushes,
-                        "seed": seed, "result": res})
+            res = json.loads(
+                subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, text=True).stdout
+            )
+            out.append(
+                {
+                    "policy": name,
+                    "track": track,
+                    "seconds": secs,
+                    "pushes": pushes,
+                    "seed": seed,
+                    "result": res,
+                }
+            )
             print(backend, name, track, res, file=sys.stderr, flush=True)
     print(json.dumps(out, indent=1))
 
