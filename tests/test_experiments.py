@@ -1,5 +1,8 @@
-"""The experiments: behaviours, push sweep bookkeeping, slope sweep, report, CLI errors."""
+"""The experiments: behaviours, push sweep bookkeeping, slope sweep, report, their
+presentation from saved JSON alone, the robots' experiment defaults, CLI errors."""
 
+import dataclasses
+import glob
 import json
 import os
 import shutil
@@ -10,10 +13,12 @@ import numpy as np
 import pytest
 
 from lmpc_jax import behaviours, policy
+from lmpc_jax.experiments import acceptance, defaults, present, push_recovery, report, slope_sweep
 from lmpc_jax.experiments import behaviours as beh_exp
-from lmpc_jax.experiments import push_recovery, report, slope_sweep
+from lmpc_jax.experiments.present import push_recovery as present_push
 from lmpc_jax.policy_file import load_policy, save_policy
-from lmpc_jax.robots import get_robot
+from lmpc_jax.robots import ROBOTS, get_robot
+from lmpc_jax.robots.base import ExperimentDefaults
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RABBIT = get_robot("rabbit")
@@ -127,14 +132,14 @@ def test_push_sweep_bookkeeping_on_a_tiny_grid():
     seconds, push = calls[1]
     assert push.fx == 10.0 and push.t == sw["push_times_s"][0]
     assert seconds == pytest.approx(push.t + push.dur + 1.0)
-    md = push_recovery.markdown("rabbit", "fake", [], sw, "cmd")
+    md = present_push.markdown("rabbit", "fake", [], sw, "cmd")
     assert "| +x | >= 80 |" in md and "| -x | 40 |" in md
 
 
 def test_push_heatmap_and_files(tmp_path):
     cfg = push_recovery.PushRecoveryConfig(forces=(20.0, 40.0), durations=(0.1,), phases=2)
     sw = push_recovery.sweep(RABBIT, None, cfg, simulate=lambda *a: False, log=lambda *a: None)
-    png = push_recovery.heatmap(sw, str(tmp_path / "h.png"), "t")
+    png = present_push.heatmap(sw, str(tmp_path / "h.png"), "t")
     assert os.path.getsize(png) > 1000
 
 
@@ -189,7 +194,20 @@ def test_slope_sweep_helpers():
 # -- report ---------------------------------------------------------------------------------
 
 
-def test_report_writes_its_files(tmp_path):
+def _no_simulation(monkeypatch):
+    """Make every way of running an episode fail (the presentation must not need one)."""
+    from lmpc_jax import deploy, evaluate
+
+    def refuse(*a, **k):
+        raise AssertionError("the presentation ran an episode")
+
+    monkeypatch.setattr(deploy.Runner, "run", refuse)
+    for name in ("evaluate", "evaluate_mjx", "evaluate_mjx_batch"):
+        if hasattr(evaluate, name):
+            monkeypatch.setattr(evaluate, name, refuse)
+
+
+def test_report_writes_its_files(tmp_path, monkeypatch):
     pdir = tmp_path / "policies"
     pdir.mkdir()
     save_policy(pdir / "rabbit_slopes.json", RABBIT, policy.seed_params(RABBIT))
@@ -216,6 +234,308 @@ def test_report_writes_its_files(tmp_path):
     assert set(facts["behaviours"]) == {"forward", "backward", "in_place"}
     assert facts["behaviours"]["backward"]["distance_m"] < 0
     assert facts["n_params"] == 9
+    # the walks the figures show are saved; the figures and README redraw from them alone
+    traces = json.loads((out / "report_traces_rabbit.json").read_text())
+    assert [w["label"] for w in traces["slopes"]] == list(facts["slopes"])
+    assert len(traces["pushes"]["tests"]) == len(facts["pushes"])
+    for name in ("fig3_slopes_rabbit.png", "fig4_pushes_rabbit.png", "behaviours_rabbit.png"):
+        os.remove(out / name)
+    _no_simulation(monkeypatch)
+    again = report.run(dataclasses.replace(cfg, from_results=True), log=lambda *a: None)
+    assert (out / "README.md").read_text() == readme
+    assert (
+        again["facts"]["rabbit"]
+        == json.loads((out / "report.json").read_text())["robots"]["rabbit"]
+    )
+    for name in ("fig3_slopes_rabbit.png", "fig4_pushes_rabbit.png", "behaviours_rabbit.png"):
+        assert os.path.getsize(out / name) > 200, name
+
+
+# -- presentation from saved results -------------------------------------------------------
+
+
+def _synthetic_results(d):
+    """Small hand-written results files of every experiment for Rabbit, in folder d."""
+    push = {"t": 4.0, "fx": -100.0, "fy": 0.0, "dur": 0.25}
+    pr = {
+        "robot": "rabbit",
+        "policy": "fake.json",
+        "command": "python -m experiments.push_recovery --robot rabbit",
+        "config": {},
+        "paper_tests": [
+            {
+                "test": "-100N_0.25s_7deg",
+                "track": "0:1,7:30",
+                "push": push,
+                "seconds": 10.0,
+                "paper": "back-steps",
+                "recovered": {"mujoco": True, "mjx": False},
+                "peak_pitch_dev_deg": 16.34,
+                "settled_pitch_dev_deg": 0.32,
+                "peak_roll_dev_deg": 0.0,
+                "settled_roll_dev_deg": 0.0,
+                "step_length_before_m": 0.14,
+                "min_step_length_after_m": -0.29,
+            }
+        ],
+        "sweep": {
+            "directions": ["+x", "-x"],
+            "forces_n": [10.0, 20.0, 40.0],
+            "durations_s": [0.1],
+            "phases": [0.0, 0.5],
+            "push_times_s": [2.0, 2.4],
+            "settle_s": 3.0,
+            "track": "0:1",
+            "baseline_fell": False,
+            "walks": 9,
+            "wall_s": 1.5,
+            "cells": [
+                {"direction": d, "duration_s": 0.1, "phase": ph, "threshold_n": f, "censored": c}
+                for d, ph, f, c in [
+                    ("+x", 0.0, 40.0, True),
+                    ("+x", 0.5, 20.0, False),
+                    ("-x", 0.0, 10.0, False),
+                    ("-x", 0.5, 20.0, False),
+                ]
+            ],
+            "summary": {
+                "+x": {
+                    "largest_recovered_n": 40.0,
+                    "censored": True,
+                    "at_duration_s": 0.1,
+                    "at_phase": 0.0,
+                    "largest_impulse_ns": 4.0,
+                    "per_duration": {"0.1": {"worst_phase_n": 20.0, "best_phase_n": 40.0}},
+                },
+                "-x": {
+                    "largest_recovered_n": 20.0,
+                    "censored": False,
+                    "at_duration_s": 0.1,
+                    "at_phase": 0.5,
+                    "largest_impulse_ns": 2.0,
+                    "per_duration": {"0.1": {"worst_phase_n": 10.0, "best_phase_n": 20.0}},
+                },
+            },
+        },
+    }
+    per_slope = [
+        {
+            "slope_deg": sl,
+            "walks": 2,
+            "success_rate": r,
+            "falls": 0 if r == 1 else 1,
+            "distance_mean_m": 12.34 + sl,
+            "distance_min_m": 11.0 + sl,
+            "distance_max_m": 13.0 + sl,
+            "max_abs_pitch_deg": 5.5,
+        }
+        for sl, r in [(-5.0, 0.5), (0.0, 1.0), (5.0, 1.0)]
+    ]
+    ss = {
+        "robot": "rabbit",
+        "policy": "fake.json",
+        "command": "python -m experiments.slope_sweep --robot rabbit",
+        "config": {"run_ups": [0.5, 1.5], "slope_length_m": 5.0, "seconds": 20.0},
+        "walks": [{}] * 6,
+        "per_slope": per_slope,
+        "all_succeed_range_deg": [0.0, 5.0],
+    }
+    ss["config"]["backend"] = "mujoco"
+    row = {"behaviour": "backward", "robot": "rabbit", "backend": "mujoco", "seed": None}
+    row.update(seconds=20.0, fell=False, distance_m=-6.55, excursion_m=6.55)
+    row.update(max_abs_pitch_deg=4.235, passed=True)
+    beh = {"command": "python -m lmpc_jax.experiments.behaviours --robot rabbit", "rows": [row]}
+    for name, doc in (("push_recovery", pr), ("slope_sweep", ss), ("behaviours", beh)):
+        (d / f"{name}_rabbit.json").write_text(json.dumps(doc))
+    t = np.round(np.arange(1, 301) * 0.01, 2)
+    walk = {"t": t.tolist(), "x": (0.7 * t).tolist(), "pitch": (0.05 * np.sin(t)).tolist()}
+    walk.update(z=[0.75] * 300, ground=[0.0] * 300, roll=[0.0] * 300)
+    traces = {
+        "robot": "rabbit",
+        "slopes": [{"label": "11 deg", "track": "0:1,11:3", "fell": False, **walk}],
+        "pushes": {
+            "baselines": [{"track": "0:1,7:30", "seconds": 3.0, **walk}],
+            "tests": [
+                {"name": "-100N", "track": "0:1,7:30", "seconds": 3.0, "push": push}
+                | {"fell": False, "angle": "pitch", "t": walk["t"], "pitch": walk["pitch"]}
+            ],
+        },
+        "behaviours": [{"name": "forward", "policy": "p/rabbit_slopes.json", **walk}],
+    }
+    (d / "report_traces_rabbit.json").write_text(json.dumps(traces))
+    facts = {
+        "policy": "p/rabbit_slopes.json",
+        "n_params": 9,
+        "slopes": {
+            "11 deg": {
+                "track": "0:1,11:3",
+                "fell": False,
+                "time_s": 3.0,
+                "distance_m": 2.1,
+                "pitch_range_deg": [-0.21, 5.61],
+                "roll_range_deg": [0.0, 0.0],
+                "hip_above_terrain_m": [0.691, 0.762],
+                "speed_mps": {"incline": 0.67, "flat": 0.68},
+            }
+        },
+        "pushes": {"-100N": {"fell": False, "note": "", "push": push, "track": "0:1,7:30"}},
+        "behaviours": {"forward": {"policy": "p/rabbit_slopes.json", "fell": False}},
+        "figures": [str(d / n) for n in ("fig3_slopes_rabbit.png", "fig4_pushes_rabbit.png")]
+        + [str(d / "behaviours_rabbit.png")],
+    }
+    doc = {"command": "python -m experiments.report", "robots": {"rabbit": facts}, "missing": {}}
+    doc.update(all=True, wall_s=321.0)
+    (d / "report.json").write_text(json.dumps(doc))
+
+
+def test_presentation_runs_from_saved_json_alone(tmp_path, monkeypatch):
+    """Every experiment's tables and figures, and the report's README, are drawn from the
+    saved JSON files without running an episode."""
+    _synthetic_results(tmp_path)
+    _no_simulation(monkeypatch)
+    cfg = present.PresentConfig(robots=("rabbit",), results=str(tmp_path))
+    cfg.validate()
+    files = present.run(cfg, log=lambda *a: None)
+    for name in (
+        "push_recovery_rabbit.md",
+        "push_recovery_rabbit_heatmap.png",
+        "slope_sweep_rabbit.md",
+        "slope_sweep_rabbit.png",
+        "behaviours_rabbit.md",
+        "fig3_slopes_rabbit.png",
+        "fig4_pushes_rabbit.png",
+        "behaviours_rabbit.png",
+        "README.md",
+    ):
+        assert str(tmp_path / name) in files, name
+        assert os.path.getsize(tmp_path / name) > 100, name
+    md = (tmp_path / "push_recovery_rabbit.md").read_text()
+    assert "| -100N_0.25s_7deg | 4, -100, 0, 0.25 | yes / **fell** | 16.34 | 0.32 |" in md
+    assert "| +x | >= 40 | 0.1, 0.0 | 4 | 20 / 40 |" in md and "| -x | 20 |" in md
+    md = (tmp_path / "slope_sweep_rabbit.md").read_text()
+    assert "Every walk succeeds from 0 to 5 deg" in md
+    assert "| -5 | 0.50 | 1/2 | 7.34 | 6.00 | 8.00 | 5.5 |" in md
+    assert (
+        "| backward | mujoco | - | 20 | no | -6.550 | 6.550 | 4.24 | yes |"
+        in (tmp_path / "behaviours_rabbit.md").read_text()
+    )
+    readme = (tmp_path / "README.md").read_text()
+    assert "walked 2.1 m; pitch -0.2 to +5.6 deg (after 1 s); hip 0.69-0.76 m" in readme
+    assert "every walk succeeds from 0 to 5 deg; slopes with failures: -5" in readme
+    assert "mujoco: recovered, mjx: FELL; peak pitch deviation 16.34 deg" in readme
+    assert "+x: >= 40 N (at 0.1 s; 20 N at the worst duration and phase)" in readme
+    assert "passes (at least 2 m backwards in 20 s): mujoco: -6.55 m" in readme
+    assert "| Parameters: 9 (3x3) | 9 in M" in readme
+    assert "This run (experiments and report) took 321 s." in readme
+    assert "python -m experiments.report --from-results" in readme
+
+
+def test_presentation_imports_no_simulator(tmp_path):
+    """`python -m experiments.present` loads neither the runtimes nor JAX."""
+    _synthetic_results(tmp_path)
+    code = (
+        "import sys; from lmpc_jax.experiments import present; "
+        f"present.main(['--robots', 'rabbit', '--results', {str(tmp_path)!r}]); "
+        "bad = [m for m in ('jax', 'lmpc_jax.deploy', 'lmpc_jax.evaluate', 'lmpc_jax.env') "
+        "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert os.path.getsize(tmp_path / "README.md") > 100
+
+
+# -- the robots' experiment defaults --------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_every_robot_has_experiment_defaults_and_they_drive_the_grids(name):
+    robot = get_robot(name)
+    ex = robot.experiments
+    assert isinstance(ex, ExperimentDefaults)
+    # the push sweep's grid
+    calls = []
+
+    def simulate(track, seconds, push):
+        calls.append(push)
+        return False
+
+    cfg = push_recovery.PushRecoveryConfig(robot=name)
+    sw = push_recovery.sweep(robot, None, cfg, simulate=simulate, log=lambda *a: None)
+    assert sw["forces_n"] == list(ex.push_forces_n)
+    assert sw["durations_s"] == list(ex.push_durations_s)
+    assert len(sw["phases"]) == ex.push_phases
+    n_dirs = len(push_recovery.default_directions(robot))
+    assert len(sw["cells"]) == n_dirs * len(ex.push_durations_s) * ex.push_phases
+    assert calls[-1].dur == ex.push_durations_s[-1]
+    assert abs(calls[-1].fx) + abs(calls[-1].fy) == ex.push_forces_n[-1]
+    # the paper's tests
+    tests = push_recovery.paper_tests(robot)
+    assert tests and [t.name for t in tests] == [t["name"] for t in ex.push_tests]
+    # the slope sweep
+    c = slope_sweep.SlopeSweepConfig(robot=name).resolved()
+    assert (c.slope_min, c.slope_max, c.slope_step) == tuple(ex.slope_range_deg)
+    assert c.run_ups == tuple(ex.slope_run_ups_m) and c.slope_length_m == ex.slope_length_m
+    assert slope_sweep.seconds_for(slope_sweep.SlopeSweepConfig(robot=name)) == (
+        ex.slope_sweep_seconds
+    )
+    assert slope_sweep.seconds_for(slope_sweep.SlopeSweepConfig(robot=name, seconds=3.0)) == 3.0
+    # the acceptance distance, from the policy's robot
+    path = os.path.join(ROOT, "policies", f"{name}_slopes.json")
+    assert acceptance.Acceptance(policy=path).resolved().min_distance == (
+        ex.acceptance_min_distance_m
+    )
+    # the report's walks and `lmpc train ROBOT`
+    assert report.slope_walks(robot) == [tuple(w) for w in ex.report_slope_walks]
+    assert defaults.train_config(name).robot == name
+
+
+def test_the_robots_experiment_values():
+    """The values the shipped results were made with."""
+    from lmpc_jax.ars import ARSConfig
+    from lmpc_jax.tracks import TrackConfig
+    from lmpc_jax.train import TrainConfig
+
+    rabbit, digit = get_robot("rabbit").experiments, get_robot("digit").experiments
+    assert rabbit.push_durations_s == (0.05, 0.1, 0.25, 0.5) and rabbit.push_phases == 8
+    assert digit.push_durations_s == (0.1, 0.2, 0.3) and digit.push_phases == 4
+    assert rabbit.push_forces_n[0] == 5 and rabbit.push_forces_n[-1] == 1000
+    assert digit.push_forces_n[0] == 20 and digit.push_forces_n[-1] == 800
+    assert (rabbit.slope_sweep_seconds, digit.slope_sweep_seconds) == (20.0, 40.0)
+    assert (rabbit.acceptance_min_distance_m, digit.acceptance_min_distance_m) == (4.0, 3.0)
+    assert rabbit.report_matched_push_deg == 12.0 and digit.report_matched_push_deg is None
+    t = push_recovery.paper_tests(get_robot("digit"))
+    assert [(x.fx, x.fy, x.dur) for x in t[:3]] == [(-120.0, 0.0, d) for d in (0.1, 0.2, 0.3)]
+    assert len(t) == 12 and {x.t for x in t} == {1.5}
+    assert defaults.train_config("rabbit") == TrainConfig(
+        robot="rabbit",
+        iterations=40,
+        run_dir="runs/rabbit",
+        ars=ARSConfig(n_directions=16, tracks_per_direction=2, episode_seconds=10.0),
+    )
+    assert defaults.train_config("digit") == TrainConfig(
+        robot="digit",
+        iterations=30,
+        run_dir="runs/digit",
+        ars=ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=7.0),
+        tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
+        warmup_rollouts=8,
+    )
+    with pytest.raises(ValueError, match="no field"):
+        defaults.with_overrides(TrainConfig(), {"no_such_field": 1})
+
+
+def test_no_experiment_branches_on_a_robot_name():
+    """Per-robot settings come from RobotSpec.experiments (robot-named recipes aside)."""
+    here = os.path.join(ROOT, "lmpc_jax", "experiments")
+    for path in glob.glob(os.path.join(here, "**", "*.py"), recursive=True):
+        if os.path.basename(path) in ("rabbit_slopes.py", "digit_slopes.py"):
+            continue
+        src = open(path).read()
+        for name in ROBOTS:
+            assert f'"{name}"' not in src and f"'{name}'" not in src, (path, name)
+        assert ".name ==" not in src and ".name !=" not in src, path
 
 
 # -- command lines --------------------------------------------------------------------------
@@ -231,6 +551,9 @@ def test_report_writes_its_files(tmp_path):
         (slope_sweep, ["--slope-min", "50"]),
         (slope_sweep, ["--seconds", "abc"]),
         (report, ["--robots", "nobody"]),
+        (report, ["--all", "--from-results"]),
+        (present, ["--experiments", "nothing"]),
+        (present, ["--robots", "nobody"]),
         (beh_exp, ["--behaviours", "moonwalk"]),
         (push_recovery, ["--no-such-flag"]),
     ],

@@ -5,7 +5,10 @@
 
 Each slope s gives two tracks, incline first "0:1,s:3,0:2,-s:3,0:3" and decline first
 "0:1,-s:3,0:2,s:3,0:3". Prints a Markdown table (MuJoCo C and MJX: fell, distance, time)
-and the MJX-vs-C distance difference over the first 10 s of each track.
+and the MJX-vs-C distance difference over the first 10 s of each track. A walk passes
+without a fall and at least `min_distance` m (default: the policy's robot's,
+`RobotSpec.experiments.acceptance_min_distance_m`: 4 m Rabbit, 3 m Digit). The walks run
+in `run` (`evaluate.evaluate` in MuJoCo C, `evaluate.evaluate_mjx_batch` in MJX).
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ class Acceptance:
     """slope magnitudes (deg)"""
     seconds: float = 20.0
     """length of each walk (s)"""
-    min_distance: float = 4.0
-    """distance (m) a walk must cover to pass"""
+    min_distance: float | None = None
+    """distance (m) a walk must cover to pass; None: the robot's (4 m Rabbit, 3 m Digit)"""
     compare_seconds: float = 10.0
     """length of the MJX-vs-C comparison walks (s)"""
     json: bool = False
@@ -38,6 +41,18 @@ class Acceptance:
         for s in self.slopes:
             if not 0 <= abs(s) <= 35:
                 raise ValueError(f"slope {s!r} deg is out of range; allowed 0..35")
+
+    def resolved(self) -> Acceptance:
+        """This config with min_distance set (None: the policy's robot's default)."""
+        if self.min_distance is not None:
+            return self
+        from lmpc_jax.policy_file import load_policy
+        from lmpc_jax.robots import get_robot
+
+        robot = get_robot(load_policy(self.policy).robot)
+        return dataclasses.replace(
+            self, min_distance=float(robot.experiments.acceptance_min_distance_m)
+        )
 
 
 def tracks_for(slopes):
@@ -55,6 +70,7 @@ def run(cfg: Acceptance) -> list[dict]:
     from lmpc_jax.robots import get_robot
     from lmpc_jax.terrain import parse_track
 
+    cfg = cfg.resolved()
     pol = load_policy(cfg.policy)
     robot = get_robot(pol.robot)
     specs = tracks_for(cfg.slopes)
@@ -102,6 +118,7 @@ def markdown(rows, seconds) -> str:
 
 
 def report(cfg: Acceptance):
+    cfg = cfg.resolved()
     rows = run(cfg)
     if cfg.json:
         print(json.dumps(rows))

@@ -8,6 +8,10 @@ both backends (the CPU runtime, MuJoCo C, and the training environment, MJX), an
 the behaviour's criterion: backwards at least 2 m in 20 s, in place within 0.3 m of the
 start for 20 s, without falling. Results go to results/behaviours_<robot>.{json,md}.
 Exit code 0 when every check passes, 1 when one fails, 2 on bad input.
+
+Compute and presentation: this module runs the walks (`walk_mujoco`, `walk_mjx`) and saves
+`<results>.json`; `lmpc_jax.experiments.present.behaviours` draws `<results>.md` from that
+file alone (`python -m experiments.present --experiments behaviours` redraws it).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import sys
 
 import numpy as np
 
+from lmpc_jax.robots import ROBOTS
+
 FLAT = "0:1"  #: flat ground (flat beyond the one-metre segment as well)
 
 
@@ -27,8 +33,8 @@ FLAT = "0:1"  #: flat ground (flat beyond the one-metre segment as well)
 class BehavioursConfig:
     """Write the behaviour policies of a robot and check them in both backends."""
 
-    robot: str = "rabbit"
-    """robot: rabbit or digit (a behaviour needs settings in lmpc_jax.behaviours)"""
+    robot: str = ROBOTS[0]
+    """robot: one of lmpc_jax.robots.ROBOTS (a behaviour needs settings in lmpc_jax.behaviours)"""
     behaviours: tuple[str, ...] = ("backward", "in_place")
     """behaviours to ship and check"""
     out_dir: str = "policies"
@@ -163,24 +169,12 @@ def check_policy(robot, params, name: str, backends=("mujoco",), seconds=None, n
     return rows
 
 
-def markdown(rows) -> str:
-    head = (
-        "| behaviour | backend | joint-noise seed | seconds | fell | distance (m) "
-        "| largest excursion (m) | max pitch (deg) | passed |\n"
-        "|---|---|---|---|---|---|---|---|---|\n"
-    )
-    body = "".join(
-        f"| {r['behaviour']} | {r['backend']} | {r['seed'] if r['seed'] is not None else '-'} "
-        f"| {r['seconds']:g} | {'yes' if r['fell'] else 'no'} | {r['distance_m']:+.3f} "
-        f"| {r['excursion_m']:.3f} | {r['max_abs_pitch_deg']:.2f} "
-        f"| {'yes' if r['passed'] else '**no**'} |\n"
-        for r in rows
-    )
-    return head + body
-
-
 def run(cfg: BehavioursConfig, log=print) -> list[dict]:
+    """Ship and check the behaviour policies, save `<results>.json`, then draw
+    `<results>.md` from it (`present.behaviours.write`). Returns the rows."""
     from lmpc_jax import behaviours, policy_file
+    from lmpc_jax.experiments._common import read_json
+    from lmpc_jax.experiments.present import behaviours as present
     from lmpc_jax.robots import get_robot
 
     robot = get_robot(cfg.robot)
@@ -210,8 +204,7 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     with open(out + ".json", "w") as f:
         json.dump({"command": command_line(cfg), "rows": rows}, f, indent=2)
-    with open(out + ".md", "w") as f:
-        f.write(f"# Behaviours ({robot.name})\n\n`{command_line(cfg)}`\n\n{markdown(rows)}")
+    present.write(read_json(out + ".json"), out, robot.name)
     log(f"wrote {out}.json and {out}.md")
     return rows
 

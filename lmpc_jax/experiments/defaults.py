@@ -1,28 +1,33 @@
-"""Default training configurations per robot (what `lmpc train ROBOT` starts from)."""
+"""Default training configurations per robot (what `lmpc train ROBOT` starts from).
+
+They live with the robot: `RobotSpec.experiments.train` (robots.base.ExperimentDefaults)
+holds the overrides of `train.TrainConfig`'s defaults as plain values.
+"""
 
 from __future__ import annotations
 
-from lmpc_jax.ars import ARSConfig
-from lmpc_jax.train import TrainConfig
+import dataclasses
 
 
-def train_config(robot: str) -> TrainConfig:
-    if robot == "rabbit":
-        return TrainConfig(
-            robot="rabbit",
-            iterations=40,
-            run_dir="runs/rabbit",
-            ars=ARSConfig(n_directions=16, tracks_per_direction=2, episode_seconds=10.0),
-        )
-    if robot == "digit":
-        from lmpc_jax.tracks import TrackConfig
+def with_overrides(cfg, overrides: dict):
+    """`cfg` (a frozen dataclass) with the fields of `overrides` replaced; a dict value
+    replaces fields of the nested dataclass in that field (recursively)."""
+    changes = {}
+    for name, value in overrides.items():
+        if name not in {f.name for f in dataclasses.fields(cfg)}:
+            raise ValueError(f"{type(cfg).__name__} has no field {name!r}")
+        current = getattr(cfg, name)
+        if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            value = with_overrides(current, value)
+        changes[name] = value
+    return dataclasses.replace(cfg, **changes)
 
-        return TrainConfig(
-            robot="digit",
-            iterations=30,
-            run_dir="runs/digit",
-            ars=ARSConfig(n_directions=8, tracks_per_direction=1, episode_seconds=7.0),
-            tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
-            warmup_rollouts=8,
-        )
-    raise ValueError(f"no default configuration for robot {robot!r}")
+
+def train_config(robot: str):
+    """The TrainConfig of `lmpc train ROBOT`: TrainConfig's defaults for that robot, with
+    the robot's overrides (RobotSpec.experiments.train)."""
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.train import TrainConfig
+
+    spec = get_robot(robot)
+    return with_overrides(TrainConfig(robot=spec.name), spec.experiments.train)

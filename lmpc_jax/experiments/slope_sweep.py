@@ -8,6 +8,14 @@ ground; the robot starts at x = 0. A walk succeeds when the robot does not fall 
 `seconds` and its hip has passed the end of the sloped segment. Written to
 results/slope_sweep_<robot>.{json,md,png} (distance in m along x, slopes in deg).
 The paper (Sec. V-A) trained on +-{7, 11, 13} deg and reports -15 to +20 deg zero-shot.
+
+A setting left unset (None) is the robot's (`RobotSpec.experiments`: slope_range_deg,
+slope_run_ups_m, slope_length_m, slope_sweep_seconds; Digit walks 40 s, Rabbit 20 s).
+
+Compute and presentation: this module runs the walks (`walk_all`) and saves `<out>.json`;
+`lmpc_jax.experiments.present.slope_sweep` then draws `<out>.md` and `<out>.png` from that
+file alone. Redraw them without simulating:
+`python -m experiments.present --experiments slope_sweep --robots <robot>`.
 """
 
 from __future__ import annotations
@@ -21,37 +29,34 @@ import time
 
 import numpy as np
 
-PAPER_RANGE_DEG = (-15.0, 20.0)  #: the paper's zero-shot range
-TRAINING_SLOPES_DEG = (7.0, 11.0, 13.0)  #: the paper's training set, +- each
-
-
-#: default walk length (s) per robot
-DEFAULT_SECONDS = {"rabbit": 20.0, "digit": 40.0}
+from lmpc_jax.experiments._common import load_policy_or_seed, read_json
+from lmpc_jax.robots import ROBOTS
 
 
 def seconds_for(cfg) -> float:
     """The walk length of a sweep (s): cfg.seconds, or the robot's default."""
-    return float(cfg.seconds) if cfg.seconds is not None else DEFAULT_SECONDS.get(cfg.robot, 20.0)
+    return float(cfg.resolved().seconds)
 
 
 @dataclasses.dataclass(frozen=True)
 class SlopeSweepConfig:
     """Walk a policy on slopes from slope_min to slope_max from several start positions."""
 
-    robot: str = "rabbit"
-    """robot: rabbit or digit"""
+    robot: str = ROBOTS[0]
+    """robot: one of lmpc_jax.robots.ROBOTS"""
     policy: str | None = None
     """policy file (.json); None: policies/<robot>_slopes.json, or the seed if it is absent"""
-    slope_min: float = -20.0
-    """lowest slope (deg, negative: decline)"""
-    slope_max: float = 20.0
-    """highest slope (deg)"""
-    slope_step: float = 1.0
-    """step between slopes (deg)"""
-    run_ups: tuple[float, ...] = (0.5, 1.5, 3.0)
-    """flat run-up lengths before the slope, one walk each (m); 0: start on the slope"""
-    slope_length_m: float = 5.0
-    """length of the sloped segment (m, along the slope)"""
+    slope_min: float | None = None
+    """lowest slope (deg, negative: decline); None: the robot's (-20)"""
+    slope_max: float | None = None
+    """highest slope (deg); None: the robot's (20)"""
+    slope_step: float | None = None
+    """step between slopes (deg); None: the robot's (1)"""
+    run_ups: tuple[float, ...] | None = None
+    """flat run-up lengths before the slope, one walk each (m); 0: start on the slope;
+    None: the robot's (0.5, 1.5, 3 m)"""
+    slope_length_m: float | None = None
+    """length of the sloped segment (m, along the slope); None: the robot's (5 m)"""
     seconds: float | None = None
     """length of each walk (s); None: the robot's own (20 s Rabbit; 40 s Digit, whose slower
     gait needs them to get past the end of the slope)"""
@@ -60,35 +65,54 @@ class SlopeSweepConfig:
     out: str | None = None
     """output path without extension; None: results/slope_sweep_<robot>"""
 
+    def resolved(self) -> SlopeSweepConfig:
+        """This config with every unset (None) setting the robot's
+        (`RobotSpec.experiments`)."""
+        from lmpc_jax.robots import get_robot
+
+        ex = get_robot(self.robot).experiments
+        lo, hi, step = ex.slope_range_deg
+        own = {
+            "slope_min": float(lo),
+            "slope_max": float(hi),
+            "slope_step": float(step),
+            "run_ups": tuple(ex.slope_run_ups_m),
+            "slope_length_m": float(ex.slope_length_m),
+            "seconds": float(ex.slope_sweep_seconds),
+        }
+        return dataclasses.replace(
+            self, **{k: v for k, v in own.items() if getattr(self, k) is None}
+        )
+
     def validate(self):
         from lmpc_jax.evaluate import BACKENDS, check_seconds
-        from lmpc_jax.experiments.push_recovery import load_policy_or_seed
-        from lmpc_jax.robots import get_robot
         from lmpc_jax.terrain import MAX_SLOPE_DEG
 
-        get_robot(self.robot)
-        if self.policy is not None:
-            load_policy_or_seed(self.robot, self.policy)
+        c = self.resolved()  # also checks the robot's name
+        if c.policy is not None:
+            load_policy_or_seed(c.robot, c.policy)
         for name in ("slope_min", "slope_max"):
-            v = getattr(self, name)
+            v = getattr(c, name)
             if not math.isfinite(v) or abs(v) > MAX_SLOPE_DEG:
                 raise ValueError(f"{name}={v!r} must be within +-{MAX_SLOPE_DEG:g} deg")
-        if self.slope_min > self.slope_max:
-            raise ValueError(f"slope_min={self.slope_min!r} exceeds slope_max={self.slope_max!r}")
-        if not math.isfinite(self.slope_step) or self.slope_step <= 0:
-            raise ValueError(f"slope_step={self.slope_step!r} must be a number > 0 deg")
-        if not self.run_ups or any(not math.isfinite(r) or not 0 <= r <= 100 for r in self.run_ups):
-            raise ValueError(f"run_ups={self.run_ups!r} must be numbers in [0, 100] m")
-        if not math.isfinite(self.slope_length_m) or not 0 < self.slope_length_m <= 500:
-            raise ValueError(f"slope_length_m={self.slope_length_m!r} must be in (0, 500] m")
-        if self.seconds is not None:
-            check_seconds(self.seconds)
-        if self.backend not in BACKENDS:
+        if c.slope_min > c.slope_max:
+            raise ValueError(f"slope_min={c.slope_min!r} exceeds slope_max={c.slope_max!r}")
+        if not math.isfinite(c.slope_step) or c.slope_step <= 0:
+            raise ValueError(f"slope_step={c.slope_step!r} must be a number > 0 deg")
+        if not c.run_ups or any(not math.isfinite(r) or not 0 <= r <= 100 for r in c.run_ups):
+            raise ValueError(f"run_ups={c.run_ups!r} must be numbers in [0, 100] m")
+        if not math.isfinite(c.slope_length_m) or not 0 < c.slope_length_m <= 500:
+            raise ValueError(f"slope_length_m={c.slope_length_m!r} must be in (0, 500] m")
+        check_seconds(c.seconds)
+        if c.backend not in BACKENDS:
             raise ValueError(
-                f"backend {self.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
+                f"backend {c.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
             )
 
     def slopes(self) -> list[float]:
+        """The slopes walked (deg), slope_min to slope_max by slope_step."""
+        if None in (self.slope_min, self.slope_max, self.slope_step):
+            return self.resolved().slopes()
         n = int(math.floor((self.slope_max - self.slope_min) / self.slope_step + 1e-9)) + 1
         return [round(self.slope_min + k * self.slope_step, 6) for k in range(n)]
 
@@ -105,7 +129,9 @@ def slope_end_x(slope: float, run_up: float, length: float) -> float:
 
 
 def walk_all(robot, params, cfg: SlopeSweepConfig, jobs):
-    """Metrics dict per (slope, run_up) job in the configured backend."""
+    """The sweep's walks: a metrics dict per (slope, run_up) job in the configured backend
+    (MJX: `evaluate.evaluate_mjx_batch`, all walks at once; mujoco: `deploy.Runner`)."""
+    cfg = cfg.resolved()
     from lmpc_jax import evaluate as ev
     from lmpc_jax.terrain import parse_track
 
@@ -123,6 +149,9 @@ def walk_all(robot, params, cfg: SlopeSweepConfig, jobs):
 
 
 def sweep(robot, params, cfg: SlopeSweepConfig, log=print) -> dict:
+    """Walk every (slope, run-up) of `cfg` (unset settings: the robot's); returns the walks,
+    the per-slope summary and the range where every walk succeeds."""
+    cfg = cfg.resolved()
     t0 = time.time()
     slopes = cfg.slopes()
     jobs = [(s, r) for s in slopes for r in cfg.run_ups]
@@ -188,78 +217,17 @@ def contiguous_range(per_slope) -> list[float] | None:
     return [slopes[lo], slopes[hi]]
 
 
-def markdown(robot_name, label, cfg, res, command) -> str:
-    rng = res["all_succeed_range_deg"]
-    lines = [
-        f"# Slope sweep ({robot_name})",
-        "",
-        f"Policy: `{label}`. `{command}`",
-        "",
-        f"Track: flat run-up of {list(cfg.run_ups)} m, {cfg.slope_length_m:g} m of the slope, "
-        f"then flat; {seconds_for(cfg):g} s per walk, backend {cfg.backend}. Success: no fall and "
-        "past the end of the slope.",
-        "",
-        (
-            f"Every walk succeeds from {rng[0]:g} to {rng[1]:g} deg (contiguous around 0)."
-            if rng
-            else "Walks fail already on flat ground."
-        )
-        + f" The paper reports {PAPER_RANGE_DEG[0]:g} to {PAPER_RANGE_DEG[1]:g} deg zero-shot.",
-        "",
-        "| slope (deg) | success rate | falls | distance mean (m) | min | max | max pitch (deg) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for p in res["per_slope"]:
-        lines.append(
-            f"| {p['slope_deg']:g} | {p['success_rate']:.2f} | {p['falls']}/{p['walks']} "
-            f"| {p['distance_mean_m']:.2f} | {p['distance_min_m']:.2f} "
-            f"| {p['distance_max_m']:.2f} | {p['max_abs_pitch_deg']:.1f} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def plot(res, path: str, title: str) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ps = res["per_slope"]
-    s = np.array([p["slope_deg"] for p in ps])
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    width = 0.8 * (np.min(np.diff(s)) if len(s) > 1 else 1.0)
-    a1.bar(s, [p["success_rate"] for p in ps], width=width, color="tab:green")
-    a1.set_ylabel("success rate")
-    a1.set_ylim(0, 1.05)
-    d = np.array([p["distance_mean_m"] for p in ps])
-    lo = d - np.array([p["distance_min_m"] for p in ps])
-    hi = np.array([p["distance_max_m"] for p in ps]) - d
-    a2.errorbar(s, d, yerr=[lo, hi], fmt="o-", ms=3, capsize=2, label="mean (min-max)")
-    a2.set_ylabel("distance walked (m)")
-    a2.set_xlabel("slope (deg, + incline)")
-    for ax in (a1, a2):
-        ax.axvspan(*PAPER_RANGE_DEG, color="tab:blue", alpha=0.07, label="paper zero-shot range")
-        for t in TRAINING_SLOPES_DEG:
-            for sign in (1, -1):
-                ax.axvline(sign * t, color="tab:orange", lw=0.8, ls="--")
-        ax.grid(alpha=0.3)
-    a2.plot([], [], color="tab:orange", ls="--", lw=0.8, label="paper training slopes")
-    a2.legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
 def command_line(cfg: SlopeSweepConfig) -> str:
     return f"python -m experiments.slope_sweep --robot {cfg.robot}"
 
 
 def run(cfg: SlopeSweepConfig, log=print) -> dict:
-    from lmpc_jax.experiments.push_recovery import load_policy_or_seed
+    """Walk the sweep, save `<out>.json`, then draw `<out>.md` and `<out>.png` from it
+    (`present.slope_sweep.write`). Returns the saved document."""
+    from lmpc_jax.experiments.present import slope_sweep as present
 
     robot, params, label = load_policy_or_seed(cfg.robot, cfg.policy)
+    cfg = cfg.resolved()
     out = cfg.out or os.path.join("results", f"slope_sweep_{robot.name}")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     log(
@@ -271,15 +239,13 @@ def run(cfg: SlopeSweepConfig, log=print) -> dict:
         "robot": robot.name,
         "policy": label,
         "command": command_line(cfg),
-        "config": {**dataclasses.asdict(cfg), "seconds": seconds_for(cfg)},
+        "config": dataclasses.asdict(cfg),
         **res,
     }
     with open(out + ".json", "w") as f:
         json.dump(doc, f, indent=2)
-    with open(out + ".md", "w") as f:
-        f.write(markdown(robot.name, label, cfg, res, command_line(cfg)))
-    png = plot(res, out + ".png", f"{robot.name}: {label}")
-    log(f"wrote {out}.json, {out}.md, {png}")
+    files = present.write(read_json(out + ".json"), out)
+    log(f"wrote {out}.json, " + ", ".join(files))
     return doc
 
 
