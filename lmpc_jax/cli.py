@@ -59,16 +59,55 @@ class _Episode:
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Evaluate(_Episode):
-    """Run a policy on a track and print its metrics."""
+    """Run a policy on a track and print its metrics; with --episodes N, N episodes in
+    seeded worlds, batched, and their statistics (lmpc_jax.stats)."""
 
+    track: str | None = None
+    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
+    before and after; |slope| <= 35 deg; give exactly one of --track and --tracks"""
+    tracks: str | None = None
+    """'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M' (with --episodes): each episode its own
+    track, a 1 m flat run-up then slopes uniform in +-SLOPE_MAX deg, lengths uniform in
+    [SEG_MIN, SEG_MAX] m"""
     seconds: float
     """simulated time (s)"""
     backend: Literal["mujoco", "mjx"] = "mujoco"
     """mujoco (MuJoCo C, numpy controller) or mjx (MuJoCo XLA, jitted)"""
     seed: int | None = None
-    """seed of small initial joint offsets (None: none)"""
+    """seed of small initial joint offsets (None: none); with --episodes, of every
+    episode's world (None: 0)"""
+    episodes: int | None = None
+    """run N episodes (1..100000), episode i in its own world seeded by (seed, i), and
+    print their statistics: success rate (no fall) with its Wilson 95 % interval, mean
+    distance, falls (None: one run)"""
     json: bool = False
     """print one JSON object"""
+
+    def validate(self):
+        if self.track is None and self.tracks is None:
+            raise ValueError(
+                "missing required option --track (or --tracks random:... with --episodes)"
+            )
+        if self.track is not None and self.tracks is not None:
+            raise ValueError("--track and --tracks are mutually exclusive; give one of them")
+        super().validate()
+        if self.tracks is not None and self.episodes is None:
+            raise ValueError(f"--tracks {self.tracks!r} needs --episodes N")
+        if self.episodes is not None:
+            from lmpc_jax.stats import check_episodes
+
+            check_episodes(self.episodes)
+
+    def episode(self):
+        """(track or stats.RandomTracks, seconds, pushes) of the specs."""
+        if self.tracks is None:
+            return super().episode()
+        from lmpc_jax.evaluate import check_seconds
+        from lmpc_jax.scenario import parse_push
+        from lmpc_jax.stats import parse_random_tracks
+
+        pushes = tuple(parse_push(s) for s in self.push)
+        return parse_random_tracks(self.tracks), check_seconds(self.seconds), pushes
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -139,7 +178,23 @@ def run_evaluate(cfg: Evaluate):
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
     robot = get_robot(pol.robot)
-    result = evaluate(robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed)
+    if cfg.episodes is None:
+        result = evaluate(robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed)
+    else:
+        from lmpc_jax.stats import evaluate_many
+
+        where = {"random_tracks": track} if cfg.tracks is not None else {"track": track}
+        seed = 0 if cfg.seed is None else cfg.seed
+        result = evaluate_many(
+            robot,
+            pol.params,
+            cfg.episodes,
+            seed,
+            seconds,
+            pushes=pushes,
+            backend=cfg.backend,
+            **where,
+        )
     if cfg.json:
         print(json.dumps(result))
     else:

@@ -166,7 +166,7 @@ def test_every_command_has_help(capsys, name):
     if name == "--help":
         for other in cli.COMMANDS:
             assert f"\n  lmpc {other} " in text
-        assert "lmpc evaluate POLICY --track STR --seconds FLOAT [options]" in text
+        assert "lmpc evaluate POLICY --seconds FLOAT [options]" in text
     else:
         assert text.startswith(f"usage: lmpc {name}") and "-h, --help" in text
 

@@ -1,0 +1,400 @@
+"""Statistical evaluation: N episodes of one policy, each in its own seeded world, batched.
+
+    from lmpc_jax import stats
+    res = stats.evaluate_many(robot, params, n=200, seed=0, seconds=20,
+                              random_tracks=(10.0, 1.0, 3.0))    # or track="0:1,11:3,0:3"
+    res["success_rate"], res["success_ci95"], res["mean_distance_m"]
+
+Worlds. Episode i of seed S (i = 0 .. n-1) gets its own random streams,
+`numpy.random.default_rng([S, i, stream])`: stream 0 draws its initial joint offsets
+(`world.start.seeded_joint_noise([S, i, 0])`), stream 1 its random track (with
+`random_tracks`); stream 2 is kept for the world randomisation (`randomize`) to come.
+A world depends only on (S, i), never on n or on the batch it runs in, so the first k
+episodes of n = 100 are the episodes of n = k.
+
+Random tracks (`RandomTracks`, CLI `--tracks random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M`): a
+1 m flat run-up, then segments with slopes uniform in [-SLOPE_MAX, SLOPE_MAX] deg and
+lengths uniform in [SEG_MIN, SEG_MAX] m (one slope, then one length, per segment) until
+they cover COVER_SPEED_MPS x seconds + COVER_MARGIN_M of track (far more than either robot
+walks), capped at terrain.MAX_SEGMENTS segments and terrain.MAX_TRACK_LENGTH_M metres (a
+segment that would cross that length is cut there); flat beyond the last segment. With
+very short segments and long walks the 64-segment cap can end a track before the walk.
+
+Episodes run batched: MuJoCo C as `episode.cpu.Episodes.run` over a mujoco.batch of up to
+C_CHUNK simulations per call (memory bounded whatever n), MJX as one jitted, vmapped
+`episode.mjx.batched` call per MJX_CHUNK episodes (one call for n <= MJX_CHUNK). Every
+episode's track is padded to the same segment count (fixed by the spec and the length of
+the walk, not by n), so the results of an episode do not depend on its neighbours.
+
+Success = the episode walked the whole time without falling (no other condition, e.g. on
+the distance). The summary (`summarize`) has the single-run keys of `evaluate.evaluate`
+as means over the episodes (`fell`: whether any episode fell), plus the episode count,
+seed, success rate with its 95 % Wilson score interval, falls, and the distance's mean,
+sample std and 95 % normal-approximation interval of the mean.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from lmpc_jax import terrain
+from lmpc_jax.evaluate import BACKENDS, EVAL_METRICS, check_seconds
+from lmpc_jax.world.pushes import MAX_PUSHES, push_rows
+from lmpc_jax.world.start import seeded_joint_noise
+
+#: most episodes one evaluation runs
+MAX_EPISODES = 100_000
+#: MuJoCo C simulations per `Episodes.run` call (bounds memory for large n)
+C_CHUNK = 256
+#: MJX episodes per jitted, vmapped call
+MJX_CHUNK = 4096
+#: random tracks: flat run-up (m) and the walk they must cover (speed m/s x s + margin m)
+RUN_UP_M = 1.0
+COVER_SPEED_MPS = 2.0
+COVER_MARGIN_M = 5.0
+#: the random streams of an episode: default_rng([seed, i, stream])
+STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
+
+_SPEC_HELP = (
+    "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M with "
+    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, 0 < min <= max"
+)
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_SPEC_RE = re.compile(rf"^\s*random\s*:\s*({_NUM})\s*:\s*({_NUM})\s*:\s*({_NUM})\s*$")
+
+
+class RandomTrackSpecError(terrain.TrackSpecError):
+    """A malformed or out-of-range random-track specification."""
+
+
+@dataclass(frozen=True)
+class RandomTracks:
+    """Random tracks: slopes uniform in +-slope_max_deg, lengths in [seg_min_m, seg_max_m]
+    (see the module docstring)."""
+
+    slope_max_deg: float
+    seg_min_m: float
+    seg_max_m: float
+
+    def __post_init__(self):
+        vals = (self.slope_max_deg, self.seg_min_m, self.seg_max_m)
+        ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals)
+        if not (
+            ok
+            and 0.0 <= self.slope_max_deg <= terrain.MAX_SLOPE_DEG
+            and 0.0 < self.seg_min_m <= self.seg_max_m
+        ):
+            raise RandomTrackSpecError(f"--tracks {self.spec()!r}: {_SPEC_HELP}")
+
+    def spec(self) -> str:
+        return f"random:{self.slope_max_deg:g}:{self.seg_min_m:g}:{self.seg_max_m:g}"
+
+    def cover_m(self, seconds: float) -> float:
+        """Track length (m) the segments must reach for a walk of `seconds`."""
+        return min(COVER_SPEED_MPS * float(seconds) + COVER_MARGIN_M, terrain.MAX_TRACK_LENGTH_M)
+
+    def n_segments(self, seconds: float) -> int:
+        """Most segments a track for `seconds` can have (run-up included): the padded
+        segment count of every episode's track."""
+        need = math.ceil(max(self.cover_m(seconds) - RUN_UP_M, 0.0) / self.seg_min_m) + 1
+        return int(min(terrain.MAX_SEGMENTS, max(need, 2)))
+
+    def sample(self, rng: np.random.Generator, seconds: float) -> terrain.Track:
+        """One random track for a walk of `seconds`, drawn from `rng`."""
+        cover, k_max = self.cover_m(seconds), self.n_segments(seconds)
+        segs, total = [(0.0, RUN_UP_M)], RUN_UP_M
+        while total < cover and len(segs) < k_max:
+            slope = float(rng.uniform(-self.slope_max_deg, self.slope_max_deg)) + 0.0
+            length = float(rng.uniform(self.seg_min_m, self.seg_max_m))
+            length = min(length, terrain.MAX_TRACK_LENGTH_M - total)
+            segs.append((slope, length))
+            total += length
+        return terrain.Track(tuple(segs))
+
+
+def parse_random_tracks(spec: str) -> RandomTracks:
+    """`"random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M"` -> RandomTracks (RandomTrackSpecError
+    with one line otherwise)."""
+    m = _SPEC_RE.match(spec) if isinstance(spec, str) else None
+    if m is None:
+        raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
+    try:
+        return RandomTracks(*(float(g) for g in m.groups()))
+    except RandomTrackSpecError:
+        raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}") from None
+
+
+def as_random_tracks(random_tracks) -> RandomTracks | None:
+    """RandomTracks from a RandomTracks, a (slope_max, seg_min, seg_max) tuple or a spec."""
+    if random_tracks is None or isinstance(random_tracks, RandomTracks):
+        return random_tracks
+    if isinstance(random_tracks, str):
+        return parse_random_tracks(random_tracks)
+    return RandomTracks(*(float(v) for v in random_tracks))
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval (low, high) of a binomial proportion successes / n (z = 1.96:
+    95 %); (0, 1) for n = 0."""
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"wilson_interval needs 0 <= successes <= n, got {successes}/{n}")
+    if n == 0:
+        return 0.0, 1.0
+    p, z2 = successes / n, z * z
+    denom = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def check_episodes(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_EPISODES:
+        raise ValueError(f"--episodes {n!r} must be an integer in [1, {MAX_EPISODES}]")
+    return int(n)
+
+
+def check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"--seed {seed!r} must be an integer >= 0")
+    return int(seed)
+
+
+# ---- worlds ---------------------------------------------------------------------------
+
+
+def episode_rng(seed: int, i: int, stream: int) -> np.random.Generator:
+    """The generator of episode i's `stream` (STREAM_JOINTS, STREAM_TRACK, ...)."""
+    return np.random.default_rng([int(seed), int(i), int(stream)])
+
+
+def episode_joint_noise(seed: int, i: int, nu: int) -> np.ndarray:
+    """Initial joint offsets (nu,) of episode i (rad): `seeded_joint_noise` of the seed
+    [seed, i, STREAM_JOINTS] (so `evaluate.evaluate(..., seed=[seed, i, 0])` is episode i
+    on its own)."""
+    return seeded_joint_noise([int(seed), int(i), STREAM_JOINTS], nu)
+
+
+def episode_track(seed: int, i: int, seconds: float, track=None, random_tracks=None):
+    """The track of episode i: `track` itself, or its own random track."""
+    rt = as_random_tracks(random_tracks)
+    if rt is None:
+        return terrain.parse_track(track) if isinstance(track, str) else track
+    return rt.sample(episode_rng(seed, i, STREAM_TRACK), seconds)
+
+
+def _scenario(track, random_tracks, seconds):
+    """(fixed Track or None, RandomTracks or None, padded segment count)."""
+    if (track is None) == (random_tracks is None):
+        raise ValueError("give exactly one of track and random_tracks")
+    rt = as_random_tracks(random_tracks)
+    if rt is not None:
+        return None, rt, rt.n_segments(seconds)
+    track = terrain.parse_track(track) if isinstance(track, str) else track
+    return track, None, len(track.segments)
+
+
+def episode_worlds(
+    nu: int,
+    seed: int,
+    indices,
+    seconds: float,
+    track=None,
+    random_tracks=None,
+    pushes=(),
+    randomize=None,
+    push_rows_n: int | None = None,
+) -> dict:
+    """Stacked worlds of the episodes `indices` of `seed` (as `episode.mjx` / `episode.cpu`
+    take them): track breakpoints (n, K+1) padded to the spec's segment count, joint_noise
+    (n, nu), and pushes (n, P, 4) when there are any (P = push_rows_n or len(pushes)).
+
+    randomize: the world-randomisation spec (to come); only None is accepted for now.
+    """
+    if randomize is not None:
+        raise ValueError(f"randomize={randomize!r}: world randomisation is not supported yet")
+    fixed, rt, k = _scenario(track, random_tracks, seconds)
+    idx = [int(i) for i in indices]
+    tracks = [
+        fixed if rt is None else rt.sample(episode_rng(seed, i, STREAM_TRACK), seconds) for i in idx
+    ]
+    worlds = {
+        "track": terrain.stack_tracks(tracks, k),
+        "joint_noise": np.stack([episode_joint_noise(seed, i, nu) for i in idx]),
+    }
+    pushes = tuple(pushes)
+    if pushes or push_rows_n is not None:
+        rows = push_rows(pushes, push_rows_n)
+        worlds["pushes"] = np.broadcast_to(rows, (len(idx),) + rows.shape).copy()
+    return worlds
+
+
+# ---- episodes -------------------------------------------------------------------------
+
+
+def run_episodes(
+    robot,
+    params,
+    n: int,
+    seed: int,
+    seconds: float,
+    track=None,
+    random_tracks=None,
+    pushes=(),
+    backend: str = "mujoco",
+    randomize=None,
+    chunk: int | None = None,
+) -> dict:
+    """Per-episode results of episodes 0 .. n-1 of `seed` (numpy, shape (n,)): fell
+    (bool), time_s, distance_m, mean_speed_mps, max_abs_pitch_deg, max_abs_roll_deg;
+    plus "dt" (s, the control step). chunk: episodes per batched call (default C_CHUNK
+    in MuJoCo C, MJX_CHUNK in MJX)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is unknown; choose one of: {', '.join(BACKENDS)}")
+    n, seed, seconds = check_episodes(n), check_seed(seed), check_seconds(seconds)
+    pushes = tuple(pushes)
+    _scenario(track, random_tracks, seconds)  # checks the scenario before any work
+    if randomize is not None:
+        raise ValueError(f"randomize={randomize!r}: world randomisation is not supported yet")
+    runner = _run_mjx if backend == "mjx" else _run_cpu
+    default = MJX_CHUNK if backend == "mjx" else C_CHUNK
+    chunk = default if chunk is None else max(1, int(chunk))
+    world_kw = {"track": track, "random_tracks": random_tracks, "pushes": pushes}
+    out, dt = runner(robot, params, n, seed, seconds, chunk, world_kw, randomize)
+    steps = out["steps"].astype(np.int64)
+    t = steps * dt
+    dist = out["distance"].astype(np.float64)
+    return {
+        "fell": out["fell"].astype(bool),
+        "time_s": t,
+        "distance_m": dist,
+        "mean_speed_mps": np.where(t > 0, dist / np.where(t > 0, t, 1.0), 0.0),
+        "max_abs_pitch_deg": np.degrees(out["max_abs_pitch"].astype(np.float64)),
+        "max_abs_roll_deg": np.degrees(out["max_abs_roll"].astype(np.float64)),
+        "dt": dt,
+    }
+
+
+def _chunks(n: int, size: int):
+    for lo in range(0, n, size):
+        yield np.arange(lo, min(n, lo + size))
+
+
+def _concat(parts):
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize):
+    from lmpc_jax.episode.cpu import Episodes
+
+    eps = Episodes(robot)
+    n_steps = max(1, int(round(seconds / eps.dt)))
+    p1 = {k: np.asarray(v, np.float64) for k, v in params.items()}
+    parts = []
+    for idx in _chunks(n, chunk):
+        worlds = episode_worlds(eps.nu, seed, idx, seconds, randomize=randomize, **world_kw)
+        p = {k: np.broadcast_to(v, (len(idx),) + v.shape) for k, v in p1.items()}
+        out = eps.run(p, worlds, n_steps, EVAL_METRICS)
+        parts.append({k: np.asarray(out[k]) for k in ("fell", *EVAL_METRICS)})
+    return _concat(parts), eps.dt
+
+
+def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize):
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import mjx as episode
+
+    pushes = world_kw["pushes"]
+    if len(pushes) > MAX_PUSHES:
+        raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(pushes)}")
+    env = LmpcEnv.create(robot)
+    n_steps = max(1, int(round(seconds / env.dt)))
+    p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
+    run = jax.jit(
+        lambda p, w: episode.batched(env, p, w, n_steps, EVAL_METRICS, shared_params=True)
+    )
+    size = min(chunk, n)
+    parts = []
+    for idx in _chunks(n, size):
+        # the last chunk is padded (repeating its last episode) so one compilation serves all
+        padded = np.concatenate([idx, np.full(size - len(idx), idx[-1])])
+        w = episode_worlds(
+            env.nu,
+            seed,
+            padded,
+            seconds,
+            randomize=randomize,
+            push_rows_n=MAX_PUSHES,
+            **world_kw,
+        )
+        out = jax.device_get(run(p, jax.tree_util.tree_map(jnp.asarray, w)))
+        parts.append({k: np.asarray(out[k])[: len(idx)] for k in ("fell", *EVAL_METRICS)})
+    return _concat(parts), float(env.dt)
+
+
+# ---- the summary ----------------------------------------------------------------------
+
+
+def summarize(robot, backend: str, episodes: dict, seed: int, z: float = 1.96) -> dict:
+    """The summary of `run_episodes` results (see the module docstring for the keys)."""
+    fell = np.asarray(episodes["fell"], bool)
+    n = int(fell.size)
+    falls = int(fell.sum())
+    dist = np.asarray(episodes["distance_m"], np.float64)
+    std = float(dist.std(ddof=1)) if n > 1 else 0.0
+    mean_d = float(dist.mean())
+    half = z * std / math.sqrt(n)
+    lo, hi = wilson_interval(n - falls, n, z)
+
+    def mean(key, digits):
+        return round(float(np.mean(episodes[key])), digits)
+
+    return {
+        "robot": robot.name,
+        "backend": backend,
+        "fell": falls > 0,
+        "time_s": mean("time_s", 4),
+        "distance_m": round(mean_d, 4),
+        "mean_speed_mps": mean("mean_speed_mps", 4),
+        "max_abs_pitch_deg": mean("max_abs_pitch_deg", 3),
+        "max_abs_roll_deg": mean("max_abs_roll_deg", 3),
+        "episodes": n,
+        "seed": int(seed),
+        "success_rate": round((n - falls) / n, 6),
+        "success_ci95": [round(lo, 6), round(hi, 6)],
+        "falls": falls,
+        "mean_distance_m": round(mean_d, 4),
+        "distance_std_m": round(std, 4),
+        "mean_distance_ci95_m": [round(mean_d - half, 4), round(mean_d + half, 4)],
+    }
+
+
+def evaluate_many(
+    robot,
+    params,
+    n: int,
+    seed: int,
+    seconds: float,
+    track=None,
+    random_tracks=None,
+    pushes=(),
+    backend: str = "mujoco",
+    randomize=None,
+    chunk: int | None = None,
+) -> dict:
+    """Statistics of n episodes of `params` (see the module docstring): exactly one of
+    `track` (Track or spec string: every episode on it) and `random_tracks` (RandomTracks,
+    (slope_max_deg, seg_min_m, seg_max_m) or "random:..." spec: one random track per
+    episode); `pushes` (tuple of Push) act in every episode. Adds "track" (the spec)."""
+    res = run_episodes(
+        robot, params, n, seed, seconds, track, random_tracks, pushes, backend, randomize, chunk
+    )
+    out = summarize(robot, backend, res, seed)
+    rt = as_random_tracks(random_tracks)
+    out["track"] = rt.spec() if rt is not None else _scenario(track, None, seconds)[0].spec()
+    return out
