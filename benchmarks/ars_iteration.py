@@ -29,9 +29,10 @@ def ours(robot_name, n_dir, n_tracks, seconds, backend, repeats=2):
 
     from lmpc_jax import ars, tracks
     from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import resolve_backend
     from lmpc_jax.robots import get_robot
-    from lmpc_jax.rollout import resolve_backend
     from lmpc_jax.train import TrainConfig, make_iteration, seed_state
+    from lmpc_jax.world import sample
 
     robot = get_robot(robot_name)
     env = LmpcEnv.create(robot)
@@ -46,7 +47,8 @@ def ours(robot_name, n_dir, n_tracks, seconds, backend, repeats=2):
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     backend = resolve_backend(backend)
     state = seed_state(env, robot, cfg, pool, jax.random.PRNGKey(0), backend)
-    step = make_iteration(env, cfg, pool, floor, backend)
+    worlds = sample.sampler(pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu)
+    step = make_iteration(env, cfg, worlds, floor, backend)
     hyper = ars.ARSHyper.create()
     t = time.perf_counter()
     state, _ = step(state, hyper)

@@ -4,7 +4,7 @@
 
 Each device count runs in its own process with
 XLA_FLAGS=--xla_force_host_platform_device_count=D; the rollouts of an iteration are
-sharded over the devices (lmpc_jax.ars.batched_rollouts). Prints both iteration times
+sharded over the devices (lmpc_jax.episode.mjx.batched). Prints both iteration times
 (after compilation), the speed-up, and the largest difference between the two final M.
 On a multi-GPU host the same code shards over the GPUs.
 """
@@ -23,6 +23,7 @@ import os, sys, time, json, functools
 import jax, jax.numpy as jnp, numpy as np
 from lmpc_jax import ars, policy, tracks
 from lmpc_jax.env import LmpcEnv
+from lmpc_jax.world import sample
 from lmpc_jax.robots import get_robot
 robot_name, n_dir, n_trk, secs, iters, out = sys.argv[1:7]
 r = get_robot(robot_name); env = LmpcEnv.create(r)
@@ -30,7 +31,8 @@ cfg = ars.ARSConfig(n_directions=int(n_dir), tracks_per_direction=int(n_trk),
                     episode_seconds=float(secs))
 pool = tracks.track_pool(tracks.TrackConfig())
 st = ars.init_state(policy.seed_params(r), jax.random.PRNGKey(0), 0.03)
-it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (-1.0, 1.2),
+worlds = sample.sampler(pool, (-1.0, 1.2), None, env.nu)
+it = jax.jit(functools.partial(ars.iteration, env, cfg, worlds,
                                jnp.asarray(r.obs_std_floor, jnp.float32)))
 h = ars.ARSHyper.create()
 t = time.perf_counter(); st, _ = it(st, h); jax.block_until_ready(st)

@@ -34,7 +34,7 @@ def _batch_inputs(robot, n):
     pb = {k: np.broadcast_to(v, (n,) + v.shape).copy() for k, v in p.items()}
     trk = terrain.stack_tracks([terrain.parse_track("0:200")] * n, 1)
     noise = np.zeros((n, len(robot.joint_names)))
-    return pb, trk, noise
+    return pb, {"track": trk, "joint_noise": noise}
 
 
 def bench_loop(robot, seconds, n_episodes=2):
@@ -51,37 +51,31 @@ def bench_loop(robot, seconds, n_episodes=2):
 
 
 def bench_batch_controller(robot, n, seconds):
-    from lmpc_jax.rollout.cpu import CpuRollouts
+    from lmpc_jax.episode.cpu import Episodes
+    from lmpc_jax.episode.metrics import TRAINING
 
-    cpu = CpuRollouts(robot)
-    pb, trk, noise = _batch_inputs(robot, n)
+    cpu = Episodes(robot)
+    pb, worlds = _batch_inputs(robot, n)
     n_steps = int(round(seconds / cpu.dt))
-    cpu.run(pb, trk, noise, 2)  # warm up the batch
+    cpu.run(pb, worlds, 2, metrics=TRAINING)  # warm up the batch
     t = time.perf_counter()
-    out = cpu.run(pb, trk, noise, n_steps)
+    out = cpu.run(pb, worlds, n_steps, metrics=TRAINING)
     return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
 
 
 def bench_batch_physics(robot, n, seconds):
-    import mujoco
     from mujoco import batch as mjbatch
 
-    from lmpc_jax import policy
-    from lmpc_jax.deploy import Runner
+    from lmpc_jax import terrain
+    from lmpc_jax.world import start
 
     model = robot.load_model()
     b = mjbatch.Batch(model, nsim=n, nthread=0)
-    r = Runner(robot, policy.seed_params(robot), model)
-    d = mujoco.MjData(model)
-    from lmpc_jax import terrain
-
-    r.reset(d, terrain.breakpoints(terrain.parse_track("0:200")))
+    bp = terrain.breakpoints(terrain.parse_track("0:200"))
     b.reset()
-    b.qpos[:] = d.qpos
-    b.mocap_pos[:] = d.mocap_pos
-    b.mocap_quat[:] = d.mocap_quat
-    b.ctrl[:] = d.qpos[model.nq - model.nu :]
-    b.forward()
+    b.qpos[:] = start.initial_qpos(robot, bp, np.zeros(model.nu), model.nq, model.nu)
+    b.ctrl[:] = b.qpos[:, model.nq - model.nu :]
+    b.forward()  # the patches stay at the flat ground's plane (z = 0)
     n_phys = int(round(seconds / model.opt.timestep))
     t = time.perf_counter()
     b.step(nstep=n_phys)
@@ -92,16 +86,16 @@ def bench_mjx(robot, n, seconds):
     import jax
     import jax.numpy as jnp
 
-    from lmpc_jax import ars
     from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import mjx as episode
 
     env = LmpcEnv.create(robot)
-    pb, trk, noise = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
+    pb, worlds = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
     n_steps = int(round(seconds / env.dt))
-    fn = jax.jit(lambda a, b, c: ars.batched_rollouts(env, a, b, c, n_steps))
-    jax.block_until_ready(fn(pb, trk, noise))
+    fn = jax.jit(lambda a, w: episode.batched(env, a, w, n_steps))
+    jax.block_until_ready(fn(pb, worlds))
     t = time.perf_counter()
-    out = jax.block_until_ready(fn(pb, trk, noise))
+    out = jax.block_until_ready(fn(pb, worlds))
     return float(np.sum(out["steps"])) * robot.n_substeps / (time.perf_counter() - t)
 
 
@@ -113,8 +107,8 @@ def main(argv=None):
     p.add_argument("--skip-mjx", action="store_true", help="leave out MJX (slow to compile)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    from lmpc_jax.episode import resolve_backend
     from lmpc_jax.robots import get_robot
-    from lmpc_jax.rollout import resolve_backend
 
     robot = get_robot(a.robot)
     default = resolve_backend("auto")

@@ -25,7 +25,6 @@ import optax
 from flax import struct
 
 from lmpc_jax import policy
-from lmpc_jax.world.pushes import PushConfig
 
 #: optax optimizers an ARS run can use (`ARSConfig.optimizer`): the update direction
 #: (the ARS estimate of the gradient of the return) is fed to them as a gradient
@@ -48,9 +47,6 @@ class ARSConfig:
     """when the statistics change, re-express M and a0 so that the physical policy
     a = a0 + K (s - mu) is unchanged (the update still happens in whitened space);
     False is plain ARS V2, where a change of statistics changes the policy"""
-    pushes: PushConfig = PushConfig()
-    """random pushes in the training episodes (off by default; sampled by the world,
-    `lmpc_jax.world.sample`, not by ARS)"""
     optimizer: str = "sgd"
     """optax optimizer of the update: sgd (the paper's ARS step), momentum (sgd, 0.9) or
     adam"""

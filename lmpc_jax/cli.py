@@ -205,12 +205,11 @@ def run_evaluate(cfg: Evaluate):
 
 def run_export(cfg: Export):
     from lmpc_jax import policy_file
-    from lmpc_jax.robots import get_robot
 
     source = cfg.run_dir
     if source.endswith(".json") and not os.path.isdir(source):
         pol = policy_file.load_policy(source)
-        robot, params = get_robot(pol.robot), pol.params
+        robot, params = policy_file.robot_of(pol), pol.params
         name = cfg.name or pol.name or os.path.splitext(os.path.basename(source))[0]
         meta, what = {**pol.meta, "exported_from": source}, source
     else:
@@ -237,7 +236,7 @@ def _restore_run(run_dir):
 
     from lmpc_jax import checkpoint
     from lmpc_jax.robots import get_robot
-    from lmpc_jax.train import TrainConfig, seed_state_template
+    from lmpc_jax.train import seed_state_template
 
     if not os.path.isdir(run_dir):
         raise BadInputError(f"run folder {run_dir!r} does not exist")
@@ -245,9 +244,9 @@ def _restore_run(run_dir):
     if not os.path.exists(cfg_path):
         raise BadInputError(f"{run_dir!r} is not a training run (no config.json)")
     with open(cfg_path) as f:
-        robot_name = json.load(f).get("robot", "rabbit")
-    robot = get_robot(robot_name)
-    template = seed_state_template(robot, TrainConfig(robot=robot_name).lr)
+        run_cfg = json.load(f)
+    robot = get_robot(run_cfg.get("robot", "rabbit"))
+    template = seed_state_template(robot, run_cfg.get("ars", {}).get("optimizer", "sgd"))
     state, step = checkpoint.restore(
         os.path.join(run_dir, "checkpoints"), template, log=lambda m: print(m, file=sys.stderr)
     )
@@ -284,12 +283,11 @@ def _unavailable(cmd, e):
 
 
 def _loaded(cfg: _Episode):
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
+    from lmpc_jax.policy_file import load_policy, robot_of
 
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
-    return get_robot(pol.robot), pol.params, track, seconds, pushes
+    return robot_of(pol), pol.params, track, seconds, pushes
 
 
 def run_render(cfg: Render):

@@ -51,9 +51,7 @@ class LmpcEnv:
                 for n in robot.patch_bodies
             ]
         )
-        torso = mujoco.mj_name2id(
-            model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body
-        )
+        torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body)
         return cls(
             robot=robot,
             model=model,

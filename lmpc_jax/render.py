@@ -298,9 +298,7 @@ class FrameRenderer:
         self.camera.distance = 3.2
         self.camera.azimuth = 90.0  # looking along +y: the robot walks left to right
         self.camera.elevation = -8.0
-        self.torso = mujoco.mj_name2id(
-            model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body
-        )
+        self.torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.torso_body)
 
     def close(self) -> None:
         self.renderer.close()

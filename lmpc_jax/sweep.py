@@ -75,7 +75,7 @@ def sweep(
         noise=jnp.asarray([c["noise"] for c in configs], jnp.float32),
         top_frac=jnp.asarray([c["top_frac"] for c in configs], jnp.float32),
     )
-    worlds = sample.sampler(pool, tracks.start_range_m, ars.pushes, env.nu)
+    worlds = sample.sampler(pool, tracks.start_range_m, None, env.nu)
     step = jax.jit(jax.vmap(functools.partial(ars_mod.iteration, env, ars, worlds, floor)))
     rows = []
     it = range(iterations)

@@ -19,6 +19,7 @@ import numpy as np
 from lmpc_jax.ars import ARSConfig
 from lmpc_jax.episode import resolve_backend
 from lmpc_jax.tracks import TrackConfig
+from lmpc_jax.world.sample import WorldConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +38,7 @@ class TrainConfig:
     """share of directions kept for the update (b / N)"""
     ars: ARSConfig = ARSConfig()
     tracks: TrackConfig = TrackConfig()
+    world: WorldConfig = WorldConfig()
     behaviour: str = "forward"
     """what the seed and reward ask for: forward, backward or in_place (lmpc_jax.behaviours)"""
     seed: int = 0
@@ -243,7 +245,7 @@ def train(cfg: TrainConfig, log=print):
     robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)
-    sample_worlds = world_sample.sampler(pool, cfg.tracks.start_range_m, cfg.ars.pushes, env.nu)
+    sample_worlds = world_sample.sampler(pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu)
     hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
     os.makedirs(cfg.run_dir, exist_ok=True)
     ckpt_dir = os.path.join(cfg.run_dir, "checkpoints")

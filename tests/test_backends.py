@@ -59,7 +59,7 @@ def test_cpu_backend_iteration_updates_m():
     pool = tracks.track_pool(cfg.tracks)
     floor = jnp.asarray(ROBOT.obs_std_floor, jnp.float32)
     state = seed_state(env, ROBOT, cfg, pool, jax.random.PRNGKey(0), "mujoco")
-    worlds = sample.sampler(pool, cfg.tracks.start_range_m, cfg.ars.pushes, env.nu)
+    worlds = sample.sampler(pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu)
     step = make_iteration(env, cfg, worlds, floor, "mujoco")
     new, m = step(state, ars.ARSHyper.create())
     assert int(new.iteration) == 1

@@ -110,8 +110,8 @@ def test_deploy_does_not_import_jax():
         (["train", "rabbit", "--tracks.slopes-deg", "50"], "50"),
         (["train", "rabbit", "--backend", "tpu9"], "tpu9"),
         (["train", "rabbit", "--iterations", "many"], "many"),
-        (["train", "digit", "--ars.pushes.probability", "2"], "probability=2.0"),
-        (["train", "digit", "--ars.pushes.fx-n", "10", "-10"], "fx_n=(10.0, -10.0)"),
+        (["train", "digit", "--world.pushes.probability", "2"], "probability=2.0"),
+        (["train", "digit", "--world.pushes.fx-n", "10", "-10"], "fx_n=(10.0, -10.0)"),
         (["experiment", "push_recovery", "--robot", "digit", "--phases", "0"], "phases=0"),
         (["plot", "/nonexistent/run"], "nonexistent"),
         (["experiment", "acceptance", "--policy", "/nonexistent.json"], "does not exist"),
@@ -175,7 +175,7 @@ def test_train_help_lists_the_train_config_with_the_robots_defaults(capsys):
     assert cli.main(["train", "--help"]) == 0
     text = capsys.readouterr().out
     assert "usage: lmpc train ROBOT [options]" in text and "rabbit, digit" in text
-    for flag in ("--ars.n-directions INT", "--run-dir STR", "--ars.pushes.fx-n FLOAT FLOAT"):
+    for flag in ("--ars.n-directions INT", "--run-dir STR", "--world.pushes.fx-n FLOAT FLOAT"):
         assert flag in text
     assert "--ars.mirror-symmetric, --ars.no-mirror-symmetric" in text
     assert "--resume, --no-resume" in text and "--progress, --no-progress" in text
@@ -189,13 +189,13 @@ def test_train_flags_parse_into_the_robots_recipe():
     from lmpc_jax.experiments import defaults
 
     cmd, default = cli.command("train")
-    argv = ["digit", "--ars.n-directions", "4", "--ars.pushes.probability", "0.8"]
+    argv = ["digit", "--ars.n-directions", "4", "--world.pushes.probability", "0.8"]
     argv += ["--tracks.start-range-m", "-0.5", "0.7", "--ars.mirror-symmetric", "--no-progress"]
     argv += ["--export", "None", "--run-dir=runs/x", "--tracks.slopes-deg", "-7", "9"]
     cfg = cmd.parse(argv, default)
     recipe = defaults.train_config("digit")
     assert cfg.robot == "digit" and cfg.ars.n_directions == 4 and cfg.ars.mirror_symmetric
-    assert cfg.ars.pushes.probability == 0.8 and cfg.tracks.start_range_m == (-0.5, 0.7)
+    assert cfg.world.pushes.probability == 0.8 and cfg.tracks.start_range_m == (-0.5, 0.7)
     assert cfg.tracks.slopes_deg == (-7.0, 9.0) and cfg.run_dir == "runs/x"
     assert cfg.export is None and cfg.progress is False
     assert cfg.ars.episode_seconds == recipe.ars.episode_seconds  # unset: digit's recipe

@@ -66,13 +66,12 @@ def tracks_for(slopes):
 
 def run(cfg: Acceptance) -> list[dict]:
     from lmpc_jax.evaluate import evaluate, evaluate_mjx_batch
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
+    from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.terrain import parse_track
 
     cfg = cfg.resolved()
     pol = load_policy(cfg.policy)
-    robot = get_robot(pol.robot)
+    robot = robot_of(pol)
     specs = tracks_for(cfg.slopes)
     tracks = [parse_track(s) for s in specs]
     mjx = evaluate_mjx_batch(robot, pol.params, tracks, cfg.seconds)

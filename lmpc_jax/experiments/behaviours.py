@@ -100,45 +100,33 @@ def walk_mujoco(robot, params, seconds: float, track: str = FLAT, seed=None) -> 
 
 
 def walk_mjx(robot, params, seconds: float, track: str = FLAT, seed=None) -> dict:
-    """The same walk in MJX (the training environment), with the same metrics."""
+    """The same walk in MJX (the MJX episode), with the same metrics."""
     import jax
     import jax.numpy as jnp
 
     from lmpc_jax import terrain
     from lmpc_jax.env import LmpcEnv
-    from lmpc_jax.evaluate import joint_noise
+    from lmpc_jax.episode import mjx as episode
+    from lmpc_jax.world.start import seeded_joint_noise
 
     env = LmpcEnv.create(robot)
-    bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(terrain.parse_track(track)))
-    noise = joint_noise(seed, env.model.nu)
-    noise = jnp.zeros(env.model.nu) if noise is None else jnp.asarray(noise)
+    world = {
+        "track": terrain.breakpoints(terrain.parse_track(track)),
+        "joint_noise": seeded_joint_noise(seed, env.model.nu),
+    }
+    world = jax.tree_util.tree_map(jnp.asarray, world)
     n_steps = int(round(seconds / env.dt))
     p = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), params)
-
-    @jax.jit
-    def episode(p, bp, noise):
-        st = env.reset(jax.random.PRNGKey(0), bp, joint_noise=noise)
-        x0 = robot.torso_pose(st.pipeline_state.qpos, st.pipeline_state.qvel)["x"]
-
-        def body(carry, _):
-            st, alive, steps, exc, x, mp = carry
-            new = env.policy_step(st, p)
-            pose = robot.torso_pose(new.pipeline_state.qpos, new.pipeline_state.qvel)
-            ok = alive & jnp.isfinite(pose["x"]) & jnp.isfinite(pose["pitch"])
-            exc = jnp.where(ok, jnp.maximum(exc, jnp.abs(pose["x"] - x0)), exc)
-            x = jnp.where(ok, pose["x"], x)
-            mp = jnp.where(ok, jnp.maximum(mp, jnp.abs(pose["pitch"])), mp)
-            steps = steps + alive.astype(jnp.int32)
-            new_alive = alive & (new.done == 0)
-            st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
-            return (st, new_alive, steps, exc, x, mp), None
-
-        zero = jnp.zeros(())
-        init = (st, jnp.ones((), bool), jnp.zeros((), jnp.int32), zero, x0, zero)
-        (st, alive, steps, exc, x, mp), _ = jax.lax.scan(body, init, None, length=n_steps)
-        return alive, steps, exc, x - x0, mp
-
-    alive, steps, exc, dist, mp = jax.device_get(episode(p, bp, noise))
+    names = ("steps", "distance", "excursion", "max_abs_pitch")
+    out = jax.jit(lambda p, w: episode.run(env, p, w, n_steps, names))(p, world)
+    out = jax.device_get(out)
+    alive, steps, exc, dist, mp = (
+        not out["fell"],
+        out["steps"],
+        out["excursion"],
+        out["distance"],
+        out["max_abs_pitch"],
+    )
     return {
         "backend": "mjx",
         "seed": seed,

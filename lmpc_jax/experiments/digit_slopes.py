@@ -4,7 +4,7 @@
 
 Trains the 80-parameter policy with ARS from the seed (eqs. 1-4) on tracks of +-7, 11 and
 13 deg with plateaus, 80 % of the episodes with a random push (-160..140 N longitudinal,
--70..70 N lateral, 0.1-0.3 s, `ars.PushConfig`), exports the final policy
+-70..70 N lateral, 0.1-0.3 s, `world.pushes.PushConfig`), exports the final policy
 to `--train.export` (default policies/digit_slopes.json) and walks it on the acceptance
 tracks in both backends, printing distance, lateral drift and torso oscillation.
 """
@@ -18,9 +18,11 @@ import sys
 
 import numpy as np
 
-from lmpc_jax.ars import ARSConfig, PushConfig
+from lmpc_jax.ars import ARSConfig
 from lmpc_jax.tracks import TrackConfig
 from lmpc_jax.train import TrainConfig
+from lmpc_jax.world.pushes import PushConfig
+from lmpc_jax.world.sample import WorldConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +44,10 @@ class DigitSlopes:
             n_directions=8,
             tracks_per_direction=3,
             episode_seconds=16.0,
-            pushes=PushConfig(probability=0.8, fx_n=(-160.0, 140.0), fy_n=(-70.0, 70.0)),
             mirror_symmetric=True,
+        ),
+        world=WorldConfig(
+            pushes=PushConfig(probability=0.8, fx_n=(-160.0, 140.0), fy_n=(-70.0, 70.0))
         ),
         tracks=TrackConfig(run_up_m=1.0, slope_length_m=(2.0, 3.0), start_range_m=(-0.5, 0.8)),
         warmup_rollouts=8,
@@ -119,40 +123,25 @@ def walk(robot, params, track: str, seconds: float, backend: str = "mujoco") -> 
 _EPISODES: dict = {}
 #: tracks are padded to this many segments for the MJX episodes
 _PAD_SEGMENTS = 8
+_PEAKS = ("steps", "distance", "max_abs_y", "max_abs_roll", "max_abs_pitch")
 
 
-def _mjx_episode(robot, n):
+def _mjx_episode(robot, n, settle_steps):
+    """The MJX episode of `n` control steps (jitted; params and world are its data)."""
     import jax
-    import jax.numpy as jnp
 
     from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.episode import mjx as episode
 
-    key = (robot.name, n)
-    if key in _EPISODES:
-        return _EPISODES[key]
-    env = LmpcEnv.create(robot)
-
-    @jax.jit
-    def episode(p, bp):
-        st = env.reset(jax.random.PRNGKey(0), bp, joint_noise=jnp.zeros(env.model.nu))
-        x0 = robot.torso_pose(st.pipeline_state.qpos, st.pipeline_state.qvel)["x"]
-
-        def body(carry, _):
-            st, alive = carry
-            new = env.policy_step(st, p)
-            pose = robot.torso_pose(new.pipeline_state.qpos, new.pipeline_state.qvel)
-            out = (alive, pose["x"] - x0, pose["y"], pose["roll"], pose["pitch"])
-            st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
-            return (st, alive & (new.done == 0)), out
-
-        (_, alive), trace = jax.lax.scan(body, (st, jnp.ones((), bool)), None, length=n)
-        return alive, trace
-
-    _EPISODES[key] = (env, episode)
-    return env, episode
+    key = (robot.name, n, settle_steps)
+    if key not in _EPISODES:
+        env = LmpcEnv.create(robot)
+        fn = jax.jit(lambda p, w: episode.run(env, p, w, n, _PEAKS, settle_steps))
+        _EPISODES[key] = (env, fn)
+    return _EPISODES[key]
 
 
-def _walk_mjx(robot, params, track, seconds):
+def _walk_mjx(robot, params, track, seconds, settle=1.0):
     import jax
     import jax.numpy as jnp
 
@@ -160,30 +149,36 @@ def _walk_mjx(robot, params, track, seconds):
 
     dt = robot.control_dt(robot.load_model())
     n = int(round(seconds / dt))
-    env, episode = _mjx_episode(robot, n)
+    # the torso peaks count from the first step ending after `settle` s (as `_summary`)
+    settle_steps = int(np.floor(settle / dt + 1e-9)) + 1
+    env, episode = _mjx_episode(robot, n, settle_steps)
     trk = terrain.parse_track(track)
-    bp = terrain.breakpoints(trk, max(_PAD_SEGMENTS, len(trk.segments)))
-    bp = jax.tree_util.tree_map(jnp.asarray, bp)
+    world = {
+        "track": terrain.breakpoints(trk, max(_PAD_SEGMENTS, len(trk.segments))),
+        "joint_noise": np.zeros(env.model.nu),
+    }
+    world = jax.tree_util.tree_map(jnp.asarray, world)
     p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
-    alive, (ok, x, y, roll, pitch) = jax.device_get(episode(p, bp))
-    k = int(np.asarray(ok, bool).sum())
-    x, y = np.asarray(x)[:k], np.asarray(y)[:k]
-    return _summary(
-        track,
-        "mjx",
-        not bool(alive),
-        k * env.dt,
-        x[-1] if k else 0.0,
-        np.max(np.abs(y)) if k else 0.0,
-        np.asarray(roll)[:k],
-        np.asarray(pitch)[:k],
-        env.dt,
-    )
+    out = jax.device_get(episode(p, world))
+    k = int(out["steps"])
+
+    def peak(name):
+        return round(math.degrees(float(out[name])), 2) if k >= settle_steps else None
+
+    return {
+        "track": track,
+        "backend": "mjx",
+        "fell": bool(out["fell"]),
+        "time_s": round(float(k * env.dt), 3),
+        "distance_m": round(float(out["distance"]), 3),
+        "max_abs_y_m": round(float(out["max_abs_y"]), 3),
+        "max_abs_roll_deg_after_1s": peak("max_abs_roll"),
+        "max_abs_pitch_deg_after_1s": peak("max_abs_pitch"),
+    }
 
 
 def run(cfg: DigitSlopes):
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
+    from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.train import train
 
     _, path = train(cfg.train)
@@ -191,7 +186,7 @@ def run(cfg: DigitSlopes):
     if not cfg.check:
         return []
     pol = load_policy(path)
-    robot = get_robot(pol.robot)
+    robot = robot_of(pol)
     rows = []
     for spec in acceptance_tracks():
         for backend in cfg.backends:

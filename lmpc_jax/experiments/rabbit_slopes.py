@@ -49,8 +49,7 @@ def acceptance_tracks(slopes=(7, 11, 13)):
 
 def run(cfg: RabbitSlopes):
     from lmpc_jax.evaluate import evaluate
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
+    from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.train import train
 
     _, path = train(cfg.train)
@@ -58,7 +57,7 @@ def run(cfg: RabbitSlopes):
     if not cfg.check:
         return []
     pol = load_policy(path)
-    robot = get_robot(pol.robot)
+    robot = robot_of(pol)
     rows = []
     for spec in acceptance_tracks():
         r = evaluate(robot, pol.params, spec, cfg.check_seconds, "mujoco")

@@ -5,10 +5,19 @@ random push. ARS asks for them with its keys; the +/- rollouts of a direction sh
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 from lmpc_jax.world.pushes import PushConfig, sample_pushes
 from lmpc_jax.world.start import sample_joint_noise
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldConfig:
+    """What varies between training episodes besides the track: pushes."""
+
+    pushes: PushConfig = PushConfig()
+    """random pushes in the training episodes (off by default: the paper's training)"""
 
 
 def training_worlds(pool, start_range, pushes: PushConfig | None, nu: int, keys, shape):
