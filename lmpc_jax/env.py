@@ -169,6 +169,16 @@ class LmpcEnv:
             info=info,
         )
 
+    def pose(self, state: State) -> dict:
+        """The torso pose (robot.torso_pose) of a state."""
+        d = state.pipeline_state
+        return self.robot.torso_pose(d.qpos, d.qvel)
+
+    def finite(self, state: State):
+        """bool: the physics state is finite."""
+        d = state.pipeline_state
+        return jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+
     def policy_step(self, state: State, params) -> State:
         """One control step with the linear policy `params` acting on the observation."""
         from lmpc_jax import policy

@@ -6,6 +6,7 @@ import numpy as np
 from brax.envs.base import State
 
 from lmpc_jax import ars, policy, tracks
+from lmpc_jax.world import sample
 
 
 class ToyEnv:
@@ -28,6 +29,13 @@ class ToyEnv:
             metrics={"distance": z},
             info={},
         )
+
+    def pose(self, state):
+        z = jnp.zeros(())
+        return {"x": state.metrics["distance"], "y": z, "roll": z, "pitch": z}
+
+    def finite(self, state):
+        return jnp.ones((), bool)
 
     def policy_step(self, state, params):
         a = policy.act(params, state.obs)
@@ -53,6 +61,10 @@ def _params():
     }
 
 
+def _worlds(pool):
+    return sample.sampler(pool, (0.0, 0.0), None, 1)
+
+
 def _run(n_iter, hyper=None):
     env = ToyEnv()
     cfg = ars.ARSConfig(
@@ -61,7 +73,7 @@ def _run(n_iter, hyper=None):
     pool = tracks.track_pool(tracks.TrackConfig())
     hyper = hyper or ars.ARSHyper.create(lr=0.05, noise=0.05, top_frac=0.5)
     st = ars.init_state(_params(), jax.random.PRNGKey(0), hyper.lr)
-    it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (0.0, 0.0), jnp.ones(2) * 1e-3))
+    it = jax.jit(functools.partial(ars.iteration, env, cfg, _worlds(pool), jnp.ones(2) * 1e-3))
     rewards = []
     for _ in range(n_iter):
         st, m = it(st, hyper)
@@ -94,7 +106,7 @@ def test_hyperparameters_vmap():
     )
     st = jax.vmap(lambda lr: ars.init_state(_params(), jax.random.PRNGKey(0), lr))(hyper.lr)
     it = jax.jit(
-        jax.vmap(functools.partial(ars.iteration, env, cfg, pool, (0.0, 0.0), jnp.ones(2) * 1e-3))
+        jax.vmap(functools.partial(ars.iteration, env, cfg, _worlds(pool), jnp.ones(2) * 1e-3))
     )
     st2, m = it(st, hyper)
     M = np.asarray(st2.params["M"])
@@ -129,7 +141,7 @@ def test_diverged_rollouts_never_reach_m():
     pool = tracks.track_pool(tracks.TrackConfig())
     hyper = ars.ARSHyper.create(lr=0.05, noise=0.05)
     st = ars.init_state(_params(), jax.random.PRNGKey(0), hyper.lr)
-    it = jax.jit(functools.partial(ars.iteration, env, cfg, pool, (0.0, 0.0), jnp.ones(2) * 1e-3))
+    it = jax.jit(functools.partial(ars.iteration, env, cfg, _worlds(pool), jnp.ones(2) * 1e-3))
     for _ in range(3):
         st, m = it(st, hyper)
     for leaf in jax.tree_util.tree_leaves(st):
@@ -171,8 +183,7 @@ def test_diverging_physics_counts_as_a_fall_and_keeps_m_finite():
             ars.iteration,
             env,
             cfg,
-            pool,
-            (-1.0, 1.0),
+            sample.sampler(pool, (-1.0, 1.0), None, env.nu),
             jnp.asarray(robot.obs_std_floor, jnp.float32),
         )
     )

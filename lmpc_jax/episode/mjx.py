@@ -8,7 +8,9 @@ is O(1) in its length. A world is a dict:
     joint_noise  (nu,) initial joint offsets (rad)
     pushes       (P, 4) rows (t0 s, fx N, fy N, dur s), t0 = inf for none (optional)
 
-A fallen robot is frozen: its (possibly non-finite) state is never used again.
+A fallen robot is frozen: its (possibly non-finite) state is never used again. The env
+(`lmpc_jax.env.LmpcEnv`, or a test double) provides reset, policy_step, pose (the torso
+pose dict) and finite (bool: the physics state is finite).
 """
 
 from __future__ import annotations
@@ -28,23 +30,20 @@ def run(env, params, world, n_steps: int, metrics=em.TRAINING, settle_steps: int
     """One episode of the linear policy `params`: dict of the requested `metrics` (see
     `lmpc_jax.episode.metrics`) and `fell`. Torso roll / pitch peaks count from control
     step `settle_steps` on (1-based: from the end of that step)."""
-    robot = env.robot
-    kw = {"pushes": world["pushes"]} if "pushes" in world else {}
+    kw = {k: world[k] for k in ("pushes", "rand") if k in world}
     state = env.reset(jax.random.PRNGKey(0), world["track"], joint_noise=world["joint_noise"], **kw)
-    x_start = state.info["x_start"]
+    x_start = env.pose(state)["x"]
     acc0 = em.init(metrics, (), state.obs.shape[-1], jnp)
 
     def body(carry, k):
         st, alive, acc = carry
         new = env.policy_step(st, params)
-        d = new.pipeline_state
-        finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         record = {
             "alive": alive,
-            "live": alive & finite,
+            "live": alive & env.finite(new),
             "obs": st.obs,
             "reward": new.reward,
-            "pose": robot.torso_pose(d.qpos, d.qvel),
+            "pose": env.pose(new),
             "x_start": x_start,
             "center": params["mu"],
             "peak_angles": k + 1 >= settle_steps,

@@ -65,3 +65,65 @@ def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
     contact = foot_contacts(robot, track_bp, foot_pos, ground)
     terrain_in = terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch)
     return robot.sensors(qpos, qvel, contact, terrain=terrain_in)
+
+
+# -- the uncertain sensor model (lmpc_jax.world.randomize) -------------------------------
+_IMU = ("roll", "pitch")
+_RATES = ("roll_rate", "pitch_rate", "yaw_rate")
+_TERRAIN = (("terrain_roll", 0), ("terrain_pitch", 1), ("foot_roll", 0), ("foot_pitch", 1))
+
+
+def corrupt(s, draw, step):
+    """The sensors s (robot.sensors' dict) as an imperfect robot reads them at control
+    step `step`: IMU angles with bias and white noise, rates with bias and noise, joint
+    angles with noise and quantisation, the perceived terrain planes with bias and noise
+    (robots with terrain perception). draw: the episode's `randomize.sample`. The noise is
+    `noise.normal(draw["noise_seed"], step, ...)`: the same in both backends."""
+    from lmpc_jax.world import noise
+
+    xp = namespace(s["q"], draw["imu_noise"])
+    nq = s["q"].shape[-1]
+    n_legs = s["contact"].shape[-1]
+    z = noise.normal(draw["noise_seed"], step, 5 + nq + 2 + 2 * n_legs, xp)
+    out = dict(s)
+    for i, key in enumerate(_IMU):
+        if key in s:
+            out[key] = s[key] + draw["imu_bias"][..., i] + draw["imu_noise"] * z[..., i]
+    for i, key in enumerate(_RATES):
+        if key in s:
+            out[key] = s[key] + draw["gyro_bias"][..., i] + draw["gyro_noise"] * z[..., 2 + i]
+    q = s["q"] + draw["encoder_noise"][..., None] * z[..., 5 : 5 + nq]
+    step_q = draw["encoder_step"][..., None]
+    safe = xp.where(step_q > 0, step_q, 1.0)
+    out["q"] = xp.where(step_q > 0, xp.round(q / safe) * safe, q)
+    j = 5 + nq
+    for key, axis in _TERRAIN:
+        if key not in s:
+            continue
+        width = n_legs if key.startswith("foot") else 1
+        e = z[..., j : j + width]
+        j += width
+        e = e if key.startswith("foot") else e[..., 0]
+        bias = draw["terrain_bias"][..., axis]
+        bias = bias[..., None] if key.startswith("foot") else bias
+        tn = draw["terrain_noise"][..., None] if key.startswith("foot") else draw["terrain_noise"]
+        out[key] = s[key] + bias + tn * e
+    return out
+
+
+def delay_line(value, n: int, xp):
+    """A delay line of n + 1 entries all holding `value` (..., k): (..., n + 1, k)."""
+    v = (
+        xp.asarray(value, dtype=xp.float32)
+        if xp.__name__ != "numpy"
+        else xp.asarray(value, dtype=float)
+    )
+    return xp.repeat(v[..., None, :], n + 1, axis=-2)
+
+
+def delayed(line, value, onehot):
+    """Push `value` (..., k) into the delay line (..., n + 1, k) and read it `onehot`
+    (..., n + 1) steps back: (new line, delayed value (..., k))."""
+    xp = namespace(line, onehot)
+    line = xp.concatenate([value[..., None, :].astype(line.dtype), line[..., :-1, :]], axis=-2)
+    return line, xp.sum(onehot[..., :, None] * line, axis=-2)
