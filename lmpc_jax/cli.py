@@ -8,8 +8,14 @@ defaults and docs. Values may start with '-' (`--track -10:10`, `--seed -1`).
     lmpc evaluate POLICY.json --track "0:2,13:4,0:3,-13:4,0:3" --seconds 20 --json
     lmpc export runs/my_rabbit --format c --out build/rabbit_c
 
-Bad input (malformed specs, out-of-range numbers, missing or invalid files, unknown
-robots) ends with exit code 2 and one line on stderr, never a traceback.
+Errors end with one line on stderr, never a traceback, and one exit code scheme:
+  0    done
+  1    internal error (a bug: LMPC_DEBUG=1 shows the traceback)
+  2    bad input: malformed specs, out-of-range numbers, missing, invalid or unwritable
+       files and folders, unknown robots, a run folder in use by another training
+  3    the environment lacks something: an optional dependency (matplotlib, Pillow,
+       imageio-ffmpeg), a display or OpenGL, disk space
+  130  interrupted (Ctrl-C)
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import os
 import sys
 from typing import Literal
 
-from lmpc_jax import clikit, config_cli
+from lmpc_jax import clikit, config_cli, safeio
 
 EXIT_BAD_INPUT = 2
 
@@ -39,13 +45,22 @@ class _Episode:
     before and after; |slope| <= 35 deg"""
     push: tuple[str, ...] = clikit.repeated()
     """'t=2.0,fx=10,fy=0,dur=0.25': a world-frame force (N) on the torso from time t (s)
-    for dur seconds"""
+    for dur seconds; t must be before the episode's end (a push that never acts is
+    refused)"""
 
     def validate(self):
-        self.episode()
+        _, seconds, pushes = self.episode()
         seed = getattr(self, "seed", None)
         if seed is not None and seed < 0:
             raise ValueError(f"--seed {seed} must be an integer >= 0 (or None: no offsets)")
+        for p in pushes:
+            if p.t >= seconds:
+                raise ValueError(
+                    f"--push t={p.t:g} starts at or after the episode's end (--seconds "
+                    f"{seconds:g}): it would never act"
+                )
+        if seconds < 1.0:  # fewer than one control step? (every robot's is < 1 s)
+            check_control_steps(self.policy, seconds)
 
     def episode(self):
         """(track, seconds, pushes) of the specs (their errors are bad input)."""
@@ -80,6 +95,9 @@ class Evaluate(_Episode):
     """run N episodes (1..100000), episode i in its own world seeded by (seed, i), and
     print their statistics: success rate (no fall) with its Wilson 95 % interval, mean
     distance, falls (None: one run)"""
+    randomize: str | None = None
+    """with --episodes: randomised worlds, a preset (none, moderate, hard) or a JSON file
+    of ranges (lmpc_jax.world.randomize), each episode its own draw"""
     json: bool = False
     """print one JSON object"""
 
@@ -93,6 +111,12 @@ class Evaluate(_Episode):
         super().validate()
         if self.tracks is not None and self.episodes is None:
             raise ValueError(f"--tracks {self.tracks!r} needs --episodes N")
+        if self.randomize is not None:
+            if self.episodes is None:
+                raise ValueError(f"--randomize {self.randomize!r} needs --episodes N")
+            from lmpc_jax.world.randomize import load
+
+            load(self.randomize)
         if self.episodes is not None:
             from lmpc_jax.stats import check_episodes
 
@@ -170,14 +194,27 @@ class Experiment:
     """the experiment's own options (`lmpc experiment NAME --help` lists them)"""
 
 
+def check_control_steps(policy_path: str, seconds: float) -> None:
+    """ValueError (one line) if `seconds` is shorter than one control step of the policy's
+    robot (the episode would not run at all)."""
+    from lmpc_jax.policy_file import load_policy, robot_of
+
+    robot = robot_of(load_policy(policy_path))
+    dt = robot.control_dt(robot.load_model())
+    if seconds < dt:
+        raise ValueError(
+            f"--seconds {seconds:g} is shorter than one control step of {robot.name} "
+            f"({dt:g} s); give at least {dt:g}"
+        )
+
+
 def run_evaluate(cfg: Evaluate):
     from lmpc_jax.evaluate import evaluate
-    from lmpc_jax.policy_file import load_policy
-    from lmpc_jax.robots import get_robot
+    from lmpc_jax.policy_file import load_policy, robot_of
 
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
-    robot = get_robot(pol.robot)
+    robot = robot_of(pol)
     if cfg.episodes is None:
         result = evaluate(robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed)
     else:
@@ -193,6 +230,7 @@ def run_evaluate(cfg: Evaluate):
             seconds,
             pushes=pushes,
             backend=cfg.backend,
+            randomize=cfg.randomize,
             **where,
         )
     if cfg.json:
@@ -216,14 +254,16 @@ def run_export(cfg: Export):
         robot, params, step = _restore_run(source)
         name = cfg.name or os.path.basename(os.path.normpath(source))
         meta, what = {"iterations": int(step), "run_dir": source}, f"iteration {step} of {source}"
+    # the name never picks where files go: '../../evil' or '/abs' stay inside policies/
+    file_name = policy_file.safe_name(name)
     if cfg.format == "c":
         from lmpc_jax import codegen_c
 
-        out = cfg.out or os.path.join("policies", f"{name}_c")
+        out = cfg.out or os.path.join("policies", f"{file_name}_c")
         header, src = codegen_c.write(out, robot, params, name=name)
         print(f"exported {what} as C99 to {header} and {src}")
         return 0
-    out = cfg.out or os.path.join("policies", f"{name}.json")
+    out = cfg.out or os.path.join("policies", f"{file_name}.json")
     path, npz = policy_file.save_policy(out, robot, params, name=name, meta=meta)
     print(f"exported {what} to {path} and {npz}")
     return 0
@@ -234,7 +274,7 @@ def _restore_run(run_dir):
     import jax
     import numpy as np
 
-    from lmpc_jax import checkpoint
+    from lmpc_jax import checkpoint, safeio
     from lmpc_jax.robots import get_robot
     from lmpc_jax.train import seed_state_template
 
@@ -243,13 +283,18 @@ def _restore_run(run_dir):
     cfg_path = os.path.join(run_dir, "config.json")
     if not os.path.exists(cfg_path):
         raise BadInputError(f"{run_dir!r} is not a training run (no config.json)")
-    with open(cfg_path) as f:
-        run_cfg = json.load(f)
+    run_cfg = safeio.read_json(cfg_path, "run config", BadInputError)
+    if not isinstance(run_cfg, dict):
+        raise BadInputError(f"run config {cfg_path!r} is not a JSON object")
     robot = get_robot(run_cfg.get("robot", "rabbit"))
-    template = seed_state_template(robot, run_cfg.get("ars", {}).get("optimizer", "sgd"))
-    state, step = checkpoint.restore(
-        os.path.join(run_dir, "checkpoints"), template, log=lambda m: print(m, file=sys.stderr)
-    )
+    ars_cfg = run_cfg.get("ars") if isinstance(run_cfg.get("ars"), dict) else {}
+    template = seed_state_template(robot, ars_cfg.get("optimizer", "sgd"))
+    try:
+        state, step = checkpoint.restore(
+            os.path.join(run_dir, "checkpoints"), template, log=lambda m: print(m, file=sys.stderr)
+        )
+    except checkpoint.CheckpointMismatchError as e:
+        raise BadInputError(f"{e} (robot {robot.name}, from {cfg_path})") from None
     if state is None:
         raise BadInputError(f"{run_dir!r} has no readable checkpoint")
     return robot, jax.tree_util.tree_map(np.asarray, state.params), step
@@ -258,8 +303,7 @@ def _restore_run(run_dir):
 def run_train(cfg):
     from lmpc_jax.train import train
 
-    _, path = train(cfg)
-    print(f"policy exported to {path}")
+    train(cfg)  # its closing summary ends with "policy exported to PATH"
     return 0
 
 
@@ -278,8 +322,11 @@ def run_plot(cfg: Plot):
 
 
 def _unavailable(cmd, e):
+    """A missing display, OpenGL or encoder: one line, exit 3 (the environment)."""
+    from lmpc_jax.safeio import EXIT_ENVIRONMENT
+
     print(f"lmpc {cmd}: error: {str(e).splitlines()[0]}", file=sys.stderr)
-    return 1
+    return EXIT_ENVIRONMENT
 
 
 def _loaded(cfg: _Episode):
@@ -394,11 +441,27 @@ def main(argv=None):
         if e.code is None or isinstance(e.code, int):
             return e.code or 0
         raise
-    except (*config_cli.bad_input_types(), BadInputError) as e:
-        return config_cli.fail(prog, e)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except (*config_cli.bad_input_types(), BadInputError) as e:
+        if isinstance(e, OSError) and safeio.exit_code(e) != EXIT_BAD_INPUT:
+            return _failed(prog, e)  # e.g. a full disk: the machine's, not the input's
+        return config_cli.fail(prog, e)
+    except Exception as e:  # noqa: BLE001 (one line, whatever it is; LMPC_DEBUG=1: raise)
+        if os.environ.get("LMPC_DEBUG", "").strip() not in ("", "0"):
+            raise
+        return _failed(prog, e)
+
+
+def _failed(prog: str, e: BaseException) -> int:
+    """One line on stderr and the exit code of the scheme in `lmpc --help`."""
+    code = safeio.exit_code(e)
+    msg = safeio.one_line(e)
+    if code == safeio.EXIT_INTERNAL:
+        msg = f"internal error ({type(e).__name__}: {msg}); LMPC_DEBUG=1 shows the traceback"
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from brax.envs.base import State
 
 from lmpc_jax import control
 from lmpc_jax.reward import reward_and_done
-from lmpc_jax.world import actuators, contact, sensors, start
+from lmpc_jax.world import actuators, contact, randomize, sensors, start
 from lmpc_jax.world.pushes import MAX_PUSHES, push_rows_force
 
 
@@ -38,6 +38,7 @@ class LmpcEnv:
     patch_mocap: np.ndarray
     torso_body: int
     dt: float  #: control period (s)
+    nominal: dict = dataclasses.field(default_factory=dict)  #: world.randomize.nominal_arrays
 
     @classmethod
     def create(cls, robot, model: mujoco.MjModel | None = None):
@@ -60,6 +61,7 @@ class LmpcEnv:
             patch_mocap=patch,
             torso_body=int(torso),
             dt=robot.control_dt(model),
+            nominal=randomize.nominal_arrays(model, robot),
         )
 
     @property
@@ -83,9 +85,29 @@ class LmpcEnv:
     def _sensors(self, d, track):
         return sensors.read_sensors(self.robot, track, d.qpos, d.qvel, d.site_xpos[self.foot_sites])
 
-    def _model_with_gains(self, scale):
-        """The MJX model with the actuators' kp and kd multiplied by `scale` (nu,)."""
+    def _sense(self, d, info, step):
+        """(info, sensors) of the state d: in a randomised world (info["rand"]) corrupted
+        and delayed by the world's sensor model (the delay lines live in info)."""
+        s = self._sensors(d, info["track"])
+        if "rand" not in info:
+            return info, s
+        line, s = sensors.measure(s, info["rand"], step, info["lines"]["contact"])
+        return {**info, "lines": {**info["lines"], "contact": line}, "s": s}, s
+
+    def _model_of(self, rand, scale):
+        """The MJX model of a control step: the episode's model parameters (randomised
+        world) and the actuators' kp and kd scaled by `scale` (nu,) and motor strength."""
         m = self.mjx_model
+        if rand is not None:
+            fields = randomize.model_fields(self.nominal, rand, jnp)
+            m = m.replace(**fields)
+            motor = jnp.broadcast_to(rand["motor_scale"], (self.nu,))
+            scale = motor if scale is None else scale * motor
+        return self._model_with_gains(scale, m)
+
+    def _model_with_gains(self, scale, m=None):
+        """The MJX model with the actuators' kp and kd multiplied by `scale` (nu,)."""
+        m = self.mjx_model if m is None else m
         if scale is None:
             return m
         kp, bias = actuators.scaled_gains(*actuators.nominal_gains(m), scale)
@@ -95,12 +117,14 @@ class LmpcEnv:
         )
 
     # -- API ----------------------------------------------------------------------
-    def reset(self, key, track, pushes=None, joint_noise=None) -> State:
+    def reset(self, key, track, pushes=None, joint_noise=None, rand=None) -> State:
         """Start of an episode on `track` (breakpoint dict of jax arrays).
 
         The robot stands at x = 0 at phase 0. `key` perturbs the joints slightly
         (uniform +-world.start.JOINT_NOISE rad) unless `joint_noise` (nu,) gives the
         offsets. `pushes`: (MAX_PUSHES, 4) rows of (t, fx, fy, dur), unused rows with t = inf.
+        `rand`: the episode's draw of a randomised world (`world.randomize.sample`), or
+        None for the nominal world.
         """
         robot = self.robot
         track = jax.tree_util.tree_map(jnp.asarray, track)
@@ -116,8 +140,25 @@ class LmpcEnv:
         if pushes is None:
             pushes = jnp.zeros((MAX_PUSHES, 4)).at[:, 0].set(jnp.inf)
         ctrl = control.initial_state(robot.n_legs, xp=jnp)
-        ctrl, obs = control.perceive(robot, ctrl, self._sensors(d, track), self.dt)
         pose = robot.torso_pose(d.qpos, d.qvel)
+        info = {
+            "ctrl": ctrl,
+            "track": track,
+            "pushes": pushes,
+            "x_start": pose["x"],
+            "ctrl_steps": jnp.zeros((), jnp.int32),
+        }
+        if rand is not None:
+            n_lat = rand["latency"].shape[-1] - 1
+            n_con = rand["contact_delay"].shape[-1] - 1
+            info["rand"] = rand
+            info["lines"] = {
+                "contact": sensors.delay_line(jnp.ones(robot.n_legs), n_con, jnp),
+                "targets": sensors.delay_line(qpos[self.model.nq - nu :], n_lat, jnp),
+            }
+        info, s = self._sense(d, info, 0)
+        ctrl, obs = control.perceive(robot, ctrl, s, self.dt)
+        info["ctrl"] = ctrl
         zero = jnp.zeros(())
         return State(
             pipeline_state=d,
@@ -125,13 +166,7 @@ class LmpcEnv:
             reward=zero,
             done=zero,
             metrics={"distance": zero, "fell": zero},
-            info={
-                "ctrl": ctrl,
-                "track": track,
-                "pushes": pushes,
-                "x_start": pose["x"],
-                "ctrl_steps": jnp.zeros((), jnp.int32),
-            },
+            info=info,
         )
 
     def step(self, state: State, action) -> State:
@@ -139,9 +174,15 @@ class LmpcEnv:
         robot, info = self.robot, state.info
         d0 = state.pipeline_state
         track = info["track"]
-        s = self._sensors(d0, track)
-        model = self._model_with_gains(control.gain_scale(robot, info["ctrl"], s))
+        rand = info.get("rand")
+        # the reading at the end of the last step (a randomised world keeps it: its noise
+        # and delays belong to that instant); the nominal world reads the same state again
+        s = self._sensors(d0, track) if rand is None else info["s"]
+        model = self._model_of(rand, control.gain_scale(robot, info["ctrl"], s))
         targets, ctrl = control.actuate(robot, action, info["ctrl"], s, self.dt)
+        if rand is not None:  # control latency: the targets of `latency` steps ago act
+            line, targets = sensors.delayed(info["lines"]["targets"], targets, rand["latency"])
+            info = {**info, "lines": {**info["lines"], "targets": line}}
         d = d0.replace(ctrl=targets)
 
         def substep(d, _):
@@ -150,7 +191,8 @@ class LmpcEnv:
             return mjx.step(model, d), None
 
         d, _ = jax.lax.scan(substep, d, None, length=robot.n_substeps)
-        ctrl, obs = control.perceive(robot, ctrl, self._sensors(d, track), self.dt)
+        info, s = self._sense(d, info, info["ctrl_steps"] + 1)
+        ctrl, obs = control.perceive(robot, ctrl, s, self.dt)
         pose0 = robot.torso_pose(d0.qpos, d0.qvel)
         pose = robot.torso_pose(d.qpos, d.qvel)
         reward, done = reward_and_done(robot, pose0, pose, track)

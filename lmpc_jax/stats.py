@@ -8,7 +8,8 @@
 Worlds. Episode i of seed S (i = 0 .. n-1) gets its own random streams,
 `numpy.random.default_rng([S, i, stream])`: stream 0 draws its initial joint offsets
 (`world.start.seeded_joint_noise([S, i, 0])`), stream 1 its random track (with
-`random_tracks`); stream 2 is kept for the world randomisation (`randomize`) to come.
+`random_tracks`); stream 2 its draw of the randomised world (`randomize`: a preset name,
+a JSON file or a spec dict, `lmpc_jax.world.randomize`).
 A world depends only on (S, i), never on n or on the batch it runs in, so the first k
 episodes of n = 100 are the episodes of n = k.
 
@@ -207,15 +208,16 @@ def episode_worlds(
     pushes=(),
     randomize=None,
     push_rows_n: int | None = None,
+    dt: float | None = None,
+    n_body: int | None = None,
 ) -> dict:
     """Stacked worlds of the episodes `indices` of `seed` (as `episode.mjx` / `episode.cpu`
     take them): track breakpoints (n, K+1) padded to the spec's segment count, joint_noise
     (n, nu), and pushes (n, P, 4) when there are any (P = push_rows_n or len(pushes)).
 
-    randomize: the world-randomisation spec (to come); only None is accepted for now.
+    randomize: a validated spec (`world.randomize.load`): adds "rand", each episode's draw
+    from its stream 2 (dt: control period, n_body: the model's bodies).
     """
-    if randomize is not None:
-        raise ValueError(f"randomize={randomize!r}: world randomisation is not supported yet")
     fixed, rt, k = _scenario(track, random_tracks, seconds)
     idx = [int(i) for i in indices]
     tracks = [
@@ -229,6 +231,11 @@ def episode_worlds(
     if pushes or push_rows_n is not None:
         rows = push_rows(pushes, push_rows_n)
         worlds["pushes"] = np.broadcast_to(rows, (len(idx),) + rows.shape).copy()
+    if randomize:
+        from lmpc_jax.world.randomize import sample_numpy
+
+        rngs = [episode_rng(seed, i, STREAM_RANDOMIZE) for i in idx]
+        worlds["rand"] = sample_numpy(randomize, rngs, dt, n_body)
     return worlds
 
 
@@ -257,8 +264,9 @@ def run_episodes(
     n, seed, seconds = check_episodes(n), check_seed(seed), check_seconds(seconds)
     pushes = tuple(pushes)
     _scenario(track, random_tracks, seconds)  # checks the scenario before any work
-    if randomize is not None:
-        raise ValueError(f"randomize={randomize!r}: world randomisation is not supported yet")
+    from lmpc_jax.world.randomize import load
+
+    randomize = load(randomize)
     runner = _run_mjx if backend == "mjx" else _run_cpu
     default = MJX_CHUNK if backend == "mjx" else C_CHUNK
     chunk = default if chunk is None else max(1, int(chunk))
@@ -295,7 +303,16 @@ def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize):
     p1 = {k: np.asarray(v, np.float64) for k, v in params.items()}
     parts = []
     for idx in _chunks(n, chunk):
-        worlds = episode_worlds(eps.nu, seed, idx, seconds, randomize=randomize, **world_kw)
+        worlds = episode_worlds(
+            eps.nu,
+            seed,
+            idx,
+            seconds,
+            randomize=randomize,
+            dt=eps.dt,
+            n_body=eps.model.nbody,
+            **world_kw,
+        )
         p = {k: np.broadcast_to(v, (len(idx),) + v.shape) for k, v in p1.items()}
         out = eps.run(p, worlds, n_steps, EVAL_METRICS)
         parts.append({k: np.asarray(out[k]) for k in ("fell", *EVAL_METRICS)})
@@ -330,6 +347,8 @@ def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize):
             seconds,
             randomize=randomize,
             push_rows_n=MAX_PUSHES,
+            dt=env.dt,
+            n_body=env.model.nbody,
             **world_kw,
         )
         out = jax.device_get(run(p, jax.tree_util.tree_map(jnp.asarray, w)))

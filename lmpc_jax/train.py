@@ -9,9 +9,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import functools
+import io
 import json
 import math
 import os
+import sys
 import time
 
 import numpy as np
@@ -39,6 +41,9 @@ class TrainConfig:
     ars: ARSConfig = ARSConfig()
     tracks: TrackConfig = TrackConfig()
     world: WorldConfig = WorldConfig()
+    randomize: str | None = None
+    """randomised worlds in training: a preset (none, moderate, hard) or a JSON file of
+    ranges (lmpc_jax.world.randomize); None: the nominal world"""
     behaviour: str = "forward"
     """what the seed and reward ask for: forward, backward or in_place (lmpc_jax.behaviours)"""
     seed: int = 0
@@ -81,6 +86,12 @@ class TrainConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 10):
                 raise ValueError(f"{name}={v!r} must be a finite number in (0, 10]")
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not (0 <= self.seed < 2**32)
+        ):
+            raise ValueError(f"--seed {self.seed!r} must be an integer in [0, 2**32) (seed)")
         if not (0 < self.top_frac <= 1):
             raise ValueError(f"top_frac={self.top_frac!r} must be in (0, 1]")
         if self.checkpoint_every < 1:
@@ -93,6 +104,9 @@ class TrainConfig:
             )
         if self.warmup_rollouts < 1:
             raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
+        from lmpc_jax.world import randomize
+
+        randomize.load(self.randomize)
 
 
 def _to_jsonable(obj):
@@ -123,28 +137,34 @@ class MetricsLog:
         self._rewrite()
 
     def _rewrite(self):
-        with open(self.jsonl, "w") as f:
-            for r in self.rows:
-                f.write(json.dumps(r) + "\n")
+        from lmpc_jax.safeio import atomic_write
+
+        atomic_write(self.jsonl, "".join(json.dumps(r) + "\n" for r in self.rows))
         self._write_csv()
 
     def _write_csv(self):
-        if not self.rows:
-            open(self.csv, "w").close()
-            return
-        keys = list(self.rows[0].keys())
-        tmp = self.csv + ".tmp"
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        from lmpc_jax.safeio import atomic_write
+
+        text = io.StringIO()
+        if self.rows:
+            w = csv.DictWriter(text, fieldnames=list(self.rows[0]), extrasaction="ignore")
             w.writeheader()
             w.writerows(self.rows)
-        os.replace(tmp, self.csv)
+        atomic_write(self.csv, text.getvalue(), fsync=False)
 
     def append(self, row: dict):
         self.rows.append(row)
         with open(self.jsonl, "a") as f:
             f.write(json.dumps(row) + "\n")
         self._write_csv()
+
+
+def randomize_of(cfg: TrainConfig, env):
+    """(spec, control dt, number of bodies) of the run's randomised worlds, or None."""
+    from lmpc_jax.world import randomize
+
+    spec = randomize.load(cfg.randomize)
+    return (spec, env.dt, int(env.model.nbody)) if spec else None
 
 
 def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
@@ -225,32 +245,114 @@ def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
     return state.replace(obs_stats=stats)
 
 
-def train(cfg: TrainConfig, log=print):
-    """Run (or resume) a training. Returns (final ARSState, path of the exported policy)."""
-    import jax
-    import jax.numpy as jnp
+def _warn(msg):
+    print(msg, file=sys.stderr, flush=True)
 
-    from lmpc_jax import ars, behaviours, checkpoint, policy_file, tracks
-    from lmpc_jax.env import LmpcEnv
-    from lmpc_jax.robots import get_robot
-    from lmpc_jax.world import sample as world_sample
+
+def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
+    """Every check of a training request that needs no computation, before anything is
+    written: the config, the run folder (a writable folder; with checkpoints only with
+    --resume; resumed only with its own robot and optimizer), the --export path. Returns the
+    existing run's config.json (None if there is none). Raises ValueError-family errors
+    (one line, bad input)."""
+    from lmpc_jax import checkpoint, runlock, safeio
 
     cfg.validate()
+    run_dir = cfg.run_dir
+    held = None if locked else runlock.holder(run_dir)
+    if held is not None:
+        raise runlock.RunLockedError(held)
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        raise ValueError(f"--run-dir {run_dir!r} is a file, not a folder")
+    safeio.check_writable_folder(run_dir, "--run-dir")
+    if cfg.export:
+        safeio.check_writable_file(_json_path(cfg.export), "--export")
+    existing = None
+    cfg_path = os.path.join(run_dir, "config.json")
+    if os.path.exists(cfg_path):
+        existing = safeio.read_json(cfg_path, "run config", ValueError)
+        if not isinstance(existing, dict):
+            raise ValueError(f"run config {cfg_path!r} is not a JSON object")
+    ckpt_dir = os.path.join(run_dir, "checkpoints")
+    has_checkpoints = checkpoint.latest_step(ckpt_dir) is not None
+    if has_checkpoints and not cfg.resume:
+        raise FileExistsError(
+            f"run_dir {run_dir!r} already holds checkpoints; pass --resume "
+            "to continue it or choose another --run-dir"
+        )
+    if cfg.resume and existing is not None and has_checkpoints:
+        was = existing.get("robot", "rabbit")
+        if was != cfg.robot:
+            raise ValueError(
+                f"--run-dir {run_dir!r} is a {was} run; it cannot be resumed as {cfg.robot} "
+                f"(resume it with `lmpc train {was} --resume` or choose another --run-dir)"
+            )
+        was_opt = (existing.get("ars") or {}).get("optimizer", "sgd")
+        if was_opt != cfg.ars.optimizer:
+            raise ValueError(
+                f"--run-dir {run_dir!r} was trained with --ars.optimizer {was_opt}; it "
+                f"cannot be resumed with {cfg.ars.optimizer}"
+            )
+    return existing
+
+
+def _json_path(path: str) -> str:
+    path = str(path)
+    return path if path.endswith(".json") else path + ".json"
+
+
+def train(cfg: TrainConfig, log=print):
+    """Run (or resume) a training. Returns (final ARSState, path of the exported policy).
+
+    Checks everything first (`check_run`), then locks the run folder (`runlock`) and only
+    then writes: config.json and the metrics atomically, checkpoints through orbax. A
+    damaged newest checkpoint is set aside and the run resumes from the one before it."""
+    import jax
+
+    from lmpc_jax import runlock
+
+    check_run(cfg)
     if cfg.distributed:
         jax.distributed.initialize()
         log(
             f"process {jax.process_index()} of {jax.process_count()}, "
             f"{jax.device_count()} devices in all"
         )
+    try:
+        os.makedirs(cfg.run_dir, exist_ok=True)
+    except OSError as e:
+        from lmpc_jax.safeio import os_error_message
+
+        raise type(e)(e.errno, os_error_message(e, cfg.run_dir, "creating")) from None
+    lock = None
+    if jax.process_index() == 0:  # one lock per run, taken by the first process
+        lock = runlock.RunLock.acquire(cfg.run_dir, warn=_warn)
+    try:
+        return _train_locked(cfg, log)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _train_locked(cfg: TrainConfig, log):
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars, behaviours, checkpoint, policy_file, safeio, tracks
+    from lmpc_jax.env import LmpcEnv
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.world import sample as world_sample
+
+    check_run(cfg, locked=True)  # again, under the lock: nothing changes the run now
+    t_start = time.time()
     robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
     env = LmpcEnv.create(robot)
     pool = tracks.track_pool(cfg.tracks)
-    sample_worlds = world_sample.sampler(pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu)
+    sample_worlds = world_sample.sampler(
+        pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu, randomize_of(cfg, env)
+    )
     hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
-    os.makedirs(cfg.run_dir, exist_ok=True)
     ckpt_dir = os.path.join(cfg.run_dir, "checkpoints")
-    with open(os.path.join(cfg.run_dir, "config.json"), "w") as f:
-        json.dump(_to_jsonable(cfg), f, indent=2)
 
     key = jax.random.PRNGKey(cfg.seed)
     t0 = time.time()
@@ -258,20 +360,22 @@ def train(cfg: TrainConfig, log=print):
     state, start = None, 0
     if cfg.resume:
         restored, step = checkpoint.restore(
-            ckpt_dir, seed_state_template(robot, cfg.ars.optimizer), log=log
+            ckpt_dir,
+            seed_state_template(robot, cfg.ars.optimizer),
+            log=_warn,
+            set_aside_damaged=True,
         )
         if restored is None:
             log(f"no checkpoint in {ckpt_dir}: starting from the seed")
         else:
             state, start = restored, int(step)
             log(f"resumed {cfg.run_dir} at iteration {start}")
-    elif checkpoint.latest_step(ckpt_dir) is not None:
-        raise FileExistsError(
-            f"run_dir {cfg.run_dir!r} already holds checkpoints; pass --resume "
-            "to continue it or choose another --run-dir"
-        )
     if state is None:
         state = seed_state(env, robot, cfg, pool, key, backend)
+    # every check passed: now the run folder is written
+    safeio.atomic_write(
+        os.path.join(cfg.run_dir, "config.json"), json.dumps(_to_jsonable(cfg), indent=2)
+    )
     metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
     step_fn = make_iteration(env, cfg, sample_worlds, floor, backend)
@@ -329,7 +433,9 @@ def train(cfg: TrainConfig, log=print):
         bar.close()
     if writer is not None:
         writer.close()
-    if cfg.iterations == 0 or start == cfg.iterations:
+    if (cfg.iterations == 0 or start == cfg.iterations) and checkpoint.latest_step(ckpt_dir) != int(
+        state.iteration
+    ):
         checkpoint.save(ckpt_dir, state)
     params = jax.tree_util.tree_map(np.asarray, state.params)
     meta = {
@@ -357,7 +463,34 @@ def train(cfg: TrainConfig, log=print):
     )
     if cfg.export:
         path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
+    log(summary(cfg, metrics_log.rows, path, time.time() - t_start))
     return state, path
+
+
+def summary(cfg: TrainConfig, rows: list[dict], policy_path: str, wall_s: float) -> str:
+    """The closing lines of a training: the seed's (iteration 1) and the final iteration's
+    unperturbed policy (reward, distance, falls from metrics.jsonl), time, where things are."""
+    lines = [f"trained {cfg.robot} in {wall_s:.0f} s: {cfg.run_dir}"]
+    if rows:
+        first, last = rows[0], rows[-1]
+
+        def line(label, r):
+            return (
+                f"  {label:<22} reward {r.get('reward_policy', float('nan')):9.1f}   "
+                f"distance {r.get('distance_policy', float('nan')):6.2f} m   "
+                f"falls {r.get('falls_policy', float('nan')):4.2f}"
+            )
+
+        lines.append(line("seed (iteration 1):", first))
+        lines.append(line(f"final (iteration {last['iteration']}):", last))
+        lines.append(
+            f"  (unperturbed policy on {cfg.ars.tracks_per_direction} training track(s) per "
+            f"iteration of {cfg.ars.episode_seconds:g} s)"
+        )
+    curves = os.path.join(cfg.run_dir, "metrics.csv")
+    lines.append(f"  curves: {curves} (lmpc plot {cfg.run_dir} draws them)")
+    lines.append(f"policy exported to {policy_path}")
+    return "\n".join(lines)
 
 
 def seed_state_template(robot, optimizer: str = "sgd"):

@@ -19,7 +19,7 @@ from mujoco import batch as mjbatch
 from lmpc_jax import control, terrain
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.reward import reward_and_done
-from lmpc_jax.world import actuators, sensors, start
+from lmpc_jax.world import actuators, randomize, sensors, start
 from lmpc_jax.world.contact import PatchTable
 from lmpc_jax.world.pushes import push_rows_force
 
@@ -43,6 +43,8 @@ class Episodes:
         self.patch_mocap = np.array([m.body_mocapid[body_id(m, n)] for n in robot.patch_bodies])
         self.torso = body_id(m, robot.torso_body)
         self._batch = None
+        self._expanded = {}  # model fields made per-simulation: their nominal values
+        self.nominal = randomize.nominal_arrays(self.model, robot)
         lo = int(self.patch_mocap.min())
         contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
         self._patch_slice = slice(lo, lo + len(self.patch_mocap)) if contiguous else None
@@ -55,7 +57,19 @@ class Episodes:
         """The mujoco.batch.Batch of n simulations (kept between calls of the same size)."""
         if self._batch is None or self._batch.nsim != n:
             self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
+            self._expanded = {}
         return self._batch
+
+    def _expand(self, b, name):
+        """The per-simulation view of a model field (its nominal value kept to restore)."""
+        if name not in self._expanded:
+            self._expanded[name] = getattr(self.model, name).copy()
+        return b.expand(name)
+
+    def _nominal_model(self, b):
+        """Undo the per-simulation model fields of an earlier episode batch."""
+        for name, value in self._expanded.items():
+            b.expand(name)[:] = value
 
     # -- the world, every physics substep -------------------------------------------
     def _place_patches(self, b, table, ids):
@@ -152,6 +166,12 @@ class Episodes:
             if pushes.ndim != 3 or pushes.shape[0] != R or pushes.shape[2] != 4:
                 raise ValueError(f"pushes must be (R={R}, P, 4), got shape {pushes.shape}")
         b = self.batch(R)
+        self._nominal_model(b)
+        rand = worlds.get("rand")
+        if rand is not None:
+            rand = {k: np.asarray(v) for k, v in rand.items()}
+            for name, value in randomize.model_fields(self.nominal, rand, np).items():
+                self._expand(b, name)[:] = value
         b.reset()
         b.xfrc_applied[:] = 0.0
         b.qpos[:] = start.initial_qpos(robot, tr, noise, self.model.nq, self.nu)
@@ -163,10 +183,18 @@ class Episodes:
             k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
             for k, v in control.initial_state(robot.n_legs, xp=np).items()
         }
-        if robot.actuator_gain_scale is not None:
-            gain, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
+        scaled = robot.actuator_gain_scale is not None or rand is not None
+        if scaled:
+            gain = self._expand(b, "actuator_gainprm")
+            bias = self._expand(b, "actuator_biasprm")
             kp0, bias0 = (a.copy() for a in actuators.nominal_gains(self.model))
+        if rand is not None:
+            n_lat, n_con = rand["latency"].shape[-1] - 1, rand["contact_delay"].shape[-1] - 1
+            line_c = sensors.delay_line(np.ones((R, robot.n_legs)), n_con, np)
+            line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
         s = self._sense(b, tr)
+        if rand is not None:
+            line_c, s = sensors.measure(s, rand, 0, line_c)
         pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
         x_start = pose["x"].copy()
         n_obs = robot.n_obs
@@ -176,14 +204,22 @@ class Episodes:
             ids = np.flatnonzero(alive)
             if ids.size == 0:
                 break
-            if robot.actuator_gain_scale is not None:
-                scale = np.broadcast_to(control.gain_scale(robot, ctrl, s), (R, self.nu))
+            if scaled:
+                scale = control.gain_scale(robot, ctrl, s)
+                scale = np.ones((R, self.nu)) if scale is None else scale
+                scale = np.broadcast_to(scale, (R, self.nu))
+                if rand is not None:
+                    scale = scale * rand["motor_scale"][:, None]
                 gain[:, :, 0], bias[:, :, 1:3] = actuators.scaled_gains(kp0, bias0, scale)
             pose0 = pose
             targets, ctrl_next, obs, action = step_fn(robot, p, ctrl, s, self.dt)
+            if rand is not None:  # control latency: the targets of `latency` steps ago act
+                line_t, targets = sensors.delayed(line_t, targets, rand["latency"])
             b.ctrl[ids] = targets[ids]
             self._substeps(b, table, ids, R, pushes, k * self.dt, watch)
             s = self._sense(b, tr)
+            if rand is not None:
+                line_c, s = sensors.measure(s, rand, k + 1, line_c)
             pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
             reward, done = reward_and_done(robot, pose0, pose, tr)
             finite = np.all(np.isfinite(b.qpos), axis=1) & np.all(np.isfinite(b.qvel), axis=1)

@@ -54,6 +54,8 @@ class Push:
 
 
 _KEYS = {"t", "fx", "fy", "dur"}
+_FIELD_RE = re.compile(r"^[ \t]*(\w+)[ \t]*=[ \t]*(\S+)[ \t]*$", re.ASCII)
+_NUMBER_RE = re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$", re.ASCII)
 
 
 def parse_push(spec: str) -> Push:
@@ -63,21 +65,23 @@ def parse_push(spec: str) -> Push:
             f"push spec {spec!r} is empty; expected e.g. 't=2.0,fx=10,fy=0,dur=0.25'"
         )
     values = {}
+    if spec.count(",") >= len(_KEYS):
+        raise PushSpecError(f"push spec {spec[:60]!r} has more fields than t, fx, fy, dur")
     for part in spec.split(","):
-        m = re.match(r"^\s*(\w+)\s*=\s*(\S+)\s*$", part)
+        m = _FIELD_RE.match(part)
         if m is None:
             raise PushSpecError(
-                f"push field {part!r} is malformed; expected key=value with keys t, fx, fy, dur"
+                f"push field {part[:40]!r} is malformed; expected key=value with keys t, fx, "
+                "fy, dur"
             )
         key, val = m.group(1), m.group(2)
         if key not in _KEYS:
             raise PushSpecError(f"push key {key!r} is unknown; allowed: t, fx, fy, dur")
         if key in values:
             raise PushSpecError(f"push key {key!r} given twice in {spec!r}")
-        try:
-            values[key] = float(val)
-        except ValueError:
-            raise PushSpecError(f"push {key}={val!r} is not a number") from None
+        if not _NUMBER_RE.match(val):  # ASCII decimal only (float() also takes '١', '1_0')
+            raise PushSpecError(f"push {key}={val[:40]!r} is not a number")
+        values[key] = float(val)
     if "t" not in values:
         raise PushSpecError(f"push spec {spec!r} needs a start time t=...")
     return Push(**values)

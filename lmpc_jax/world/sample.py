@@ -20,13 +20,16 @@ class WorldConfig:
     """random pushes in the training episodes (off by default: the paper's training)"""
 
 
-def training_worlds(pool, start_range, pushes: PushConfig | None, nu: int, keys, shape):
+def training_worlds(
+    pool, start_range, pushes: PushConfig | None, nu: int, keys, shape, randomize=None
+):
     """Worlds of `shape` episodes: {"track": breakpoints (*shape, K+1), "joint_noise"
-    (*shape, nu), and "pushes" (*shape, 1, 4) when pushes.probability > 0}.
+    (*shape, nu), "pushes" (*shape, 1, 4) when pushes.probability > 0, and "rand" (the
+    episodes' draws of `world.randomize`) when `randomize` = (spec, dt, n_body) is given}.
 
     keys = (k_tracks, k_starts): tracks and start positions from the first, joint offsets
-    from the second, pushes from fold_in(k_starts, 1) (so worlds without pushes are the
-    same whether pushes are on or off)."""
+    from the second, pushes from fold_in(k_starts, 1), randomisation from fold_in(k_starts,
+    2) (so worlds without pushes or randomisation are the same whether they are on or off)."""
     import jax
 
     from lmpc_jax.tracks import sample_tracks
@@ -38,9 +41,17 @@ def training_worlds(pool, start_range, pushes: PushConfig | None, nu: int, keys,
     }
     if pushes is not None and pushes.probability > 0:
         worlds["pushes"] = sample_pushes(pushes, jax.random.fold_in(k_rst, 1), tuple(shape))
+    if randomize is not None and randomize[0]:
+        from lmpc_jax.world.randomize import sample_jax
+
+        spec, dt, n_body = randomize
+        worlds["rand"] = sample_jax(spec, jax.random.fold_in(k_rst, 2), shape, dt, n_body)
     return worlds
 
 
-def sampler(pool, start_range, pushes: PushConfig | None, nu: int):
-    """`training_worlds` with its settings bound: (keys, shape) -> worlds."""
-    return functools.partial(training_worlds, pool, tuple(start_range), pushes, nu)
+def sampler(pool, start_range, pushes: PushConfig | None, nu: int, randomize=None):
+    """`training_worlds` with its settings bound: (keys, shape) -> worlds. randomize:
+    (spec, control dt s, number of bodies) or None."""
+    return functools.partial(
+        training_worlds, pool, tuple(start_range), pushes, nu, randomize=randomize
+    )

@@ -111,6 +111,16 @@ def corrupt(s, draw, step):
     return out
 
 
+def measure(s, draw, step, contact_line):
+    """What an imperfect robot reads (`corrupt`), with its contact switches delayed by the
+    episode's contact delay: (new contact line, sensors)."""
+    xp = namespace(s["q"], draw["imu_noise"])
+    s = corrupt(s, draw, step)
+    c = xp.asarray(s["contact"]).astype(contact_line.dtype)
+    line, c = delayed(contact_line, c, draw["contact_delay"])
+    return line, {**s, "contact": c > 0.5}
+
+
 def delay_line(value, n: int, xp):
     """A delay line of n + 1 entries all holding `value` (..., k): (..., n + 1, k)."""
     v = (
