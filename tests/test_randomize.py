@@ -1,0 +1,180 @@
+"""The randomised world: specs, draws, and what the world does with them."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lmpc_jax import ars, policy, terrain, tracks
+from lmpc_jax.episode.cpu import Episodes
+from lmpc_jax.robots import get_robot
+from lmpc_jax.world import noise, randomize, sample, sensors
+
+RABBIT = get_robot("rabbit")
+DT = 0.01
+
+
+def _draws(spec, n=3, nbody=8):
+    rngs = [np.random.default_rng([5, i, 2]) for i in range(n)]
+    return randomize.sample_numpy(randomize.load(spec), rngs, DT, nbody)
+
+
+def test_presets_load_and_moderate_is_milder_than_hard():
+    none, mod, hard = (randomize.load(p) for p in randomize.PRESETS)
+    assert none == {}
+    assert mod["imu_pitch_bias_deg"] == (-2.0, 2.0) and mod["latency_s"] == (0.0, 0.02)
+    for key, (lo, hi) in mod.items():
+        h_lo, h_hi = hard[key]
+        assert h_lo <= lo and hi <= h_hi, key
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ({"imu_bias": [0, 1]}, "unknown key 'imu_bias'"),
+        ({"latency_s": [0.02, 0.01]}, "latency_s="),
+        ({"motor_scale": [0.0, 1.0]}, "motor_scale="),
+        ({"friction": [0.5]}, "friction="),
+        ({"mass_scale": [True, 1.0]}, "mass_scale="),
+        ({"imu_noise_deg": [0, float("nan")]}, "imu_noise_deg="),
+        ([1, 2], "must be a JSON object"),
+    ],
+)
+def test_bad_specs_are_refused_in_one_line(spec, match):
+    with pytest.raises(randomize.RandomizeSpecError, match=match) as e:
+        randomize.validate(spec)
+    assert "\n" not in str(e.value)
+
+
+def test_spec_files_and_unknown_names(tmp_path):
+    f = tmp_path / "spec.json"
+    f.write_text(json.dumps({"friction": [0.6, 0.6]}))
+    assert randomize.load(str(f)) == {"friction": (0.6, 0.6)}
+    with pytest.raises(randomize.RandomizeSpecError, match="neither a preset"):
+        randomize.load("tough")
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(randomize.RandomizeSpecError, match="not valid JSON"):
+        randomize.load(str(tmp_path / "bad.json"))
+
+
+def test_draws_respect_the_ranges_and_fixed_values():
+    spec = {"imu_pitch_bias_deg": [-2, 2], "latency_s": [0.02, 0.02], "mass_scale": [0.9, 1.1]}
+    d = _draws(spec, n=50)
+    assert np.all(np.abs(d["imu_bias"][:, 1]) <= math.radians(2.0))
+    assert np.all(d["imu_bias"][:, 0] == 0.0)  # roll bias not in the spec: nominal
+    assert d["latency"].shape == (50, 3) and np.all(d["latency"][:, 2] == 1.0)  # 2 steps
+    assert np.all((d["mass_scale"] >= 0.9) & (d["mass_scale"] <= 1.1))
+    assert d["mass_scale"].shape == (50, 8)  # each link its own scale
+    assert np.all(d["motor_scale"] == 1.0) and np.all(d["friction"] == 1.0)
+    # jax draws of the same spec have the same shapes and ranges
+    j = randomize.sample_jax(randomize.load(spec), jax.random.PRNGKey(0), (50,), DT, 8)
+    for k, v in d.items():
+        assert np.shape(j[k]) == v.shape, k
+
+
+def test_noise_is_the_same_in_numpy_and_jax_and_standard():
+    seed = np.arange(4, dtype=np.uint32)
+    a = noise.normal(seed, 7, 5, np)
+    b = np.asarray(jax.jit(lambda s: noise.normal(s, 7, 5, jnp))(jnp.asarray(seed)))
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert not np.allclose(noise.normal(seed, 8, 5, np), a)  # a new step, new noise
+    big = noise.normal(np.arange(4000, dtype=np.uint32), 3, 25, np)
+    assert abs(big.mean()) < 0.02 and abs(big.std() - 1.0) < 0.02
+
+
+def test_corrupt_adds_the_bias_quantises_and_leaves_nominal_readings_alone():
+    s = {
+        "pitch": np.full(3, 0.1),
+        "pitch_rate": np.zeros(3),
+        "q": np.full((3, 4), 0.1234),
+        "contact": np.ones((3, 2), bool),
+    }
+    nominal = sensors.corrupt(s, _draws({}), 0)
+    for k in ("pitch", "pitch_rate", "q"):
+        np.testing.assert_array_equal(nominal[k], s[k])
+    d = _draws({"imu_pitch_bias_deg": [2, 2], "encoder_resolution_deg": [1, 1]})
+    out = sensors.corrupt(s, d, 0)
+    np.testing.assert_allclose(out["pitch"], 0.1 + math.radians(2.0))
+    step = math.radians(1.0)
+    np.testing.assert_allclose(out["q"], np.round(0.1234 / step) * step)
+
+
+def test_delay_lines_delay_by_the_drawn_number_of_steps():
+    line = sensors.delay_line(np.zeros((1, 2)), 3, np)
+    onehot = np.array([[0.0, 0.0, 1.0, 0.0]])  # two steps
+    seen = []
+    for k in range(6):
+        line, v = sensors.delayed(line, np.array([[k, -k]], float), onehot)
+        seen.append(v[0, 0])
+    assert seen == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
+
+
+def test_model_fields_scale_only_what_they_name():
+    model = RABBIT.load_model()
+    nom = randomize.nominal_arrays(model, RABBIT)
+    d = _draws({"friction": [0.5, 0.5], "com_offset_m": [0.02, 0.02], "motor_scale": [0.8, 0.8]})
+    f = randomize.model_fields(nom, d, np)
+    contact = nom["contact_mask"]
+    assert contact.sum() == 4  # two feet, two patches
+    np.testing.assert_allclose(
+        f["geom_friction"][:, contact, 0],
+        0.5 * np.broadcast_to(model.geom_friction[contact, 0], (3, 4)),
+    )
+    np.testing.assert_array_equal(
+        f["geom_friction"][:, ~contact],
+        np.broadcast_to(model.geom_friction[~contact], (3, (~contact).sum(), 3)),
+    )
+    torso = nom["torso_mask"]
+    np.testing.assert_allclose(
+        f["body_ipos"][:, torso], np.broadcast_to(model.body_ipos[torso] + 0.02, (3, 1, 3))
+    )
+    np.testing.assert_array_equal(
+        f["body_ipos"][:, ~torso], np.broadcast_to(model.body_ipos[~torso], (3, (~torso).sum(), 3))
+    )
+    np.testing.assert_allclose(
+        f["actuator_forcerange"], 0.8 * np.broadcast_to(model.actuator_forcerange, (3, 4, 2))
+    )
+
+
+def _episodes(worlds_extra, n_steps=150):
+    eps = Episodes(RABBIT)
+    R = 3
+    p = policy.seed_params(RABBIT)
+    pb = {k: np.broadcast_to(v, (R,) + v.shape).copy() for k, v in p.items()}
+    trk = terrain.stack_tracks([terrain.parse_track("0:1,8:10")] * R, 2)
+    worlds = {"track": trk, "joint_noise": np.zeros((R, eps.nu)), **worlds_extra}
+    return eps.run(pb, worlds, n_steps), eps
+
+
+def test_the_nominal_draw_is_the_nominal_world_exactly():
+    base, _ = _episodes({})
+    same, _ = _episodes({"rand": _draws({}, nbody=RABBIT.load_model().nbody)})
+    for k in ("distance", "ret", "steps"):
+        np.testing.assert_array_equal(base[k], same[k])
+
+
+def test_a_randomised_world_changes_the_episode_and_the_batch_is_restored():
+    nbody = RABBIT.load_model().nbody
+    base, eps = _episodes({})
+    hard, _ = _episodes({"rand": _draws("hard", nbody=nbody)})
+    assert not np.allclose(base["distance"], hard["distance"])
+    again, _ = _episodes({})  # a new batch of the same size: nominal model fields again
+    np.testing.assert_array_equal(base["distance"], again["distance"])
+
+
+def test_training_worlds_carry_draws_shared_by_a_directions_pair():
+    cfg = ars.ARSConfig(n_directions=2, tracks_per_direction=2)
+    pool = tracks.track_pool(tracks.TrackConfig())
+    spec = randomize.load("moderate")
+    keys = (jax.random.PRNGKey(1), jax.random.PRNGKey(2))
+    w = sample.training_worlds(pool, (-1.0, 1.0), None, 4, keys, (3, 2), (spec, DT, 8))
+    flat = ars.rollout_worlds(cfg, w)
+    N, T = 2, 2
+    for k, v in flat["rand"].items():
+        v = np.asarray(v)
+        np.testing.assert_array_equal(v[: N * T], v[N * T : 2 * N * T], err_msg=k)
+    no = sample.training_worlds(pool, (-1.0, 1.0), None, 4, keys, (3, 2))
+    np.testing.assert_array_equal(np.asarray(no["track"]["x"]), np.asarray(w["track"]["x"]))
