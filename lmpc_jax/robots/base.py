@@ -130,6 +130,9 @@ class ExperimentDefaults:
     report_matched_push_deg: float | None = None
     #: report: the paper's number of policy parameters, e.g. "9 (3x3)"; "": not in the paper
     paper_n_params: str = ""
+    #: robustness experiment: factor name -> values, replacing the generic grid of
+    #: `lmpc_jax.experiments.robustness.FACTORS` for this robot; {}: the generic grids
+    robustness_grids: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

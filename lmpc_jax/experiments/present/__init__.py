@@ -13,6 +13,7 @@ command re-runs the presentation alone, e.g. after changing a figure:
   behaviours      results/behaviours_<robot>.md                        (present.behaviours)
   push_recovery   results/push_recovery_<robot>.md, _heatmap.png        (present.push_recovery)
   slope_sweep     results/slope_sweep_<robot>.md, .png                  (present.slope_sweep)
+  robustness      results/robustness_<robot>.md, .png                   (present.robustness)
   report          results/README.md, fig3_slopes_<robot>.png, fig4_pushes_<robot>.png,
                   behaviours_<robot>.png (present.report, present.report_figures; also
                   `python -m experiments.report --from-results`)
@@ -27,7 +28,7 @@ import sys
 from lmpc_jax.robots import ROBOTS
 
 #: experiments with a presentation, in the order they are redrawn (the report reads the others)
-EXPERIMENTS = ("behaviours", "push_recovery", "slope_sweep", "report")
+EXPERIMENTS = ("behaviours", "push_recovery", "slope_sweep", "robustness", "report")
 
 
 def pyplot():
@@ -47,7 +48,7 @@ class PresentConfig:
     robots: tuple[str, ...] = ROBOTS
     """robots whose results are redrawn"""
     experiments: tuple[str, ...] = EXPERIMENTS
-    """what to redraw: behaviours, push_recovery, slope_sweep, report"""
+    """what to redraw: behaviours, push_recovery, slope_sweep, robustness, report"""
     results: str = "results"
     """folder of the saved results (<experiment>_<robot>.json, report.json) and of the drawings"""
 
