@@ -2,17 +2,66 @@
 
 Saved: policy params, observation statistics, optimizer state, PRNG key, iteration.
 Orbax writes each step to a temporary directory and renames it when complete, so a run
-killed mid-write leaves the previous step as the latest; a step whose files are damaged
-is reported and skipped in favour of the one before it.
+killed mid-write leaves the previous step as the latest. On restore, every step is checked
+against the expected state (array names and shapes: `CheckpointMismatchError` if it was
+written for another robot or optimizer, never treated as damage); a damaged step
+(unreadable metadata or arrays, non-finite values) is skipped in favour of the one before
+it and, with `set_aside=True` (a training that resumes), renamed to
+`<step>.damaged-<time>` so that the step can be written again. Orbax's long errors are
+folded into one short line (`CheckpointError`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import time
 
 import jax
 import numpy as np
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint could not be written or read (one short line)."""
+
+    def __init__(self, msg: str, exit_code: int = 1):
+        super().__init__(msg)
+        self.exit_code = exit_code
+
+
+class CheckpointMismatchError(ValueError):
+    """A readable checkpoint whose arrays do not fit the expected state (another robot or
+    optimizer): bad input, not damage."""
+
+
+def _short(e: BaseException, limit: int = 160) -> str:
+    text = " ".join(str(e).split())
+    text = text or type(e).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _errno_of(e: BaseException):
+    """The OSError errno anywhere in e's chain (orbax and tensorstore wrap them)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno is not None:
+            return e.errno
+        e = e.__cause__ or e.__context__
+    return None
+
+
+@contextlib.contextmanager
+def _quiet_absl():
+    """Orbax logs warnings (e.g. a missing metadata file) through absl: not for users."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _manager(directory: str, max_to_keep: int = 3):
@@ -36,33 +85,125 @@ def _tree(state):
 
 
 def save(directory: str, state, max_to_keep: int = 3) -> int:
-    """Save `state` (an ARSState) as step state.iteration. Returns the step."""
+    """Save `state` (an ARSState) as step state.iteration. Returns the step.
+
+    Failures are one short CheckpointError line (exit code 3 for a full disk)."""
     import orbax.checkpoint as ocp
 
+    from lmpc_jax.safeio import ENVIRONMENT_ERRNOS, EXIT_ENVIRONMENT, os_error_message
+
     step = int(state.iteration)
-    mgr = _manager(directory, max_to_keep)
     tree = jax.tree_util.tree_map(np.asarray, _tree(state))
-    mgr.save(step, args=ocp.args.StandardSave(tree), force=True)
-    mgr.wait_until_finished()
-    mgr.close()
+    try:
+        mgr = _manager(directory, max_to_keep)
+        try:
+            mgr.save(step, args=ocp.args.StandardSave(tree), force=True)
+            mgr.wait_until_finished()
+        finally:
+            mgr.close()
+    except Exception as e:
+        code = _errno_of(e)
+        if code is not None:
+            msg = os_error_message(OSError(code, os.strerror(code)), directory)
+            exit_code = EXIT_ENVIRONMENT if code in ENVIRONMENT_ERRNOS else 2
+            if code == 28 or "No space left" in str(e):
+                exit_code = EXIT_ENVIRONMENT
+        elif "No space left" in str(e):
+            msg, exit_code = f"no space left on device writing {directory}", EXIT_ENVIRONMENT
+        else:
+            msg, exit_code = _short(e), 1
+        raise CheckpointError(
+            f"could not save checkpoint step {step} in {directory}: {msg}", exit_code
+        ) from e
     return step
 
 
-def latest_step(directory: str):
+def steps(directory: str) -> list[int]:
+    """The checkpoint steps in `directory`, oldest first (none if it does not exist)."""
     if not os.path.isdir(directory):
-        return None
+        return []
     mgr = _manager(directory)
-    steps = sorted(mgr.all_steps())
-    mgr.close()
-    return steps[-1] if steps else None
+    try:
+        return sorted(int(s) for s in mgr.all_steps())
+    finally:
+        mgr.close()
 
 
-def restore(directory: str, template, log=print):
+def latest_step(directory: str):
+    found = steps(directory)
+    return found[-1] if found else None
+
+
+def _leaves(tree) -> dict[str, tuple]:
+    """{'params.M': shape, ...} of a tree of arrays, ShapeDtypeStructs or orbax metadata."""
+    out = {}
+
+    def name(k):
+        for attr in ("key", "name", "idx"):
+            if hasattr(k, attr):
+                return str(getattr(k, attr))
+        return str(k)
+
+    for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        out[".".join(name(k) for k in path)] = tuple(
+            np.shape(leaf) if not hasattr(leaf, "shape") else leaf.shape
+        )
+    return out
+
+
+def _stored_leaves(step_dir: str) -> dict[str, tuple]:
+    """The array names and shapes a step holds, from its metadata (raises if unreadable)."""
+    import orbax.checkpoint as ocp
+
+    with _quiet_absl():
+        md = ocp.StandardCheckpointer().metadata(os.path.join(step_dir, "default"))
+    md = getattr(md, "item_metadata", md)
+    md = getattr(md, "tree", md)
+    if not isinstance(md, dict) or not md:
+        raise ValueError("no array metadata")
+    return _leaves(md)
+
+
+def _mismatch(stored: dict, expected: dict) -> str | None:
+    """Why the stored arrays do not fit the expected ones, or None."""
+    missing = sorted(set(expected) - set(stored))
+    extra = sorted(set(stored) - set(expected))
+    if missing or extra:
+        what = []
+        if missing:
+            what.append(f"lacks {', '.join(missing[:3])}")
+        if extra:
+            what.append(f"holds {', '.join(extra[:3])} not expected")
+        return " and ".join(what) + " (written with another optimizer or robot?)"
+    for k in sorted(expected, key=lambda k: not k.startswith("params.")):
+        if tuple(stored[k]) != tuple(expected[k]):
+            return f"{k!r} has shape {tuple(stored[k])}, expected {tuple(expected[k])}"
+    return None
+
+
+def set_aside(directory: str, step: int, log=print) -> str | None:
+    """Rename step `step` of `directory` to '<step>.damaged-<time>'; returns the new path."""
+    src = os.path.join(directory, str(step))
+    if not os.path.isdir(src):
+        return None
+    dst = f"{src}.damaged-{time.strftime('%Y%m%d-%H%M%S')}"
+    n = 1
+    while os.path.exists(dst):
+        dst = f"{src}.damaged-{time.strftime('%Y%m%d-%H%M%S')}-{n}"
+        n += 1
+    os.rename(src, dst)
+    log(f"warning: set the damaged checkpoint step {step} aside as {dst}")
+    return dst
+
+
+def restore(directory: str, template, log=print, set_aside_damaged: bool = False):
     """Restore the newest readable checkpoint into the structure of `template` (an ARSState
     of arrays or an abstract one, `ars.state_template`).
 
     Returns (state, step), or (None, None) if there is no checkpoint. Damaged steps are
-    skipped with a message.
+    skipped with a one-line message in favour of an older readable one (and then renamed
+    aside with `set_aside_damaged`); if none is readable, CheckpointError. A step that
+    does not fit `template` raises CheckpointMismatchError.
     """
     import orbax.checkpoint as ocp
 
@@ -70,30 +211,49 @@ def restore(directory: str, template, log=print):
 
     if not os.path.isdir(directory):
         return None, None
-    mgr = _manager(directory)
-    steps = sorted(mgr.all_steps(), reverse=True)
     abstract = jax.tree_util.tree_map(
         lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), _tree(template)
     )
+    expected = _leaves(abstract)
+    mgr = _manager(directory)
+    damaged = []
     try:
-        for step in steps:
+        for step in sorted(mgr.all_steps(), reverse=True):
+            why = None
             try:
-                tree = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
-            except Exception as e:  # damaged or incomplete step: fall back to the previous one
-                logging.debug("checkpoint %s failed: %r", step, e)
+                stored = _stored_leaves(os.path.join(os.path.abspath(directory), str(step)))
+            except Exception as e:  # unreadable metadata: a damaged step
+                logging.debug("checkpoint %s metadata failed: %r", step, e)
+                why = f"its metadata cannot be read ({type(e).__name__})"
+            else:
+                bad = _mismatch(stored, expected)
+                if bad is not None:
+                    raise CheckpointMismatchError(
+                        f"checkpoint step {step} in {directory} does not fit this run: {bad}"
+                    )
+                try:
+                    with _quiet_absl():
+                        tree = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+                except Exception as e:  # damaged or incomplete arrays
+                    logging.debug("checkpoint %s failed: %r", step, e)
+                    why = f"its arrays cannot be read ({type(e).__name__})"
+                else:
+                    bad = _mismatch(_leaves(tree), expected)
+                    if bad is not None:
+                        raise CheckpointMismatchError(
+                            f"checkpoint step {step} in {directory} does not fit this run: {bad}"
+                        )
+                    leaves = jax.tree_util.tree_leaves(tree)
+                    if not all(
+                        np.all(np.isfinite(np.asarray(x)))
+                        for x in leaves
+                        if np.asarray(x).dtype.kind == "f"
+                    ):
+                        why = "it holds non-finite values"
+            if why is not None:
+                damaged.append((step, why))
                 log(
-                    f"checkpoint step {step} in {directory} is damaged ({type(e).__name__}); "
-                    "using the previous one"
-                )
-                continue
-            leaves = jax.tree_util.tree_leaves(tree)
-            if not all(
-                np.all(np.isfinite(np.asarray(x)))
-                for x in leaves
-                if np.asarray(x).dtype.kind == "f"
-            ):
-                log(
-                    f"checkpoint step {step} in {directory} holds non-finite values; "
+                    f"checkpoint step {step} in {directory} is damaged: {why}; "
                     "using the previous one"
                 )
                 continue
@@ -105,7 +265,22 @@ def restore(directory: str, template, log=print):
                 iteration=tree["iteration"],
             )
             state = jax.tree_util.tree_map(jax.numpy.asarray, state)
-            return state, step
+            restored = state, step
+            break
+        else:
+            restored = None
     finally:
         mgr.close()
-    return None, None
+    if restored is None:
+        if damaged:  # none readable: nothing is set aside (it may be our reader, not them)
+            step, why = damaged[0]
+            raise CheckpointError(
+                f"no checkpoint in {directory} is readable (newest, step {step}: {why}); "
+                "move that folder away to start the run again from the seed",
+                exit_code=2,
+            )
+        return None, None
+    if set_aside_damaged:  # the newer steps that could not be read: out of the way
+        for step, _ in damaged:
+            set_aside(directory, step, log)
+    return restored

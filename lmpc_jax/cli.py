@@ -65,8 +65,8 @@ class _Episode:
     def episode(self):
         """(track, seconds, pushes) of the specs (their errors are bad input)."""
         from lmpc_jax.evaluate import check_seconds
-        from lmpc_jax.scenario import parse_push
         from lmpc_jax.terrain import parse_track
+        from lmpc_jax.world.pushes import parse_push
 
         pushes = tuple(parse_push(s) for s in self.push)
         return parse_track(self.track), check_seconds(self.seconds), pushes

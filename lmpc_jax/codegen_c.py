@@ -241,14 +241,15 @@ def generate(robot, params, name: str = "policy", model=None) -> CSource:
 def write(out_dir: str, robot, params, name: str = "policy", model=None) -> tuple[str, str]:
     """Generate and write DIR/lmpc_controller.h and DIR/lmpc_controller.c; returns the paths."""
     src = generate(robot, params, name=name, model=model)
+    from lmpc_jax.safeio import atomic_write
+
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise FileExistsError(f"--out {out_dir!r} exists and is not a folder")
     os.makedirs(out_dir, exist_ok=True)
+    # fixed file names inside out_dir: the policy's name is only text inside the C files
     paths = os.path.join(out_dir, HEADER_NAME), os.path.join(out_dir, SOURCE_NAME)
     for path, text in zip(paths, (src.header, src.source), strict=True):
-        with open(path + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(path + ".tmp", path)
+        atomic_write(path, text, fsync=False)
     return paths
 
 

@@ -8,8 +8,12 @@ import os
 
 def read_metrics(run_dir: str) -> list[dict]:
     path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.isdir(run_dir):
+        raise FileNotFoundError(f"run folder {run_dir!r} does not exist")
     if not os.path.exists(path):
         raise FileNotFoundError(f"{run_dir!r} has no metrics.jsonl (is it a training run?)")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path!r} is not a regular file")
     rows = []
     with open(path) as f:
         for line in f:
@@ -24,12 +28,19 @@ def read_metrics(run_dir: str) -> list[dict]:
 
 def plot_run(run_dir: str, out: str | None = None) -> str:
     """Write the training curves of `run_dir` as a PNG; returns its path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     rows = read_metrics(run_dir)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as e:
+        from lmpc_jax.safeio import EnvironmentUnavailableError
+
+        raise EnvironmentUnavailableError(
+            f"lmpc plot needs matplotlib ({e}); pip install matplotlib, or the plot extra: "
+            "pip install -e '.[plot]'"
+        ) from None
     it = [r["iteration"] for r in rows]
     wall = [r["wall_s"] / 60 for r in rows]
     panels = [
@@ -59,6 +70,12 @@ def plot_run(run_dir: str, out: str | None = None) -> str:
     fig.suptitle(f"ARS training: {os.path.basename(os.path.normpath(run_dir))}")
     fig.tight_layout()
     out = out or os.path.join(run_dir, "curves.png")
-    fig.savefig(out, dpi=110)
+    import io
+
+    from lmpc_jax.safeio import atomic_write
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format="png")
     plt.close(fig)
+    atomic_write(out, buf.getvalue(), fsync=False)
     return out

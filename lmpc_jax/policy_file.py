@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import io
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,40 +126,83 @@ def to_document(robot, params, name: str, meta: dict | None = None, model=None) 
     return doc
 
 
+def safe_name(name) -> str:
+    """`name` as a file name: no folders, no leading dots (a policy's `name` must never pick
+    where a file goes: '../../evil' becomes 'evil', '/etc/x' 'etc_x'); 'policy' if empty."""
+    text = str(name or "")
+    text = re.sub(r"[^A-Za-z0-9._-]+", "_", text.replace("\\", "/").strip("/"))
+    text = re.sub(r"^[._]+", "", text.replace("/", "_"))[:100]
+    text = text.rstrip("._")
+    return text or "policy"
+
+
 def save_policy(
     path: str, robot, params, name: str | None = None, meta: dict | None = None, model=None
 ) -> tuple[str, str]:
-    """Write `path` (.json) and its .npz twin atomically. Returns both paths."""
+    """Write `path` (.json) and its .npz twin atomically (temporary files in the same folder,
+    removed whatever happens, then os.replace). Returns both paths."""
+    from lmpc_jax.safeio import atomic_write
+
     path = str(path)
     if not path.endswith(".json"):
         path += ".json"
     name = name or os.path.splitext(os.path.basename(path))[0]
     doc = to_document(robot, params, name, meta, model)
     validate_document(doc, source=path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path!r} is a folder; give a .json file path")
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     npz = path[:-5] + ".npz"
-    tmp_json, tmp_npz = path + ".tmp", npz + ".tmp.npz"
-    with open(tmp_json, "w") as f:
-        json.dump(doc, f, indent=2)
-        f.write("\n")
-    np.savez(tmp_npz, **{k: np.asarray(params[k], np.float64) for k in ARRAYS})
-    os.replace(tmp_json, path)
-    os.replace(tmp_npz, npz)
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(params[k], np.float64) for k in ARRAYS})
+    atomic_write(npz, buf.getvalue())
+    atomic_write(path, json.dumps(doc, indent=2) + "\n")
     return path, npz
 
 
+def _numbers(x, shape, depth=0):
+    """True if `x` is a nested list of real numbers (not bools, not strings) of `shape`."""
+    if depth == len(shape):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return (
+        isinstance(x, list)
+        and len(x) == shape[depth]
+        and all(_numbers(v, shape, depth + 1) for v in x)
+    )
+
+
+def _shape_of(x, limit=4):
+    shape = []
+    while isinstance(x, list) and len(shape) < limit:
+        shape.append(len(x))
+        x = x[0] if x else None
+    return tuple(shape)
+
+
 def _array(doc, where, key, shape, source):
-    try:
-        a = np.asarray(where[key], dtype=np.float64)
-    except (KeyError, TypeError, ValueError):
-        raise PolicyFileError(f"{source}: field {key!r} is missing or not numeric") from None
-    if a.shape != shape:
+    if not isinstance(where, dict) or key not in where:
+        raise PolicyFileError(f"{source}: field {key!r} is missing")
+    raw = where[key]
+    if not _numbers(raw, shape):
+        got = _shape_of(raw)
+        if got != shape:
+            raise PolicyFileError(
+                f"{source}: {key!r} has shape {got}, expected {shape} for "
+                f"robot {doc.get('robot')!r}"
+            )
         raise PolicyFileError(
-            f"{source}: {key!r} has shape {a.shape}, expected {shape} for "
-            f"robot {doc.get('robot')!r}"
+            f"{source}: {key!r} must hold numbers only (no strings, booleans or null)"
         )
+    a = np.asarray(raw, dtype=np.float64).reshape(shape)
     if not np.all(np.isfinite(a)):
         raise PolicyFileError(f"{source}: {key!r} contains non-finite values")
+    with np.errstate(over="ignore", invalid="ignore"):
+        single = a.astype(np.float32)
+    if not np.all(np.isfinite(single)):
+        raise PolicyFileError(
+            f"{source}: {key!r} holds values beyond float32's range (|x| > 3.4e38), which "
+            "the controller computes in"
+        )
     return a
 
 
@@ -176,22 +221,25 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
             f"versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     robot_name = doc.get("robot")
-    if robot_name not in ROBOTS:
+    if not isinstance(robot_name, str) or robot_name not in ROBOTS:
         raise PolicyFileError(
             f"{source}: robot {robot_name!r} is unknown; known: {', '.join(ROBOTS)}"
         )
     robot = get_robot(robot_name)
     m, n = robot.n_act, robot.n_obs
-    try:
-        pol, obs, act = doc["policy"], doc["observation"], doc["action"]
-    except (KeyError, TypeError):
-        raise PolicyFileError(f"{source}: needs 'policy', 'observation' and 'action'") from None
-    if list(obs.get("names", [])) != list(robot.obs_names):
+    for section in ("policy", "observation", "action"):
+        if not isinstance(doc.get(section), dict):
+            raise PolicyFileError(
+                f"{source}: needs 'policy', 'observation' and 'action' objects; "
+                f"{section!r} is {type(doc.get(section)).__name__}"
+            )
+    pol, obs, act = doc["policy"], doc["observation"], doc["action"]
+    if obs.get("names") != list(robot.obs_names):
         raise PolicyFileError(
             f"{source}: observation names {obs.get('names')!r} do not match "
             f"robot {robot_name!r}: {list(robot.obs_names)!r}"
         )
-    if list(act.get("names", [])) != list(robot.act_names):
+    if act.get("names") != list(robot.act_names):
         raise PolicyFileError(
             f"{source}: action names {act.get('names')!r} do not match "
             f"robot {robot_name!r}: {list(robot.act_names)!r}"
@@ -212,6 +260,8 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
     if np.any(params["low"] > params["high"]):
         raise PolicyFileError(f"{source}: action low {params['low']} exceeds high {params['high']}")
     gait = doc.get("gait", {})
+    if not isinstance(gait, dict):
+        raise PolicyFileError(f"{source}: 'gait' must be an object")
     expected = {
         "frequency_hz": robot.gait.frequency,
         "hip_height_m": robot.gait.hip_height,
@@ -219,16 +269,26 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
     }
     for key, val in expected.items():
         got = gait.get(key)
-        if not isinstance(got, (int, float)) or not math.isclose(got, val, rel_tol=1e-9):
+        if (
+            isinstance(got, bool)
+            or not isinstance(got, (int, float))
+            or not math.isclose(got, val, rel_tol=1e-9)
+        ):
             raise PolicyFileError(
                 f"{source}: gait {key}={got!r} differs from this lmpc-jax's "
                 f"{robot_name} gait ({val!r})"
             )
+    name = doc.get("name", "")
+    if not isinstance(name, str):
+        raise PolicyFileError(f"{source}: 'name' must be a string, got {name!r:.40}")
+    meta = doc.get("meta", {})
+    if not isinstance(meta, dict):
+        raise PolicyFileError(f"{source}: 'meta' must be an object")
     return PolicyFile(
         robot=robot_name,
-        name=str(doc.get("name", "")),
+        name=name,
         params=params,
-        meta=doc.get("meta", {}),
+        meta=meta,
         controller=_controller(doc, robot, version, source),
     )
 
@@ -264,17 +324,14 @@ def _controller(doc, robot, version, source):
 
 
 def load_policy(path: str) -> PolicyFile:
-    """Load and validate an exported policy (.json; a .npz path loads its .json twin)."""
+    """Load and validate an exported policy (.json; a .npz path loads its .json twin).
+
+    Reads regular files of at most 16 MB (`safeio.MAX_FILE_BYTES`) only: anything else
+    (a device such as /dev/zero, a pipe, a huge file) is refused before it is read."""
+    from lmpc_jax import safeio
+
     path = str(path)
     if path.endswith(".npz"):
         path = path[:-4] + ".json"
-    if not os.path.exists(path):
-        raise PolicyFileError(f"policy file {path!r} does not exist")
-    try:
-        with open(path) as f:
-            doc = json.load(f)
-    except (OSError, UnicodeDecodeError) as e:
-        raise PolicyFileError(f"policy file {path!r} cannot be read: {e}") from None
-    except json.JSONDecodeError as e:
-        raise PolicyFileError(f"policy file {path!r} is not valid JSON: {e}") from None
+    doc = safeio.read_json(path, "policy file", PolicyFileError)
     return validate_document(doc, source=path)

@@ -80,7 +80,8 @@ def validate_segments(segments) -> None:
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_SEG_RE = re.compile(rf"^\s*({_NUM})\s*:\s*({_NUM})\s*$")
+# ASCII only: Python's \d and float() also take other scripts' digits ("１３:４")
+_SEG_RE = re.compile(rf"^[ \t]*({_NUM})[ \t]*:[ \t]*({_NUM})[ \t]*$", re.ASCII)
 
 
 def parse_track(spec: str) -> Track:
@@ -89,13 +90,17 @@ def parse_track(spec: str) -> Track:
         raise TrackSpecError(
             f"track spec {spec!r} is empty; expected 'slope_deg:length_m,...' e.g. '0:2,13:4,0:3'"
         )
+    if spec.count(",") >= MAX_SEGMENTS:
+        raise TrackSpecError(
+            f"a track has at most {MAX_SEGMENTS} segments, got {spec.count(',') + 1}"
+        )
     segments = []
     for i, part in enumerate(spec.split(",")):
         m = _SEG_RE.match(part)
         if m is None:
             raise TrackSpecError(
-                f"track segment {i} {part!r} is malformed; expected 'slope_deg:length_m' "
-                "with numbers, e.g. '13:4'"
+                f"track segment {i} {part[:40]!r} is malformed; expected 'slope_deg:length_m' "
+                "with numbers (ASCII digits), e.g. '13:4'"
             )
         segments.append((float(m.group(1)), float(m.group(2))))
     return Track(tuple(segments))

@@ -267,6 +267,13 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
     safeio.check_writable_folder(run_dir, "--run-dir")
     if cfg.export:
         safeio.check_writable_file(_json_path(cfg.export), "--export")
+    if cfg.tensorboard:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboardX") is None:
+            raise safeio.EnvironmentUnavailableError(
+                "--tensorboard needs tensorboardX: pip install tensorboardX"
+            )
     existing = None
     cfg_path = os.path.join(run_dir, "config.json")
     if os.path.exists(cfg_path):
@@ -309,7 +316,7 @@ def train(cfg: TrainConfig, log=print):
     damaged newest checkpoint is set aside and the run resumes from the one before it."""
     import jax
 
-    from lmpc_jax import runlock
+    from lmpc_jax import runlock, safeio
 
     check_run(cfg)
     if cfg.distributed:
@@ -323,7 +330,11 @@ def train(cfg: TrainConfig, log=print):
     except OSError as e:
         from lmpc_jax.safeio import os_error_message
 
-        raise type(e)(e.errno, os_error_message(e, cfg.run_dir, "creating")) from None
+        if e.errno in safeio.ENVIRONMENT_ERRNOS:
+            raise safeio.EnvironmentUnavailableError(
+                os_error_message(e, cfg.run_dir, "creating")
+            ) from None
+        raise ValueError(f"--run-dir: {os_error_message(e, cfg.run_dir, 'creating')}") from None
     lock = None
     if jax.process_index() == 0:  # one lock per run, taken by the first process
         lock = runlock.RunLock.acquire(cfg.run_dir, warn=_warn)

@@ -44,3 +44,59 @@ def test_damaged_latest_checkpoint_falls_back(tmp_path):
     assert step == 2
     _equal(restored, a)
     assert any("damaged" in m or "non-finite" in m for m in messages)
+
+
+def test_restore_checks_array_shapes_against_the_robot(tmp_path):
+    """A Rabbit checkpoint restored for Digit (or with another optimizer) is refused at
+    once, naming the array, instead of failing later in export."""
+    import pytest
+
+    from lmpc_jax.train import seed_state_template
+
+    checkpoint.save(str(tmp_path), _state(2))
+    with pytest.raises(checkpoint.CheckpointMismatchError, match=r"'params.M' has shape \(3, 3\)"):
+        checkpoint.restore(str(tmp_path), seed_state_template(get_robot("digit")))
+    with pytest.raises(checkpoint.CheckpointMismatchError, match="optimizer"):
+        checkpoint.restore(str(tmp_path), seed_state_template(ROBOT, "adam"))
+    assert os.listdir(tmp_path) == ["2"]  # nothing set aside: the checkpoint is fine
+
+
+def test_damaged_newest_step_is_set_aside_and_can_be_written_again(tmp_path):
+    a, b = _state(2), _state(5)
+    checkpoint.save(str(tmp_path), a)
+    checkpoint.save(str(tmp_path), b)
+    with open(tmp_path / "5" / "default" / "_METADATA", "r+b") as f:
+        f.truncate(10)  # the issue's reproduction
+    messages = []
+    restored, step = checkpoint.restore(
+        str(tmp_path), _state(0), log=messages.append, set_aside_damaged=True
+    )
+    assert step == 2
+    _equal(restored, a)
+    aside = [d for d in os.listdir(tmp_path) if d.startswith("5.damaged-")]
+    assert len(aside) == 1 and any(aside[0] in m for m in messages)
+    assert checkpoint.steps(str(tmp_path)) == [2]
+    checkpoint.save(str(tmp_path), b)  # no "Checkpoint for step 5 already exists"
+    assert checkpoint.steps(str(tmp_path)) == [2, 5]
+
+
+def test_no_readable_checkpoint_is_one_short_line_and_nothing_is_renamed(tmp_path):
+    import pytest
+
+    checkpoint.save(str(tmp_path), _state(2))
+    with open(tmp_path / "2" / "default" / "_METADATA", "r+b") as f:
+        f.truncate(10)
+    with pytest.raises(checkpoint.CheckpointError) as e:
+        checkpoint.restore(str(tmp_path), _state(0), log=lambda m: None, set_aside_damaged=True)
+    msg = str(e.value)
+    assert "\n" not in msg and len(msg) < 300 and "step 2" in msg
+    assert os.listdir(tmp_path) == ["2"]
+
+
+def test_save_errors_are_one_short_line(tmp_path):
+    import pytest
+
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(checkpoint.CheckpointError) as e:
+        checkpoint.save(str(tmp_path / "file" / "ck"), _state(1))
+    assert "\n" not in str(e.value) and len(str(e.value)) < 300

@@ -163,3 +163,91 @@ def test_shipped_policies_load_with_the_description_defaults():
     for path in files:
         pol = load_policy(path)
         assert robot_of(pol) is get_robot(pol.robot), path
+
+
+# ---- issue 16: validation gaps, bounded reads, names that are not paths ------------------
+
+
+@pytest.mark.parametrize(
+    "mutation, message",
+    [
+        (lambda d: d["policy"].update(M=[["1", "0", "0"]] * 3), "numbers only"),
+        (lambda d: d["policy"].update(M=[[True, False, False]] * 3), "numbers only"),
+        (lambda d: d["policy"].update(M=[[None, 0.0, 0.0]] * 3), "numbers only"),
+        (lambda d: d["policy"].update(M="123"), "shape"),
+        (lambda d: d["observation"].update(mean=["0", "0", "0"]), "numbers only"),
+        (lambda d: d.update(format_version=True), "format_version"),
+        (lambda d: d.update(format_version=2.0000001), "format_version"),
+        (lambda d: d["policy"]["M"][0].__setitem__(0, 1e300), "float32"),
+        (lambda d: d["action"].update(low=[-1e39, -1.0, -1.0]), "float32"),
+        (lambda d: d.update(action=[]), "'action' is list"),
+        (lambda d: d.update(policy="M"), "'policy' is str"),
+        (lambda d: d["observation"].update(names=3), "observation names"),
+        (lambda d: d.update(gait=[1, 2]), "'gait' must be an object"),
+        (lambda d: d["gait"].update(frequency_hz=True), "gait"),
+        (lambda d: d.update(robot=["rabbit"]), "robot"),
+        (lambda d: d.update(robot={"a": 1}), "robot"),
+        (lambda d: d.update(name=["x"]), "'name' must be a string"),
+        (lambda d: d.update(meta=[1]), "'meta' must be an object"),
+    ],
+)
+def test_wrongly_typed_fields_are_refused_in_one_line(saved, mutation, message):
+    _, path, _ = saved
+    _mutate(path, mutation)
+    with pytest.raises(PolicyFileError, match=message) as e:
+        load_policy(path)
+    assert "\n" not in str(e.value)
+
+
+def test_deeply_nested_and_huge_and_non_regular_files_are_refused(tmp_path):
+    import os
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(PolicyFileError, match="nested too deeply"):
+        load_policy(deep)
+    big = tmp_path / "big.json"
+    with open(big, "wb") as f:
+        f.truncate(17 * 2**20)  # sparse: 17 MB of zeros
+    with pytest.raises(PolicyFileError, match="more than the"):
+        load_policy(big)
+    zero = tmp_path / "zero.json"
+    os.symlink("/dev/zero", zero)
+    with pytest.raises(PolicyFileError, match="not a regular file"):
+        load_policy(zero)
+    (tmp_path / "d.json").mkdir()
+    with pytest.raises(PolicyFileError, match="is a folder"):
+        load_policy(tmp_path / "d.json")
+    huge_int = tmp_path / "int.json"
+    huge_int.write_text('{"format": "lmpc-policy", "format_version": ' + "9" * 5000 + "}")
+    with pytest.raises(PolicyFileError):
+        load_policy(huge_int)
+
+
+def test_interrupted_save_leaves_no_temporary_file(tmp_path, monkeypatch):
+    import os
+
+    p = policy.seed_params(ROBOT)
+    real = os.replace
+
+    def interrupted(src, dst):
+        if str(dst).endswith(".json"):
+            raise KeyboardInterrupt
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        save_policy(tmp_path / "x.json", ROBOT, p)
+    monkeypatch.setattr(os, "replace", real)
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")], os.listdir(tmp_path)
+    assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize(
+    "name, expected",
+    [("../../evil", "evil"), ("/etc/evil", "etc_evil"), ("..", "policy"), ("a b/c", "a_b_c")],
+)
+def test_safe_name_keeps_files_in_their_folder(name, expected):
+    from lmpc_jax.policy_file import safe_name
+
+    assert safe_name(name) == expected

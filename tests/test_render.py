@@ -174,6 +174,6 @@ def test_cli_render_bad_input(seed_file, tmp_path, args):
 def test_cli_view_headless_is_one_line(seed_file):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = _lmpc("view", seed_file, "--track", "0:2", env=env)
-    assert r.returncode == 1
+    assert r.returncode == 3  # the environment lacks a display (lmpc --help: exit codes)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "desktop" in lines[0] and "lmpc render" in lines[0]

@@ -1,0 +1,335 @@
+"""Issue 16: no lost runs, no tracebacks, one exit-code scheme (each test reproduces one of
+the issue's cases). Trainings here are tiny (2 directions, 0.4 s episodes)."""
+
+import errno
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lmpc_jax import cli, policy, safeio
+from lmpc_jax.policy_file import load_policy, save_policy
+from lmpc_jax.robots import get_robot
+from lmpc_jax.runlock import RunLock, RunLockedError
+
+TINY = [
+    "--checkpoint-every",
+    "2",
+    "--ars.n-directions",
+    "2",
+    "--ars.tracks-per-direction",
+    "1",
+    "--ars.episode-seconds",
+    "0.4",
+    "--warmup-rollouts",
+    "2",
+    "--no-progress",
+]
+
+
+def lmpc(*args, cwd=None, timeout=300, env=None):
+    return subprocess.run(
+        [sys.executable, "-m", "lmpc_jax.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=env,
+    )
+
+
+def train(run_dir, *extra, robot="rabbit"):
+    return lmpc("train", robot, "--run-dir", run_dir, *TINY, *extra)
+
+
+def one_line(r):
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "warp" not in ln]
+    assert len(lines) == 1, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def seed_file(tmp_path_factory):
+    robot = get_robot("rabbit")
+    path, _ = save_policy(
+        tmp_path_factory.mktemp("p") / "seed.json", robot, policy.seed_params(robot)
+    )
+    return path
+
+
+# ---- items 1-3: no lost runs --------------------------------------------------------------
+
+
+def _refused(capsys, *argv):
+    """cli.main in this process (a refusal needs no training): (exit code, its one line)."""
+    code = cli.main(["train", *map(str, argv)])
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return code, err
+
+
+def test_refused_trainings_do_not_touch_the_run(tmp_path, capsys):
+    run = tmp_path / "R"
+    r = train(run, "--iterations", "2")
+    assert r.returncode == 0, r.stderr[-2000:]
+    # the closing summary: seed vs final, where the curves and the policy are
+    assert "seed (iteration 1)" in r.stdout and "final (iteration 2)" in r.stdout
+    assert "metrics.csv" in r.stdout and "policy exported to" in r.stdout
+    before = {p: (run / p).read_bytes() for p in ("config.json", "metrics.jsonl")}
+    base = ["--run-dir", run, *TINY, "--iterations", "3"]
+    code, err = _refused(capsys, "rabbit", *base, "--seed", "99", "--lr", "0.5")
+    assert code == 2 and "--resume" in err
+    code, err = _refused(capsys, "digit", *base, "--resume")
+    assert code == 2 and "rabbit run" in err and "digit" in err
+    code, err = _refused(capsys, "rabbit", *base, "--resume", "--ars.optimizer", "adam")
+    assert code == 2 and "optimizer" in err
+    for p, data in before.items():
+        assert (run / p).read_bytes() == data, p
+    assert not (run / ".lock").exists()
+    assert cli.main(["export", str(run), "--out", str(tmp_path / "out.json")]) == 0
+
+
+def test_damaged_newest_checkpoint_is_set_aside_and_the_resume_is_bit_identical(tmp_path):
+    run = tmp_path / "run"
+    assert train(run, "--iterations", "4").returncode == 0
+    unbroken = load_policy(run / "policy.json")
+    with open(run / "checkpoints" / "4" / "default" / "_METADATA", "r+b") as f:
+        f.truncate(10)  # the issue's reproduction
+    r = train(run, "--resume", "--iterations", "4")  # recomputes iterations 3 and 4
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "resumed" in r.stdout and "iteration 2" in r.stdout
+    assert "set the damaged checkpoint step 4 aside" in r.stderr
+    assert "already exists" not in r.stderr + r.stdout
+    assert any(d.startswith("4.damaged-") for d in os.listdir(run / "checkpoints"))
+    resumed = load_policy(run / "policy.json")
+    for k in unbroken.params:
+        np.testing.assert_array_equal(unbroken.params[k], resumed.params[k])
+    rows = [json.loads(ln) for ln in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [row["iteration"] for row in rows] == [1, 2, 3, 4]
+
+
+def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
+    run = tmp_path / "R"
+    run.mkdir()
+    holder = RunLock.acquire(str(run))  # this (live) process holds the run
+    try:
+        with pytest.raises(RunLockedError, match=f"pid {os.getpid()} on {socket.gethostname()}"):
+            RunLock.acquire(str(run))
+        code, err = _refused(capsys, "rabbit", "--run-dir", run, *TINY, "--iterations", "1")
+        assert code == 2 and f"pid {os.getpid()}" in err and "since" in err
+        assert not (run / "config.json").exists() and not (run / "metrics.jsonl").exists()
+    finally:
+        holder.release()
+    assert not (run / ".lock").exists()
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_warning(tmp_path):
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    pid = int(dead.stdout)
+    (tmp_path / ".lock").write_text(
+        json.dumps({"pid": pid, "host": socket.gethostname(), "started": "earlier"})
+    )
+    warnings = []
+    lock = RunLock.acquire(str(tmp_path), warn=warnings.append)
+    assert len(warnings) == 1 and f"pid {pid}" in warnings[0]
+    assert json.loads((tmp_path / ".lock").read_text())["pid"] == os.getpid()
+    lock.release()
+    # a lock held from another host is never taken over
+    (tmp_path / ".lock").write_text(json.dumps({"pid": pid, "host": "elsewhere", "started": "x"}))
+    with pytest.raises(RunLockedError, match="elsewhere"):
+        RunLock.acquire(str(tmp_path))
+
+
+def test_metrics_and_config_are_written_atomically(tmp_path, monkeypatch):
+    """An interrupted write leaves the old file and no temporary file."""
+    target = tmp_path / "config.json"
+    target.write_text("old")
+
+    def boom(*a):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(KeyboardInterrupt):
+        safeio.atomic_write(target, "new")
+    monkeypatch.undo()
+    assert target.read_text() == "old" and os.listdir(tmp_path) == ["config.json"]
+
+
+# ---- items 4-5: names are not paths; bounded reads ----------------------------------------
+
+
+@pytest.mark.parametrize("name", ["../../evil", "/tmp/lmpc_evil_abs"])
+@pytest.mark.parametrize("fmt", ["c", "json"])
+def test_the_policy_name_does_not_pick_the_output_path(tmp_path, seed_file, name, fmt):
+    doc = json.loads(open(seed_file).read())
+    doc["name"] = name
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    (work / "p.json").write_text(json.dumps(doc))
+    r = lmpc("export", "p.json", "--format", fmt, cwd=work)
+    assert r.returncode == 0, r.stderr
+    written = sorted(
+        os.path.relpath(os.path.join(d, f), tmp_path) for d, _, fs in os.walk(tmp_path) for f in fs
+    )
+    assert all(
+        p.startswith(os.path.join("a", "b", "policies")) or p == "a/b/p.json" for p in written
+    ), written
+    assert not os.path.exists("/tmp/lmpc_evil_abs.json")
+    assert not os.path.exists("/tmp/lmpc_evil_abs_c")
+
+
+def test_a_policy_linked_to_dev_zero_is_refused_without_reading_it(tmp_path):
+    os.symlink("/dev/zero", tmp_path / "zero.json")
+    r = lmpc("evaluate", tmp_path / "zero.json", "--track", "0:2", "--seconds", "1", timeout=60)
+    assert r.returncode == 2 and "not a regular file" in one_line(r)
+
+
+# ---- items 6-7: one line instead of tracebacks; validation gaps ---------------------------
+
+
+def test_run_folder_under_a_file_is_one_line(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    code, err = _refused(capsys, "rabbit", "--run-dir", tmp_path / "f" / "run", *TINY)
+    assert code == 2 and "is a file" in err and str(tmp_path / "f") in err
+
+
+def test_read_only_run_folder_is_one_line(tmp_path, monkeypatch, capsys):
+    def read_only(path, *a, **k):
+        raise OSError(errno.EROFS, "Read-only file system", str(path))
+
+    monkeypatch.setattr(os, "makedirs", read_only)
+    code = cli.main(["train", "rabbit", "--run-dir", str(tmp_path / "ro"), *TINY])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "read-only" in err and "ro" in err
+
+
+def test_full_disk_is_exit_3_naming_the_path(tmp_path, seed_file, monkeypatch, capsys):
+    def full(path, data, fsync=True):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(safeio, "atomic_write", full)
+    code = cli.main(["export", seed_file, "--out", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert code == 3 and err.count("\n") == 1, err
+    assert "no space left on device writing" in err and "x." in err
+
+
+@pytest.mark.parametrize(
+    "doc_change, needle",
+    [
+        (lambda d: d.update(action=[]), "action"),
+        (lambda d: d["policy"].update(M=[["1", "0", "0"]] * 3), "numbers only"),
+        (lambda d: d.update(format_version=True), "format_version"),
+        (lambda d: d["policy"]["M"][0].__setitem__(0, 1e300), "float32"),
+    ],
+)
+def test_bad_policy_documents_are_one_line(tmp_path, seed_file, doc_change, needle):
+    doc = json.loads(open(seed_file).read())
+    doc_change(doc)
+    (tmp_path / "p.json").write_text(json.dumps(doc))
+    r = lmpc("evaluate", tmp_path / "p.json", "--track", "0:2", "--seconds", "1")
+    assert r.returncode == 2 and needle in one_line(r)
+
+
+def test_a_policy_nested_100000_deep_is_one_line(tmp_path):
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    r = lmpc("evaluate", tmp_path / "deep.json", "--track", "0:2", "--seconds", "1")
+    assert r.returncode == 2 and "nested too deeply" in one_line(r)
+
+
+def test_plot_without_matplotlib_is_exit_3(tmp_path, monkeypatch, capsys):
+    (tmp_path / "metrics.jsonl").write_text(json.dumps({"iteration": 1, "wall_s": 1.0}) + "\n")
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import fails as if not installed
+    code = cli.main(["plot", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 3 and err.count("\n") == 1 and "matplotlib" in err and "pip install" in err
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--track", "０:２", "--seconds", "1"], "ASCII"),
+        (["--track", "0:2", "--seconds", "2", "--push", "t=5,fx=10"], "never act"),
+        (["--track", "0:2", "--seconds", "1e-9"], "control step"),
+        (["--track", "0:2", "--seconds", "1", "--push", "t=０.５,fx=10"], "not a number"),
+    ],
+)
+def test_evaluate_validation_gaps(capsys, seed_file, args, needle):
+    assert cli.main(["evaluate", seed_file, *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+
+
+def test_train_seed_must_be_non_negative_naming_the_flag(capsys):
+    from lmpc_jax.train import TrainConfig
+
+    with pytest.raises(ValueError, match="--seed -1"):
+        TrainConfig(seed=-1).validate()
+    assert cli.main(["train", "rabbit", "--seed", "-1"]) == 2
+    assert "--seed -1" in capsys.readouterr().err
+
+
+def test_a_bad_export_path_is_refused_before_training(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    run = ["rabbit", "--run-dir", tmp_path / "run", *TINY, "--iterations", "1"]
+    code, err = _refused(capsys, *run, "--export", tmp_path / "f" / "p.json")
+    assert code == 2 and "--export" in err
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+    (tmp_path / "d.json").mkdir()
+    code, err = _refused(capsys, *run, "--export", tmp_path / "d.json")
+    assert code == 2 and "folder" in err
+
+
+# ---- item 8: one exit-code scheme ----------------------------------------------------------
+
+
+def test_the_exit_code_scheme_is_documented_and_kept(capsys, monkeypatch):
+    assert cli.main(["--help"]) == 0
+    text = capsys.readouterr().out
+    for code in ("  1 ", "  2 ", "  3 ", "  130 "):
+        assert code in text
+    readme = open(os.path.join(os.path.dirname(__file__), "..", "README.md")).read()
+    assert "exit codes" in readme.lower() and "130" in readme
+
+    def bug(cfg):
+        raise TypeError("a bug")
+
+    monkeypatch.setitem(cli.COMMANDS, "plot", (cli.Plot, bug))
+    assert cli.main(["plot", "somewhere"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error" in err and "LMPC_DEBUG" in err
+
+    def interrupted(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(cli.COMMANDS, "plot", (cli.Plot, interrupted))
+    assert cli.main(["plot", "somewhere"]) == 130
+
+
+def test_render_unavailable_is_exit_3(seed_file, monkeypatch, capsys):
+    from lmpc_jax import render
+
+    def no_gl(*a, **k):
+        raise render.RenderUnavailableError("no headless OpenGL for MuJoCo: install EGL")
+
+    monkeypatch.setattr(render, "render_video", no_gl)
+    code = cli.main(["render", seed_file, "--track", "0:2", "--seconds", "1", "--out", "w.gif"])
+    assert code == 3 and "OpenGL" in capsys.readouterr().err
+
+
+def test_progress_goes_to_stderr(capsys, monkeypatch):
+    from lmpc_jax.progress import progress
+
+    progress("compiling the MJX episode (about 30 s)...")
+    out = capsys.readouterr()
+    assert out.out == "" and out.err == "compiling the MJX episode (about 30 s)...\n"
+    monkeypatch.setenv("LMPC_QUIET", "1")
+    progress("hidden")
+    assert capsys.readouterr().err == ""
