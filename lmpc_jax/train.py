@@ -249,6 +249,12 @@ def _warn(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
+def _progress(msg):
+    from lmpc_jax.progress import progress
+
+    progress(msg)
+
+
 def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
     """Every check of a training request that needs no computation, before anything is
     written: the config, the run folder (a writable folder; with checkpoints only with
@@ -381,7 +387,12 @@ def _train_locked(cfg: TrainConfig, log):
         else:
             state, start = restored, int(step)
             log(f"resumed {cfg.run_dir} at iteration {start}")
+    say = _progress if cfg.progress else (lambda msg: None)
     if state is None:
+        say(
+            f"warming up: {cfg.warmup_rollouts} episodes of the seed policy for the "
+            "observation statistics" + (" (compiling them first)..." if backend == "mjx" else "...")
+        )
         state = seed_state(env, robot, cfg, pool, key, backend)
     # every check passed: now the run folder is written
     safeio.atomic_write(
@@ -406,6 +417,8 @@ def _train_locked(cfg: TrainConfig, log):
         f"training {robot.name} on the {backend} backend ({jax.default_backend()} JAX, "
         f"{jax.device_count()} device(s))"
     )
+    if backend == "mjx" and start < cfg.iterations:
+        say("compiling the MJX iteration (about 30-60 s on a CPU, less on a GPU)...")
     for it in range(start, cfg.iterations):
         t = time.time()
         state, m = step_fn(state, hyper)

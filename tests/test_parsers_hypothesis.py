@@ -179,3 +179,48 @@ def test_load_policy_of_arbitrary_files(tmp_path_factory, content):
         load_policy(path)
     except PolicyFileError as e:
         _one_line(e)
+
+
+# ---- randomisation specs (lmpc_jax.world.randomize) ----------------------------------------
+
+
+def _factor_keys():
+    from lmpc_jax.world.randomize import FACTORS
+
+    return sorted(FACTORS)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.one_of(
+        json_values,
+        st.dictionaries(
+            st.one_of(st.sampled_from(_factor_keys()), st.text(max_size=6)),
+            st.one_of(st.lists(json_values, max_size=3), json_values),
+            max_size=4,
+        ),
+    )
+)
+def test_randomize_validate_parses_or_refuses_in_one_line(spec):
+    from lmpc_jax.world.randomize import RandomizeSpecError, validate
+
+    try:
+        out = validate(spec)
+    except RandomizeSpecError as e:
+        _one_line(e)
+        return
+    for low, high in out.values():
+        assert math.isfinite(low) and math.isfinite(high) and low <= high
+
+
+@pytest.mark.xfail(
+    reason="world.randomize.validate calls math.isfinite on an int too large for a float "
+    "(OverflowError, not RandomizeSpecError); the lead owns that file",
+    strict=False,
+)
+def test_randomize_validate_refuses_huge_integers_in_one_line():
+    from lmpc_jax.world.randomize import RandomizeSpecError, validate
+
+    key = _factor_keys()[0]
+    with pytest.raises(RandomizeSpecError):
+        validate({key: [10**400, 10**400]})
