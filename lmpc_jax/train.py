@@ -324,13 +324,14 @@ def train(cfg: TrainConfig, log=print):
 
     from lmpc_jax import runlock, safeio
 
-    check_run(cfg)
-    if cfg.distributed:
+    cfg.validate()
+    if cfg.distributed:  # first: every process but the first works under its lock
         jax.distributed.initialize()
         log(
             f"process {jax.process_index()} of {jax.process_count()}, "
             f"{jax.device_count()} devices in all"
         )
+    check_run(cfg, locked=jax.process_index() != 0)
     try:
         os.makedirs(cfg.run_dir, exist_ok=True)
     except OSError as e:
