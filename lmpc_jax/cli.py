@@ -127,8 +127,8 @@ class Evaluate(_Episode):
         if self.tracks is None:
             return super().episode()
         from lmpc_jax.evaluate import check_seconds
-        from lmpc_jax.scenario import parse_push
         from lmpc_jax.stats import parse_random_tracks
+        from lmpc_jax.world.pushes import parse_push
 
         pushes = tuple(parse_push(s) for s in self.push)
         return parse_random_tracks(self.tracks), check_seconds(self.seconds), pushes

@@ -25,8 +25,8 @@ def bad_input_types() -> tuple[type[BaseException], ...]:
     """Exceptions that mean the user's input is wrong (exit 2, one line)."""
     from lmpc_jax.policy_file import PolicyFileError
     from lmpc_jax.robots import UnknownRobotError
-    from lmpc_jax.scenario import PushSpecError
     from lmpc_jax.terrain import TrackSpecError
+    from lmpc_jax.world.pushes import PushSpecError
 
     return (
         PolicyFileError,

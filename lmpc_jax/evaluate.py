@@ -116,10 +116,12 @@ def evaluate_mjx_batch(robot, params, tracks, seconds, pushes=None, seeds=None) 
     worlds = jax.tree_util.tree_map(jnp.asarray, mjx_worlds(tracks, pushes, seeds, env.nu))
     n_steps = int(round(seconds / env.dt))
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
-    run = jax.jit(
-        lambda p, w: episode.batched(env, p, w, n_steps, EVAL_METRICS, shared_params=True)
-    )
-    out = jax.device_get(run(p, worlds))
+    # the policy is a constant of the compiled episode (as it has always been here)
+    run = jax.jit(lambda w: episode.batched(env, p, w, n_steps, EVAL_METRICS, shared_params=True))
+    from lmpc_jax.progress import progress
+
+    progress(f"compiling and running the MJX episode of {robot.name} ({n} scenario(s))...")
+    out = jax.device_get(run(worlds))
     return [
         summary(
             robot,

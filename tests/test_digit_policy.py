@@ -9,7 +9,7 @@ from lmpc_jax import evaluate, policy_file, terrain
 from lmpc_jax.deploy import Runner
 from lmpc_jax.experiments.digit_slopes import walk
 from lmpc_jax.robots import get_robot
-from lmpc_jax.scenario import Push
+from lmpc_jax.world.pushes import Push
 
 ROBOT = get_robot("digit")
 POLICY = Path(__file__).resolve().parents[1] / "policies" / "digit_slopes.json"

@@ -8,9 +8,8 @@ import os
 
 import pytest
 
-from lmpc_jax.evaluate import evaluate, evaluate_mjx_batch
+from lmpc_jax.evaluate import evaluate
 from lmpc_jax.policy_file import load_policy, robot_of
-from lmpc_jax.terrain import parse_track
 from lmpc_jax.world.pushes import parse_push
 
 GOLDEN = json.load(open(os.path.join(os.path.dirname(__file__), "data", "golden_evaluate.json")))
@@ -40,22 +39,21 @@ def test_c_runtime_evaluations_are_unchanged(case):
     assert got == case["result"]
 
 
-@pytest.mark.parametrize("robot_name", ["rabbit", "digit"])
-def test_mjx_evaluations_are_unchanged(robot_name):
-    # one compiled batch per (robot, policy): each policy's scenarios run side by side
-    cases = [c for c in _cases("mjx") if c["policy"].startswith(robot_name)]
-    for name in sorted({c["policy"] for c in cases}):
-        robot, params = _load(name)
-        mine = [c for c in cases if c["policy"] == name]
-        for secs in sorted({c["seconds"] for c in mine}):
-            group = [c for c in mine if c["seconds"] == secs]
-            got = evaluate_mjx_batch(
-                robot,
-                params,
-                [parse_track(c["track"]) for c in group],
-                secs,
-                [tuple(parse_push(p) for p in c["pushes"]) for c in group],
-                [c["seed"] for c in group],
-            )
-            for c, g in zip(group, got, strict=True):
-                assert g == c["result"], (c["policy"], c["track"])
+#: MJX cases of the default suite (each compiles its own episode, as `lmpc evaluate`
+#: does); the others run with `pytest -m slow` (.ci/run runs both)
+FAST_MJX = {("rabbit_seed", "0:30"), ("digit_slopes", "0:1,15:6,0:5")}
+
+
+def _mjx_param(c):
+    fast = (c["policy"], c["track"]) in FAST_MJX
+    return pytest.param(c, id=f"{c['policy']}:{c['track']}", marks=() if fast else pytest.mark.slow)
+
+
+@pytest.mark.parametrize("case", [_mjx_param(c) for c in _cases("mjx")])
+def test_mjx_evaluations_are_unchanged(case):
+    # one scenario per compiled episode, exactly as `lmpc evaluate --backend mjx` runs it
+    # (batching scenarios changes float32 rounding, and a 20 s walk amplifies it)
+    robot, params = _load(case["policy"])
+    pushes = tuple(parse_push(p) for p in case["pushes"])
+    got = evaluate(robot, params, case["track"], case["seconds"], "mjx", pushes, case["seed"])
+    assert got == case["result"]

@@ -213,11 +213,6 @@ def test_randomize_validate_parses_or_refuses_in_one_line(spec):
         assert math.isfinite(low) and math.isfinite(high) and low <= high
 
 
-@pytest.mark.xfail(
-    reason="world.randomize.validate calls math.isfinite on an int too large for a float "
-    "(OverflowError, not RandomizeSpecError); the lead owns that file",
-    strict=False,
-)
 def test_randomize_validate_refuses_huge_integers_in_one_line():
     from lmpc_jax.world.randomize import RandomizeSpecError, validate
 

@@ -10,7 +10,7 @@ import pytest
 from lmpc_jax import deploy, policy, render, terrain
 from lmpc_jax.policy_file import save_policy
 from lmpc_jax.robots import get_robot
-from lmpc_jax.scenario import Push
+from lmpc_jax.world.pushes import Push
 
 ROBOT = get_robot("rabbit")
 TRACK = terrain.parse_track("0:0.5,10:2")

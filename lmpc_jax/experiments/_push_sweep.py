@@ -84,7 +84,7 @@ def sweep(robot, params, cfg: PushRecoveryConfig, simulate=None, log=print) -> d
     None: `fell_mujoco`. The grid: cfg's directions, forces, durations and phases, or the
     robot's (`default_*`: RobotSpec.experiments).
     """
-    from lmpc_jax.scenario import Push
+    from lmpc_jax.world.pushes import Push
 
     if simulate is None:
         simulate = fell_mujoco(robot, params)

@@ -91,7 +91,7 @@ class PushRecoveryConfig:
         from lmpc_jax import terrain
         from lmpc_jax.evaluate import BACKENDS
         from lmpc_jax.robots import get_robot
-        from lmpc_jax.scenario import MAX_PUSH_N
+        from lmpc_jax.world.pushes import MAX_PUSH_N
 
         get_robot(self.robot)
         if self.policy is not None:
@@ -211,7 +211,7 @@ def walks_mjx(robot, params, jobs) -> list[dict]:
 def run_paper_tests(robot, params, backends=("mujoco", "mjx"), log=print) -> list[dict]:
     """The paper's tests: fell, distance and extreme angles in each backend; deviations
     from the unpushed walk (CPU runtime traces)."""
-    from lmpc_jax.scenario import Push
+    from lmpc_jax.world.pushes import Push
 
     tests = paper_tests(robot)
     pushes = [(Push(t.t, t.fx, t.fy, t.dur),) for t in tests]

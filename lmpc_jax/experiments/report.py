@@ -151,7 +151,7 @@ def matched_push(
     recovered push of largest deviation. Returns (force, deviation deg, next_fell): whether
     the next force of `forces` made the robot fall."""
     from lmpc_jax.experiments.push_recovery import deviation
-    from lmpc_jax.scenario import Push
+    from lmpc_jax.world.pushes import Push
 
     (base,) = record_walks(robot, params, [("0:1", 10.0, ())])
     best = (0.0, 0.0, False)
@@ -185,7 +185,7 @@ def push_tests(robot, params) -> list:
 def pushes(robot, params) -> tuple[dict, dict]:
     """Figs. 4 / 5: the pushes' facts (by test name) and the traces (baselines, tests)."""
     from lmpc_jax.experiments.push_recovery import deviation, rounded
-    from lmpc_jax.scenario import Push
+    from lmpc_jax.world.pushes import Push
 
     planar = is_planar(robot)
     panels = {}  # one panel per push force; its durations overlaid

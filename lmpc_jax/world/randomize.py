@@ -71,7 +71,8 @@ def validate(spec: dict, source: str = "randomize spec") -> dict:
         f = FACTORS[key]
         ok = isinstance(rng, (list, tuple)) and len(rng) == 2
         ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in rng)
-        ok = ok and all(math.isfinite(v) for v in rng) and f.low <= rng[0] <= rng[1] <= f.high
+        ok = ok and all(abs(v) < 1e300 and math.isfinite(v) for v in rng)
+        ok = ok and f.low <= rng[0] <= rng[1] <= f.high
         if not ok:
             raise RandomizeSpecError(
                 f"{source}: {key}={rng!r:.60} must be [low, high] with {f.low:g} <= low <= "
@@ -92,17 +93,13 @@ def load(name_or_path) -> dict:
     if arg in PRESETS:
         text = resources.files("lmpc_jax.world").joinpath("presets", f"{arg}.json").read_text()
         return validate(json.loads(text), f"preset {arg!r}")
-    if not os.path.isfile(arg):
+    if not os.path.exists(arg):
         raise RandomizeSpecError(
             f"--randomize {arg!r:.80} is neither a preset ({', '.join(PRESETS)}) nor a JSON file"
         )
-    if os.path.getsize(arg) > MAX_SPEC_BYTES:
-        raise RandomizeSpecError(f"--randomize {arg!r:.80} is larger than 1 MB")
-    try:
-        with open(arg) as f:
-            doc = json.load(f)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise RandomizeSpecError(f"--randomize {arg!r:.80} is not valid JSON ({e})"[:300]) from None
+    from lmpc_jax.safeio import read_json
+
+    doc = read_json(arg, "--randomize", RandomizeSpecError, MAX_SPEC_BYTES)
     return validate(doc, f"--randomize {arg!r:.80}")
 
 
