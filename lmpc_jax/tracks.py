@@ -31,6 +31,13 @@ class TrackConfig:
     """start position along the track, relative to the beginning of the run-up (m)"""
     include_flat: bool = False
     """also train on flat ground (the paper does not)"""
+    random_tracks: str | None = None
+    """also train on random tracks 'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M' (a 1 m run-up,
+    then slopes and lengths uniform in the ranges; see lmpc_jax.stats), drawn with `seed`"""
+    random_count: int = 24
+    """how many random tracks join the pool (with random_tracks)"""
+    random_cover_s: float = 12.0
+    """random tracks cover a walk of this long at 2 m/s (s)"""
     seed: int = 0
 
     def __post_init__(self):
@@ -47,6 +54,14 @@ class TrackConfig:
                 raise ValueError(f"{name}={(lo, hi)!r} must be 0 < low <= high (m)")
         if self.variants < 1:
             raise ValueError(f"variants={self.variants!r} must be >= 1")
+        if self.random_tracks is not None:
+            from lmpc_jax.stats import parse_random_tracks
+
+            parse_random_tracks(self.random_tracks)
+            if not isinstance(self.random_count, int) or not 1 <= self.random_count <= 1000:
+                raise ValueError(f"random_count={self.random_count!r} must be in [1, 1000]")
+            if not 1.0 <= self.random_cover_s <= 600.0:
+                raise ValueError(f"random_cover_s={self.random_cover_s!r} must be in [1, 600] s")
 
 
 N_SEGMENTS = 5  # run-up, slope, plateau, slope, flat
@@ -74,12 +89,19 @@ def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
                 )
     if cfg.include_flat:
         tracks.append(terrain.Track(((0.0, 50.0),)))
+    if cfg.random_tracks is not None:
+        from lmpc_jax.stats import parse_random_tracks
+
+        spec = parse_random_tracks(cfg.random_tracks)
+        rng_r = np.random.default_rng([cfg.seed, 1])  # the TRAIN set (lmpc_jax.protocol)
+        tracks += [spec.sample(rng_r, cfg.random_cover_s) for _ in range(cfg.random_count)]
     return tracks
 
 
 def track_pool(cfg: TrackConfig) -> dict[str, np.ndarray]:
     """Stacked breakpoints (P, K+1) / (P, K) of the training tracks."""
-    return terrain.stack_tracks(training_tracks(cfg), N_SEGMENTS)
+    tracks = training_tracks(cfg)
+    return terrain.stack_tracks(tracks, max(N_SEGMENTS, *(len(t.segments) for t in tracks)))
 
 
 def sample_tracks(key, pool, shape, start_range):

@@ -41,6 +41,9 @@ class TrainConfig:
     ars: ARSConfig = ARSConfig()
     tracks: TrackConfig = TrackConfig()
     world: WorldConfig = WorldConfig()
+    init: str | None = None
+    """start from this exported policy (.json of the same robot: its gains, nominal action
+    and normalisation) instead of the behaviour's seed: fine-tuning"""
     randomize: str | None = None
     """randomised worlds in training: a preset (none, moderate, hard) or a JSON file of
     ranges (lmpc_jax.world.randomize); None: the nominal world"""
@@ -107,6 +110,14 @@ class TrainConfig:
         from lmpc_jax.world import randomize
 
         randomize.load(self.randomize)
+        if self.init is not None:
+            from lmpc_jax.policy_file import load_policy
+
+            pol = load_policy(self.init)
+            if pol.robot != robot.name:
+                raise ValueError(
+                    f"--init {self.init!r} is a policy of robot {pol.robot!r}, not {robot.name!r}"
+                )
 
 
 def _to_jsonable(obj):
@@ -219,7 +230,12 @@ def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
     from lmpc_jax import ars, policy
     from lmpc_jax.world import sample
 
-    seed = jax.tree_util.tree_map(jnp.asarray, policy.seed_params(robot))
+    start = policy.seed_params(robot)
+    if cfg.init is not None:
+        from lmpc_jax.policy_file import load_policy
+
+        start = load_policy(cfg.init).params
+    seed = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), start)
     k_stats, k_state = jax.random.split(key)
     n_steps = ars.n_episode_steps(env, cfg.ars)
     n = cfg.warmup_rollouts
