@@ -178,3 +178,22 @@ def test_training_worlds_carry_draws_shared_by_a_directions_pair():
         np.testing.assert_array_equal(v[: N * T], v[N * T : 2 * N * T], err_msg=k)
     no = sample.training_worlds(pool, (-1.0, 1.0), None, 4, keys, (3, 2))
     np.testing.assert_array_equal(np.asarray(no["track"]["x"]), np.asarray(w["track"]["x"]))
+
+
+def test_random_training_tracks_join_the_pool_from_the_training_seed():
+    cfg = tracks.TrackConfig(random_tracks="random:12:0.5:2", random_count=10)
+    pool = tracks.track_pool(cfg)
+    base = tracks.track_pool(tracks.TrackConfig())
+    assert pool["x"].shape[0] == base["x"].shape[0] + 10
+    slopes = np.degrees(pool["slope"][-10:])
+    assert np.all(np.abs(slopes) <= 12.0 + 1e-9) and np.any(np.abs(slopes) > 1.0)
+    np.testing.assert_array_equal(tracks.track_pool(cfg)["z"], pool["z"])  # reproducible
+    with pytest.raises(ValueError, match="random:"):
+        tracks.TrackConfig(random_tracks="random:x:1:2")
+
+
+def test_init_must_be_a_policy_of_the_same_robot():
+    from lmpc_jax.train import TrainConfig
+
+    with pytest.raises(ValueError, match="robot 'digit', not 'rabbit'"):
+        TrainConfig(robot="rabbit", init="policies/digit_slopes.json").validate()
