@@ -62,6 +62,10 @@ class TrainConfig:
     """continue the run in run_dir from its newest checkpoint"""
     export: str | None = None
     """also export the final policy to this path (e.g. policies/rabbit_slopes.json)"""
+    validation_episodes: int = 16
+    """episodes of the closing check: the seed and the final policy on held-out validation
+    worlds (random tracks up to the steepest training slope, the run's randomisation, the
+    TUNE seed of lmpc_jax.protocol); 0: none"""
     warmup_rollouts: int = 16
     """seed rollouts that initialise the observation statistics"""
     progress: bool = True
@@ -105,6 +109,9 @@ class TrainConfig:
             raise ValueError(
                 f"backend={self.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
             )
+        v = self.validation_episodes
+        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= 10000:
+            raise ValueError(f"validation_episodes={v!r} must be an integer in [0, 10000]")
         if self.warmup_rollouts < 1:
             raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
         from lmpc_jax.world import randomize
@@ -504,13 +511,44 @@ def _train_locked(cfg: TrainConfig, log):
     )
     if cfg.export:
         path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
-    log(summary(cfg, metrics_log.rows, path, time.time() - t_start))
+    check = None
+    if cfg.validation_episodes > 0 and jax.process_index() == 0:
+        from lmpc_jax import policy
+
+        seed_params = policy.seed_params(robot)
+        check = {
+            k: validation_check(cfg, robot, p)
+            for k, p in (("seed", seed_params), ("final", params))
+        }
+    log(summary(cfg, metrics_log.rows, path, time.time() - t_start, check))
     return state, path
 
 
-def summary(cfg: TrainConfig, rows: list[dict], policy_path: str, wall_s: float) -> str:
+def validation_check(cfg: TrainConfig, robot, params) -> dict:
+    """Success rate and mean distance of `params` on the run's validation worlds: held out
+    from training (the TUNE seed of lmpc_jax.protocol), random tracks up to the steepest
+    training slope with segments of 1-3 m, the run's randomisation, episodes of the
+    training length, MuJoCo C."""
+    from lmpc_jax import protocol
+    from lmpc_jax.stats import evaluate_many
+
+    slope = max([abs(s) for s in cfg.tracks.slopes_deg] + [0.0])
+    out = evaluate_many(
+        robot,
+        params,
+        cfg.validation_episodes,
+        protocol.tune_seed(),
+        cfg.ars.episode_seconds,
+        random_tracks=(slope, 1.0, 3.0),
+        randomize=cfg.randomize,
+    )
+    return {k: out[k] for k in ("success_rate", "success_ci95", "mean_distance_m", "episodes")}
+
+
+def summary(cfg: TrainConfig, rows: list[dict], policy_path: str, wall_s: float, check=None) -> str:
     """The closing lines of a training: the seed's (iteration 1) and the final iteration's
-    unperturbed policy (reward, distance, falls from metrics.jsonl), time, where things are."""
+    unperturbed policy (reward, distance, falls from metrics.jsonl), their success on the
+    held-out validation worlds (`check`, from `validation_check`), time, where things are."""
     lines = [f"trained {cfg.robot} in {wall_s:.0f} s: {cfg.run_dir}"]
     if rows:
         first, last = rows[0], rows[-1]
@@ -528,6 +566,19 @@ def summary(cfg: TrainConfig, rows: list[dict], policy_path: str, wall_s: float)
             f"  (unperturbed policy on {cfg.ars.tracks_per_direction} training track(s) per "
             f"iteration of {cfg.ars.episode_seconds:g} s)"
         )
+    if check:
+        n = check["seed"]["episodes"]
+        lines.append(
+            f"  validation ({n} held-out episodes of {cfg.ars.episode_seconds:g} s, random "
+            f"tracks, {cfg.randomize or 'nominal'} world):"
+        )
+        for k in ("seed", "final"):
+            c = check[k]
+            lo, hi = c["success_ci95"]
+            lines.append(
+                f"    {k:<6} success {c['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]   "
+                f"mean distance {c['mean_distance_m']:.2f} m"
+            )
     curves = os.path.join(cfg.run_dir, "metrics.csv")
     lines.append(f"  curves: {curves} (lmpc plot {cfg.run_dir} draws them)")
     lines.append(f"policy exported to {policy_path}")
