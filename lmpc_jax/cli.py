@@ -20,192 +20,28 @@ Errors end with one line on stderr, never a traceback, and one exit code scheme:
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import json
 import os
 import sys
-from typing import Literal
 
 from lmpc_jax import clikit, config_cli, safeio
+from lmpc_jax.commands import (  # noqa: F401  (the subcommands' configs)
+    Evaluate,
+    Experiment,
+    Export,
+    Plot,
+    Render,
+    View,
+    _Episode,
+    check_control_steps,
+)
 
 EXIT_BAD_INPUT = 2
 
 
 class BadInputError(Exception):
     pass
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class _Episode:
-    policy: str = clikit.positional(metavar="POLICY")
-    """exported policy (.json)"""
-    track: str
-    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
-    before and after; |slope| <= 35 deg"""
-    push: tuple[str, ...] = clikit.repeated()
-    """'t=2.0,fx=10,fy=0,dur=0.25': a world-frame force (N) on the torso from time t (s)
-    for dur seconds; t must be before the episode's end (a push that never acts is
-    refused)"""
-
-    def validate(self):
-        _, seconds, pushes = self.episode()
-        seed = getattr(self, "seed", None)
-        if seed is not None and seed < 0:
-            raise ValueError(f"--seed {seed} must be an integer >= 0 (or None: no offsets)")
-        for p in pushes:
-            if p.t >= seconds:
-                raise ValueError(
-                    f"--push t={p.t:g} starts at or after the episode's end (--seconds "
-                    f"{seconds:g}): it would never act"
-                )
-        if seconds < 1.0:  # fewer than one control step? (every robot's is < 1 s)
-            check_control_steps(self.policy, seconds)
-
-    def episode(self):
-        """(track, seconds, pushes) of the specs (their errors are bad input)."""
-        from lmpc_jax.evaluate import check_seconds
-        from lmpc_jax.terrain import parse_track
-        from lmpc_jax.world.pushes import parse_push
-
-        pushes = tuple(parse_push(s) for s in self.push)
-        return parse_track(self.track), check_seconds(self.seconds), pushes
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Evaluate(_Episode):
-    """Run a policy on a track and print its metrics; with --episodes N, N episodes in
-    seeded worlds, batched, and their statistics (lmpc_jax.stats)."""
-
-    track: str | None = None
-    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
-    before and after; |slope| <= 35 deg; give exactly one of --track and --tracks"""
-    tracks: str | None = None
-    """'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M' (with --episodes): each episode its own
-    track, a 1 m flat run-up then slopes uniform in +-SLOPE_MAX deg, lengths uniform in
-    [SEG_MIN, SEG_MAX] m"""
-    seconds: float
-    """simulated time (s)"""
-    backend: Literal["mujoco", "mjx"] = "mujoco"
-    """mujoco (MuJoCo C, numpy controller) or mjx (MuJoCo XLA, jitted)"""
-    seed: int | None = None
-    """seed of small initial joint offsets (None: none); with --episodes, of every
-    episode's world (None: 0)"""
-    episodes: int | None = None
-    """run N episodes (1..100000), episode i in its own world seeded by (seed, i), and
-    print their statistics: success rate (no fall) with its Wilson 95 % interval, mean
-    distance, falls (None: one run)"""
-    randomize: str | None = None
-    """with --episodes: randomised worlds, a preset (none, moderate, hard) or a JSON file
-    of ranges (lmpc_jax.world.randomize), each episode its own draw"""
-    json: bool = False
-    """print one JSON object"""
-
-    def validate(self):
-        if self.track is None and self.tracks is None:
-            raise ValueError(
-                "missing required option --track (or --tracks random:... with --episodes)"
-            )
-        if self.track is not None and self.tracks is not None:
-            raise ValueError("--track and --tracks are mutually exclusive; give one of them")
-        super().validate()
-        if self.tracks is not None and self.episodes is None:
-            raise ValueError(f"--tracks {self.tracks!r} needs --episodes N")
-        if self.randomize is not None:
-            if self.episodes is None:
-                raise ValueError(f"--randomize {self.randomize!r} needs --episodes N")
-            from lmpc_jax.world.randomize import load
-
-            load(self.randomize)
-        if self.episodes is not None:
-            from lmpc_jax.stats import check_episodes
-
-            check_episodes(self.episodes)
-
-    def episode(self):
-        """(track or stats.RandomTracks, seconds, pushes) of the specs."""
-        if self.tracks is None:
-            return super().episode()
-        from lmpc_jax.evaluate import check_seconds
-        from lmpc_jax.stats import parse_random_tracks
-        from lmpc_jax.world.pushes import parse_push
-
-        pushes = tuple(parse_push(s) for s in self.push)
-        return parse_random_tracks(self.tracks), check_seconds(self.seconds), pushes
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Render(_Episode):
-    """Render an episode (CPU runtime) to MP4 or GIF."""
-
-    seconds: float = 10.0
-    """simulated time (s)"""
-    out: str
-    """video file: .mp4 or .gif"""
-    fps: float = 25.0
-    """frames per second"""
-    width: int = 640
-    """pixels"""
-    height: int = 360
-    """pixels"""
-    seed: int | None = None
-    """seed of small initial joint offsets (None: none)"""
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class View(_Episode):
-    """Watch an episode in MuJoCo's viewer (desktop)."""
-
-    seconds: float = 20.0
-    """simulated time (s)"""
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Export:
-    """Export a run's newest checkpoint (or re-export a policy .json) as JSON or C99."""
-
-    run_dir: str = clikit.positional(metavar="RUN_DIR")
-    """a training run folder (with checkpoints/) or a policy .json"""
-    format: Literal["json", "c"] = "json"
-    """json: policies/<name>.json (+ .npz); c: a C99 header and source in the folder --out"""
-    out: str | None = None
-    """output path (json; None: policies/<name>.json) or folder (c; None: policies/<name>_c)"""
-    name: str | None = None
-    """policy name (None: the run folder's name, or the policy's)"""
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Plot:
-    """Training curves of a run (PNG)."""
-
-    run_dir: str = clikit.positional(metavar="RUN_DIR")
-    """a training run folder"""
-    out: str | None = None
-    """PNG path (None: RUN_DIR/curves.png)"""
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Experiment:
-    """Run an experiment, python -m lmpc_jax.experiments.NAME, from anywhere."""
-
-    name: str = clikit.positional(metavar="NAME")
-    """the experiment"""
-    args: tuple[str, ...] = clikit.remainder(metavar="OPTIONS")
-    """the experiment's own options (`lmpc experiment NAME --help` lists them)"""
-
-
-def check_control_steps(policy_path: str, seconds: float) -> None:
-    """ValueError (one line) if `seconds` is shorter than one control step of the policy's
-    robot (the episode would not run at all)."""
-    from lmpc_jax.policy_file import load_policy, robot_of
-
-    robot = robot_of(load_policy(policy_path))
-    dt = robot.control_dt(robot.load_model())
-    if seconds < dt:
-        raise ValueError(
-            f"--seconds {seconds:g} is shorter than one control step of {robot.name} "
-            f"({dt:g} s); give at least {dt:g}"
-        )
 
 
 def run_evaluate(cfg: Evaluate):

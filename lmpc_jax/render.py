@@ -17,88 +17,27 @@ MP4 needs an ffmpeg executable: the one inside the `imageio-ffmpeg` wheel
 
 from __future__ import annotations
 
-import importlib
 import math
 import os
-import shutil
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-#: OpenGL backends tried for offscreen rendering, in order
-HEADLESS_BACKENDS = ("egl", "osmesa")
-#: the Debian packages that provide each backend
-GL_PACKAGES = {"egl": "libegl1 libgl1-mesa-dri", "osmesa": "libosmesa6"}
+from lmpc_jax.glbackend import (  # noqa: F401  (re-exported)
+    GL_PACKAGES,
+    HEADLESS_BACKENDS,
+    RenderUnavailableError,
+    choose_gl_backend,
+)
+from lmpc_jax.video import find_ffmpeg, open_writer  # noqa: F401
+
 VIDEO_EXTENSIONS = (".mp4", ".gif")
 MAX_SIZE = 4096  # pixels; MuJoCo's offscreen buffer is sized to the request
 #: pushes are drawn with this length per newton (m/N), capped at PUSH_ARROW_MAX (m)
 PUSH_ARROW_M_PER_N = 0.02
 PUSH_ARROW_MAX = 1.2
-
-_PROBE = "import mujoco\nc = mujoco.GLContext(16, 16)\nc.make_current()\nc.free()\n"
-_chosen_backend: str | None = None
-#: MUJOCO_GL values MuJoCo accepts (the platform-specific ones included)
-_KNOWN_GL = ("egl", "osmesa", "glfw", "glx", "cgl", "wgl", "enable", "enabled", "on", "true", "1")
-
-
-class RenderUnavailableError(RuntimeError):
-    """No OpenGL backend (or no video encoder) is usable on this machine."""
-
-
-def _probe_backend(name: str, timeout: float = 60.0) -> bool:
-    """True if a fresh Python can make a MuJoCo GL context with MUJOCO_GL=name."""
-    env = {**os.environ, "MUJOCO_GL": name, "PYOPENGL_PLATFORM": name}
-    try:
-        r = subprocess.run(
-            [sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=timeout
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return r.returncode == 0
-
-
-def _apply_backend(name: str) -> None:
-    """Make MuJoCo in this process use backend `name` (reloading its GL module if MuJoCo
-    was imported earlier with another backend)."""
-    os.environ["MUJOCO_GL"] = name
-    if name in HEADLESS_BACKENDS:
-        os.environ.setdefault("PYOPENGL_PLATFORM", name)
-    mod = sys.modules.get("mujoco.rendering.classic.gl_context")
-    if mod is not None and getattr(mod, "_MUJOCO_GL", None) != name:
-        try:
-            importlib.reload(mod)
-        except Exception as e:  # e.g. an invalid MUJOCO_GL value
-            raise RenderUnavailableError(f"MUJOCO_GL={name!r} cannot be used: {e}") from None
-
-
-def choose_gl_backend() -> str:
-    """The OpenGL backend for offscreen rendering: MUJOCO_GL if set, else the first of
-    EGL, OSMesa that works here. Raises RenderUnavailableError naming what to install."""
-    global _chosen_backend
-    if _chosen_backend is not None:
-        return _chosen_backend
-    given = os.environ.get("MUJOCO_GL", "").strip().lower()
-    if given and given not in _KNOWN_GL:
-        raise RenderUnavailableError(
-            f"MUJOCO_GL={given!r} is not a MuJoCo GL backend; use egl or osmesa, or unset it"
-        )
-    if given:
-        _apply_backend(given)
-        _chosen_backend = given
-        return given
-    for name in HEADLESS_BACKENDS:
-        if _probe_backend(name):
-            _apply_backend(name)
-            _chosen_backend = name
-            return name
-    raise RenderUnavailableError(
-        "no headless OpenGL for MuJoCo: install EGL (Debian: apt-get install "
-        f"{GL_PACKAGES['egl']}) or OSMesa (Debian: apt-get install {GL_PACKAGES['osmesa']})"
-    )
-
 
 # ---------------------------------------------------------------------------------------
 # The episode
@@ -343,71 +282,6 @@ class FrameRenderer:
 # ---------------------------------------------------------------------------------------
 
 
-def find_ffmpeg() -> str | None:
-    """An ffmpeg executable: imageio-ffmpeg's bundled one, else ffmpeg on PATH."""
-    try:
-        import imageio_ffmpeg
-
-        return imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception:  # not installed, or its binary is missing for this platform
-        return shutil.which("ffmpeg")
-
-
-class _Mp4Writer:
-    """Streams RGB frames to ffmpeg (H.264, yuv420p: plays everywhere)."""
-
-    def __init__(self, path: str, width: int, height: int, fps: float):
-        exe = find_ffmpeg()
-        if exe is None:
-            raise RenderUnavailableError(
-                "MP4 needs ffmpeg: pip install 'lmpc-jax[render]' (imageio-ffmpeg) or "
-                "apt-get install ffmpeg; or write a .gif"
-            )
-        self.path = path
-        cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
-        cmd += ["-s", f"{width}x{height}", "-r", f"{fps:g}", "-i", "-"]
-        # yuv420p needs even sizes
-        cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-pix_fmt", "yuv420p"]
-        cmd += ["-crf", "23", "-movflags", "+faststart", path]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-
-    def write(self, frame: np.ndarray) -> None:
-        self.proc.stdin.write(np.ascontiguousarray(frame, np.uint8).tobytes())
-
-    def close(self) -> None:
-        self.proc.stdin.close()
-        err = self.proc.stderr.read().decode(errors="replace")
-        if self.proc.wait() != 0:
-            raise RuntimeError(f"ffmpeg failed writing {self.path}: {err.strip()[:300]}")
-
-
-class _GifWriter:
-    """Collects frames as palette images (1 byte per pixel) and writes an animated GIF."""
-
-    def __init__(self, path: str, fps: float):
-        self.path, self.frames = path, []
-        # GIF delays are in hundredths of a second
-        self.duration_ms = 10 * max(2, round(100.0 / fps))
-
-    def write(self, frame: np.ndarray) -> None:
-        from PIL import Image
-
-        self.frames.append(Image.fromarray(frame).quantize(colors=255))
-
-    def close(self) -> None:
-        if not self.frames:
-            raise RuntimeError("no frames to write")
-        first, rest = self.frames[0], self.frames[1:]
-        first.save(
-            self.path,
-            save_all=True,
-            append_images=rest,
-            duration=self.duration_ms,
-            loop=0,
-            optimize=False,
-        )
-
-
 def _check_out(path: str) -> str:
     ext = os.path.splitext(path)[1].lower()
     if ext not in VIDEO_EXTENSIONS:
@@ -443,7 +317,7 @@ def render_video(
     model = render_model(robot, track, width, height)
     fr = FrameRenderer(robot, model, track, pushes, width, height)
     ep = record_episode(robot, params, track, seconds, pushes, fps, model, joint_noise)
-    writer = _Mp4Writer(out, width, height, fps) if ext == ".mp4" else _GifWriter(out, fps)
+    writer = open_writer(out, ext, width, height, fps)
     n = 0
     try:
         for i in range(len(ep.t)):

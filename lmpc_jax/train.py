@@ -6,10 +6,7 @@ row per iteration), checkpoints/ (orbax), policy.json/.npz (the exported policy)
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import functools
-import io
 import json
 import math
 import os
@@ -20,6 +17,13 @@ import numpy as np
 
 from lmpc_jax.ars import ARSConfig
 from lmpc_jax.episode import resolve_backend
+from lmpc_jax.iteration import (  # noqa: F401  (re-exported: the training's parts)
+    make_iteration,
+    randomize_of,
+    seed_state,
+    seed_state_template,
+)
+from lmpc_jax.runlog import MetricsLog, summary, validation_check  # noqa: F401
 from lmpc_jax.tracks import TrackConfig
 from lmpc_jax.world.sample import WorldConfig
 
@@ -133,139 +137,6 @@ def _to_jsonable(obj):
     if isinstance(obj, (list, tuple)):
         return [_to_jsonable(x) for x in obj]
     return obj
-
-
-class MetricsLog:
-    """Append-only JSONL + CSV metrics; on resume, rows past the checkpoint are dropped."""
-
-    def __init__(self, run_dir: str, resume_from: int | None):
-        self.jsonl = os.path.join(run_dir, "metrics.jsonl")
-        self.csv = os.path.join(run_dir, "metrics.csv")
-        rows = []
-        if resume_from is not None and os.path.exists(self.jsonl):
-            with open(self.jsonl) as f:
-                for line in f:
-                    try:
-                        row = json.loads(line)
-                    except json.JSONDecodeError:
-                        break  # a torn last line from a killed run
-                    if row.get("iteration", 0) <= resume_from:
-                        rows.append(row)
-        self.rows = rows
-        self._rewrite()
-
-    def _rewrite(self):
-        from lmpc_jax.safeio import atomic_write
-
-        atomic_write(self.jsonl, "".join(json.dumps(r) + "\n" for r in self.rows))
-        self._write_csv()
-
-    def _write_csv(self):
-        from lmpc_jax.safeio import atomic_write
-
-        text = io.StringIO()
-        if self.rows:
-            w = csv.DictWriter(text, fieldnames=list(self.rows[0]), extrasaction="ignore")
-            w.writeheader()
-            w.writerows(self.rows)
-        atomic_write(self.csv, text.getvalue(), fsync=False)
-
-    def append(self, row: dict):
-        self.rows.append(row)
-        with open(self.jsonl, "a") as f:
-            f.write(json.dumps(row) + "\n")
-        self._write_csv()
-
-
-def randomize_of(cfg: TrainConfig, env):
-    """(spec, control dt, number of bodies) of the run's randomised worlds, or None."""
-    from lmpc_jax.world import randomize
-
-    spec = randomize.load(cfg.randomize)
-    return (spec, env.dt, int(env.model.nbody)) if spec else None
-
-
-def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
-    """The ARS iteration function (state, hyper) -> (state, metrics) for a backend.
-
-    mjx: the whole iteration is one jitted function. mujoco: the jitted `ask` and world
-    sampling, the episodes in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling
-    and update.
-    """
-    import jax
-
-    from lmpc_jax import ars
-
-    if backend == "mjx":
-        return jax.jit(functools.partial(ars.iteration, env, cfg.ars, sample_worlds, floor))
-    from lmpc_jax.episode.cpu import Episodes
-    from lmpc_jax.episode.metrics import TRAINING
-
-    cpu = Episodes(env.robot, env.model)
-    shape = (cfg.ars.n_directions + 1, cfg.ars.tracks_per_direction)
-
-    @jax.jit
-    def ask(state, hyper):
-        asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
-        return asked, pb, ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
-
-    tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
-    n_steps = ars.n_episode_steps(env, cfg.ars)
-
-    def step(state, hyper):
-        asked, pb, worlds = ask(state, hyper)
-        out = cpu.run(*jax.device_get((pb, worlds)), n_steps, metrics=TRAINING)
-        out = {
-            k: jax.numpy.asarray(v, jax.numpy.float32 if v.dtype.kind == "f" else None)
-            for k, v in out.items()
-        }
-        return tell(state, hyper, asked, out)
-
-    return step
-
-
-def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
-    """The seed policy with observation statistics from its own rollouts, as ARSState.
-
-    The statistics come from `cfg.warmup_rollouts` episodes of the seed (worlds without
-    pushes) on the chosen backend; the seed is then re-expressed in those units (its
-    actions are unchanged).
-    """
-    import jax
-    import jax.numpy as jnp
-
-    from lmpc_jax import ars, policy
-    from lmpc_jax.world import sample
-
-    start = policy.seed_params(robot)
-    if cfg.init is not None:
-        from lmpc_jax.policy_file import load_policy
-
-        start = load_policy(cfg.init).params
-    seed = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), start)
-    k_stats, k_state = jax.random.split(key)
-    n_steps = ars.n_episode_steps(env, cfg.ars)
-    n = cfg.warmup_rollouts
-    worlds_of = sample.sampler(pool, cfg.tracks.start_range_m, None, env.nu)
-    worlds = jax.jit(lambda k: worlds_of(tuple(jax.random.split(k)), (n,)))(k_stats)
-    pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in seed.items()}
-    if backend == "mjx":
-        from lmpc_jax.episode import mjx as episode
-
-        out = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))(pb, worlds)
-    else:
-        from lmpc_jax.episode.cpu import Episodes
-        from lmpc_jax.episode.metrics import TRAINING
-
-        out = Episodes(robot, env.model).run(
-            *jax.device_get((pb, worlds)), n_steps, metrics=TRAINING
-        )
-        out = {k: jnp.asarray(v) for k, v in out.items()}
-    stats = ars.stats_of(out, seed["mu"])
-    floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
-    params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
-    state = ars.init_state(params, k_state, cfg.lr, cfg.ars.optimizer)
-    return state.replace(obs_stats=stats)
 
 
 def _warn(msg):
@@ -522,71 +393,3 @@ def _train_locked(cfg: TrainConfig, log):
         }
     log(summary(cfg, metrics_log.rows, path, time.time() - t_start, check))
     return state, path
-
-
-def validation_check(cfg: TrainConfig, robot, params) -> dict:
-    """Success rate and mean distance of `params` on the run's validation worlds: held out
-    from training (the TUNE seed of lmpc_jax.protocol), random tracks up to the steepest
-    training slope with segments of 1-3 m, the run's randomisation, episodes of the
-    training length, MuJoCo C."""
-    from lmpc_jax import protocol
-    from lmpc_jax.stats import evaluate_many
-
-    slope = max([abs(s) for s in cfg.tracks.slopes_deg] + [0.0])
-    out = evaluate_many(
-        robot,
-        params,
-        cfg.validation_episodes,
-        protocol.tune_seed(),
-        cfg.ars.episode_seconds,
-        random_tracks=(slope, 1.0, 3.0),
-        randomize=cfg.randomize,
-    )
-    return {k: out[k] for k in ("success_rate", "success_ci95", "mean_distance_m", "episodes")}
-
-
-def summary(cfg: TrainConfig, rows: list[dict], policy_path: str, wall_s: float, check=None) -> str:
-    """The closing lines of a training: the seed's (iteration 1) and the final iteration's
-    unperturbed policy (reward, distance, falls from metrics.jsonl), their success on the
-    held-out validation worlds (`check`, from `validation_check`), time, where things are."""
-    lines = [f"trained {cfg.robot} in {wall_s:.0f} s: {cfg.run_dir}"]
-    if rows:
-        first, last = rows[0], rows[-1]
-
-        def line(label, r):
-            return (
-                f"  {label:<22} reward {r.get('reward_policy', float('nan')):9.1f}   "
-                f"distance {r.get('distance_policy', float('nan')):6.2f} m   "
-                f"falls {r.get('falls_policy', float('nan')):4.2f}"
-            )
-
-        lines.append(line("seed (iteration 1):", first))
-        lines.append(line(f"final (iteration {last['iteration']}):", last))
-        lines.append(
-            f"  (unperturbed policy on {cfg.ars.tracks_per_direction} training track(s) per "
-            f"iteration of {cfg.ars.episode_seconds:g} s)"
-        )
-    if check:
-        n = check["seed"]["episodes"]
-        lines.append(
-            f"  validation ({n} held-out episodes of {cfg.ars.episode_seconds:g} s, random "
-            f"tracks, {cfg.randomize or 'nominal'} world):"
-        )
-        for k in ("seed", "final"):
-            c = check[k]
-            lo, hi = c["success_ci95"]
-            lines.append(
-                f"    {k:<6} success {c['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]   "
-                f"mean distance {c['mean_distance_m']:.2f} m"
-            )
-    curves = os.path.join(cfg.run_dir, "metrics.csv")
-    lines.append(f"  curves: {curves} (lmpc plot {cfg.run_dir} draws them)")
-    lines.append(f"policy exported to {policy_path}")
-    return "\n".join(lines)
-
-
-def seed_state_template(robot, optimizer: str = "sgd"):
-    """The abstract ARSState of a training run of `robot` (for restoring checkpoints)."""
-    from lmpc_jax import ars, policy
-
-    return ars.state_template(policy.seed_params(robot), optimizer)

@@ -105,9 +105,11 @@ def test_overlay_writes_in_the_corner():
 
 
 def test_no_backend_names_the_packages(monkeypatch):
-    monkeypatch.setattr(render, "_chosen_backend", None)
+    from lmpc_jax import glbackend
+
+    monkeypatch.setattr(glbackend, "_chosen_backend", None)
     monkeypatch.delenv("MUJOCO_GL", raising=False)
-    monkeypatch.setattr(render, "_probe_backend", lambda name, timeout=60.0: False)
+    monkeypatch.setattr(glbackend, "_probe_backend", lambda name, timeout=60.0: False)
     with pytest.raises(render.RenderUnavailableError) as e:
         render.choose_gl_backend()
     msg = str(e.value)

@@ -1,0 +1,110 @@
+"""The parts of an ARS training that compute: the iteration function of a backend, the
+seed state (observation statistics from the seed's own episodes), the run's randomised
+worlds, and the abstract state that checkpoints restore into."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from lmpc_jax.train import TrainConfig
+
+import functools
+
+
+def randomize_of(cfg: TrainConfig, env):
+    """(spec, control dt, number of bodies) of the run's randomised worlds, or None."""
+    from lmpc_jax.world import randomize
+
+    spec = randomize.load(cfg.randomize)
+    return (spec, env.dt, int(env.model.nbody)) if spec else None
+
+
+def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
+    """The ARS iteration function (state, hyper) -> (state, metrics) for a backend.
+
+    mjx: the whole iteration is one jitted function. mujoco: the jitted `ask` and world
+    sampling, the episodes in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling
+    and update.
+    """
+    import jax
+
+    from lmpc_jax import ars
+
+    if backend == "mjx":
+        return jax.jit(functools.partial(ars.iteration, env, cfg.ars, sample_worlds, floor))
+    from lmpc_jax.episode.cpu import Episodes
+    from lmpc_jax.episode.metrics import TRAINING
+
+    cpu = Episodes(env.robot, env.model)
+    shape = (cfg.ars.n_directions + 1, cfg.ars.tracks_per_direction)
+
+    @jax.jit
+    def ask(state, hyper):
+        asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
+        return asked, pb, ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
+
+    tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
+    n_steps = ars.n_episode_steps(env, cfg.ars)
+
+    def step(state, hyper):
+        asked, pb, worlds = ask(state, hyper)
+        out = cpu.run(*jax.device_get((pb, worlds)), n_steps, metrics=TRAINING)
+        out = {
+            k: jax.numpy.asarray(v, jax.numpy.float32 if v.dtype.kind == "f" else None)
+            for k, v in out.items()
+        }
+        return tell(state, hyper, asked, out)
+
+    return step
+
+
+def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
+    """The seed policy with observation statistics from its own rollouts, as ARSState.
+
+    The statistics come from `cfg.warmup_rollouts` episodes of the seed (worlds without
+    pushes) on the chosen backend; the seed is then re-expressed in those units (its
+    actions are unchanged).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars, policy
+    from lmpc_jax.world import sample
+
+    start = policy.seed_params(robot)
+    if cfg.init is not None:
+        from lmpc_jax.policy_file import load_policy
+
+        start = load_policy(cfg.init).params
+    seed = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), start)
+    k_stats, k_state = jax.random.split(key)
+    n_steps = ars.n_episode_steps(env, cfg.ars)
+    n = cfg.warmup_rollouts
+    worlds_of = sample.sampler(pool, cfg.tracks.start_range_m, None, env.nu)
+    worlds = jax.jit(lambda k: worlds_of(tuple(jax.random.split(k)), (n,)))(k_stats)
+    pb = {k: jnp.broadcast_to(v, (n,) + v.shape) for k, v in seed.items()}
+    if backend == "mjx":
+        from lmpc_jax.episode import mjx as episode
+
+        out = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))(pb, worlds)
+    else:
+        from lmpc_jax.episode.cpu import Episodes
+        from lmpc_jax.episode.metrics import TRAINING
+
+        out = Episodes(robot, env.model).run(
+            *jax.device_get((pb, worlds)), n_steps, metrics=TRAINING
+        )
+        out = {k: jnp.asarray(v) for k, v in out.items()}
+    stats = ars.stats_of(out, seed["mu"])
+    floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
+    params = ars.renormalise(seed, stats.mean, stats.std(floor), preserve=True)
+    state = ars.init_state(params, k_state, cfg.lr, cfg.ars.optimizer)
+    return state.replace(obs_stats=stats)
+
+
+def seed_state_template(robot, optimizer: str = "sgd"):
+    """The abstract ARSState of a training run of `robot` (for restoring checkpoints)."""
+    from lmpc_jax import ars, policy
+
+    return ars.state_template(policy.seed_params(robot), optimizer)
