@@ -74,6 +74,7 @@ def test_auto_backend_on_cpu_is_mujoco():
         resolve_backend("gpu")
 
 
+@pytest.mark.slow  # brax compatibility (about 45 s on 2 quiet cores): .ci/run runs it
 def test_brax_ars_runs_on_our_environment():
     from brax.training.agents.ars import train as brax_ars
 

@@ -43,7 +43,7 @@ def test_c_runtime_evaluations_are_unchanged(case):
 
 #: MJX cases of the default suite (each compiles its own episode, as `lmpc evaluate`
 #: does); the others run with `pytest -m slow` (.ci/run runs both)
-FAST_MJX = {("rabbit_seed", "0:30"), ("digit_slopes", "0:1,15:6,0:5")}
+FAST_MJX = {("rabbit_seed", "0:30")}
 
 
 def _mjx_param(c):

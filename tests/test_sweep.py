@@ -4,11 +4,13 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 NOTEBOOK = os.path.join(HERE, "..", "experiments", "sweep.ipynb")
 
 
+@pytest.mark.slow  # executes the notebook (about 25 s): .ci/run runs it
 def test_sweep_notebook_executes(tmp_path, monkeypatch):
     monkeypatch.setenv("LMPC_SWEEP_SMALL", "1")
     out = tmp_path / "curves.png"
