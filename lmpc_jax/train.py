@@ -66,7 +66,7 @@ class TrainConfig:
     """continue the run in run_dir from its newest checkpoint"""
     export: str | None = None
     """also export the final policy to this path (e.g. policies/rabbit_slopes.json)"""
-    validation_episodes: int = 16
+    validation_episodes: int = 32
     """episodes of the closing check: the seed and the final policy on held-out validation
     worlds (random tracks up to the steepest training slope, the run's randomisation, the
     TUNE seed of lmpc_jax.protocol); 0: none"""

@@ -94,6 +94,7 @@ def test_brax_ars_runs_on_our_environment():
     assert float(metrics["eval/episode_distance"]) > 0.0
 
 
+@pytest.mark.slow  # two processes compile MJX (about 25 s quiet): .ci/run runs it
 def test_sharded_iteration_matches_one_device(tmp_path):
     # two forced CPU devices in a subprocess (XLA flags must be set before jax starts)
     import subprocess

@@ -32,6 +32,7 @@ def test_torso_within_3_deg_on_15_deg(params, track):
     assert w["max_abs_pitch_deg_after_1s"] < 3.0
 
 
+@pytest.mark.slow  # compiles Digit's MJX episode (about 30 s quiet): .ci/run runs it
 def test_recovers_the_issues_pushes_in_both_backends(params):
     runner = Runner(ROBOT, params)
     for p in PUSHES:

@@ -43,7 +43,7 @@ def test_c_runtime_evaluations_are_unchanged(case):
 
 #: MJX cases of the default suite (each compiles its own episode, as `lmpc evaluate`
 #: does); the others run with `pytest -m slow` (.ci/run runs both)
-FAST_MJX = {("rabbit_seed", "0:30")}
+FAST_MJX: set = set()  # every golden MJX case is in the slow set (one compile each)
 
 
 def _mjx_param(c):
