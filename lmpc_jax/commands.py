@@ -15,12 +15,16 @@ class _Episode:
     policy: str = clikit.positional(metavar="POLICY")
     """exported policy (.json)"""
     track: str
-    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
-    before and after; |slope| <= 35 deg"""
+    """'slope_deg:length_m[:roll_deg],...' segments from x = 0 (positive slopes rise in +x,
+    roll > 0: +y side higher), 'stairs:n:rise_m:run_m', 'rough:length_m:amplitude_m:seed';
+    flat before and after; |slope| <= 35 deg"""
     push: tuple[str, ...] = clikit.repeated()
     """'t=2.0,fx=10,fy=0,dur=0.25': a world-frame force (N) on the torso from time t (s)
     for dur seconds; t must be before the episode's end (a push that never acts is
     refused)"""
+    start_x: float = 0.0
+    """where the robot starts (m along x from the track's beginning; negative: on the flat
+    before it, at most 20 m; at most the track's end)"""
 
     def validate(self):
         _, seconds, pushes = self.episode()
@@ -43,7 +47,10 @@ class _Episode:
         from lmpc_jax.world.pushes import parse_push
 
         pushes = tuple(parse_push(s) for s in self.push)
-        return parse_track(self.track), check_seconds(self.seconds), pushes
+        track = parse_track(self.track)
+        if self.start_x != 0.0:
+            track = track.starting_at(self.start_x)
+        return track, check_seconds(self.seconds), pushes
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -52,8 +59,9 @@ class Evaluate(_Episode):
     seeded worlds, batched, and their statistics (lmpc_jax.stats)."""
 
     track: str | None = None
-    """'slope_deg:length_m,...' segments from x = 0 (positive slopes rise in +x), flat
-    before and after; |slope| <= 35 deg; give exactly one of --track and --tracks"""
+    """'slope_deg:length_m[:roll_deg],...' segments from x = 0 (positive slopes rise in +x,
+    roll > 0: +y side higher), 'stairs:n:rise_m:run_m', 'rough:length_m:amplitude_m:seed';
+    flat before and after; |slope| <= 35 deg; give exactly one of --track and --tracks"""
     tracks: str | None = None
     """'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M' (with --episodes): each episode its own
     track, a 1 m flat run-up then slopes uniform in +-SLOPE_MAX deg, lengths uniform in
@@ -105,6 +113,8 @@ class Evaluate(_Episode):
         from lmpc_jax.world.pushes import parse_push
 
         pushes = tuple(parse_push(s) for s in self.push)
+        if self.start_x != 0.0:
+            raise ValueError(f"--start-x {self.start_x:g} needs --track (not --tracks)")
         return parse_random_tracks(self.tracks), check_seconds(self.seconds), pushes
 
 

@@ -1,23 +1,26 @@
-"""Terrain tracks: piecewise-planar slopes along x, as arrays the controller and physics share.
+"""Terrain tracks: piecewise-planar ground along x, as arrays the controller and physics share.
 
 A track is a sequence of segments ``(slope_deg, length_m)`` starting at x = 0, z = 0, flat
-before x = 0 and after the last segment. Positive slopes rise in +x (incline).
+before x = 0 and after the last segment. Positive slopes rise in +x (incline). A segment
+may carry a cross-slope (`Track.rolls`, deg; positive: the +y side is higher), and a
+*riser* is a vertical segment (slope exactly +-90 deg, length = its rise): stairs are
+risers and flat treads, rough ground is short facets (see `parse_track` for the spec).
 
-Contact model: each foot touches its own *support patch*, a plane geom on a mocap body
-that is placed, every physics substep, on the track's tangent plane under that foot
-(for flat soles spanning a kink, the plane the sole rests on: `support_plane`).
-For point feet on a piecewise-planar track this is the track itself (up to the foot
-radius at a kink), costs one plane contact per foot whatever the track's length, and
-lets one compiled model simulate any number of different tracks at once: a track is
-data (breakpoint arrays), not model geometry. Rendering models add the track's boxes
-as visual-only geoms (`add_track_visual`).
+Contact model (`lmpc_jax.world`): either each foot touches its own *support patch*, a
+plane geom on a mocap body placed, every physics substep, on the track's tangent plane
+under that foot (for flat soles spanning a kink, the plane the sole rests on:
+`support_plane`); or the track's real segments as a sliding window of mocap boxes
+(`world/terrain_window.py`) that every body collides with. Either way one compiled model
+simulates any number of different tracks at once: a track is data (breakpoint arrays),
+not model geometry. Rendering models add the track's boxes as visual-only geoms
+(`add_track_visual`); `add_track_collision` compiles them as static collision boxes.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,10 +29,28 @@ from lmpc_jax._xp import namespace
 #: largest slope a track may have (deg); beyond this the support-plane model and the
 #: gait constants are meaningless (and a 45 deg face is a wall for these robots).
 MAX_SLOPE_DEG = 35.0
+#: largest cross-slope (roll) of a segment (deg)
+MAX_ROLL_DEG = 25.0
+#: largest stair rise (m); terrain boxes are thicker than this (world/terrain_window.py)
+MAX_RISE_M = 0.3
+#: tread length range of stairs (m)
+MIN_RUN_M, MAX_RUN_M = 0.05, 10.0
+#: most steps of one stairs item
+MAX_STEPS = 100
+#: largest amplitude of rough ground (m)
+MAX_ROUGH_M = 0.1
+#: horizontal length of one rough-ground facet (m)
+ROUGH_FACET_M = 0.25
+#: how far before a track's beginning (m) the robot may start (--start-x)
+MAX_START_BEFORE_M = 20.0
 #: largest total length of a track's segments (m).
 MAX_TRACK_LENGTH_M = 1000.0
-#: most segments a track may have.
+#: most comma-separated items of a track spec (and segments of a plain slope track).
 MAX_SEGMENTS = 64
+#: most segments a track may have once stairs and rough ground are expanded
+MAX_PIECES = 1024
+#: the slope (deg) of a riser
+RISER_DEG = 90.0
 
 
 class TrackSpecError(ValueError):
@@ -38,40 +59,113 @@ class TrackSpecError(ValueError):
 
 @dataclass(frozen=True)
 class Track:
-    """A terrain track: segments of (slope_deg, length_m) from x = 0; flat beyond."""
+    """A terrain track: segments of (slope_deg, length_m) from x = 0; flat beyond.
+
+    rolls: each segment's cross-slope (deg, +y side higher), empty for none. A segment
+    of slope exactly +-90 deg is a riser (vertical, length = rise). source: the spec the
+    track was parsed from (kept for `spec`).
+    """
 
     segments: tuple[tuple[float, float], ...]
+    rolls: tuple[float, ...] = ()
+    source: str | None = field(default=None, compare=False)
+    #: where the robot starts (m along x from the track's beginning); the breakpoints are
+    #: shifted by -start_x, as the robot always starts at x = 0
+    start_x: float = 0.0
 
     def __post_init__(self):
-        validate_segments(self.segments)
+        validate_segments(self.segments, self.rolls)
+        lo, hi = -MAX_START_BEFORE_M, self.end_x
+        x = self.start_x
+        if not (isinstance(x, (int, float)) and math.isfinite(x) and lo <= x <= hi):
+            raise TrackSpecError(
+                f"--start-x {x!r} is not allowed on this track; use {lo:g} <= X <= {hi:g} m "
+                "(from the flat before it to the track's end)"
+            )
+
+    @property
+    def end_x(self) -> float:
+        """Horizontal extent (m) of the segments from the track's beginning."""
+        return float(
+            sum(
+                0.0 if abs(s) == RISER_DEG else L * math.cos(math.radians(s))
+                for s, L in self.segments
+            )
+        )
+
+    def starting_at(self, start_x: float) -> Track:
+        """The same track with the robot starting at start_x (m, validated)."""
+        return Track(self.segments, self.rolls, self.source, float(start_x))
 
     @property
     def length(self) -> float:
         return float(sum(L for _, L in self.segments))
 
+    @property
+    def has_roll(self) -> bool:
+        return any(r != 0.0 for r in self.rolls)
+
     def spec(self) -> str:
-        return ",".join(f"{s:g}:{L:g}" for s, L in self.segments)
+        """A spec that parses back to this track (the parsed one if it has a source)."""
+        if self.source is not None:
+            return self.source
+        rolls = self.rolls or (0.0,) * len(self.segments)
+        parts, i = [], 0
+        while i < len(self.segments):
+            s, L = self.segments[i]
+            if abs(s) == RISER_DEG:  # a riser and the tread after it: one stairs step
+                rise = math.copysign(L, s)
+                nxt = self.segments[i + 1] if i + 1 < len(self.segments) else None
+                if nxt is not None and nxt[0] == 0.0 and MIN_RUN_M <= nxt[1] <= MAX_RUN_M:
+                    parts.append(f"stairs:1:{rise:.17g}:{nxt[1]:.17g}")
+                    i += 2
+                    continue
+                parts.append(f"stairs:1:{rise:.17g}:{MIN_RUN_M:g}")  # cannot happen from specs
+                i += 1
+                continue
+            r = rolls[i]
+            parts.append(f"{s:g}:{L:g}" if r == 0.0 else f"{s:g}:{L:g}:{r:g}")
+            i += 1
+        return ",".join(parts)
 
 
-def validate_segments(segments) -> None:
+def validate_segments(segments, rolls=()) -> None:
     if len(segments) == 0:
         raise TrackSpecError("a track needs at least one segment 'slope_deg:length_m'")
-    if len(segments) > MAX_SEGMENTS:
-        raise TrackSpecError(f"a track has at most {MAX_SEGMENTS} segments, got {len(segments)}")
+    if len(segments) > MAX_PIECES:
+        raise TrackSpecError(
+            f"a track has at most {MAX_PIECES} segments (stairs and rough ground expanded), "
+            f"got {len(segments)}"
+        )
+    if rolls and len(rolls) != len(segments):
+        raise TrackSpecError(f"rolls has {len(rolls)} entries for {len(segments)} segments")
     total = 0.0
     for i, seg in enumerate(segments):
         if len(seg) != 2:
             raise TrackSpecError(f"segment {i} must be (slope_deg, length_m), got {seg!r}")
         s, L = float(seg[0]), float(seg[1])
-        if not math.isfinite(s) or abs(s) > MAX_SLOPE_DEG:
+        riser = abs(s) == RISER_DEG
+        if not riser and (not math.isfinite(s) or abs(s) > MAX_SLOPE_DEG):
             raise TrackSpecError(
                 f"segment {i}: slope {seg[0]!r} deg is not allowed; use a finite slope "
-                f"within +-{MAX_SLOPE_DEG:g} deg"
+                f"within +-{MAX_SLOPE_DEG:g} deg (vertical steps: 'stairs:n:rise_m:run_m')"
             )
         if not math.isfinite(L) or L <= 0:
             raise TrackSpecError(
                 f"segment {i}: length {seg[1]!r} m is not allowed; use a finite length > 0"
             )
+        if riser and L > MAX_RISE_M:
+            raise TrackSpecError(
+                f"segment {i}: a riser of {L!r} m is not allowed; rises are at most "
+                f"{MAX_RISE_M:g} m"
+            )
+        if rolls:
+            r = float(rolls[i])
+            if not math.isfinite(r) or abs(r) > MAX_ROLL_DEG or (riser and r != 0.0):
+                raise TrackSpecError(
+                    f"segment {i}: roll {rolls[i]!r} deg is not allowed; use a finite roll "
+                    f"within +-{MAX_ROLL_DEG:g} deg (none on risers)"
+                )
         total += L
     if total > MAX_TRACK_LENGTH_M:
         raise TrackSpecError(
@@ -80,36 +174,130 @@ def validate_segments(segments) -> None:
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_INT = r"[+]?\d+"
+_W = r"[ \t]*"
 # ASCII only: Python's \d and float() also take other scripts' digits ("１３:４")
-_SEG_RE = re.compile(rf"^[ \t]*({_NUM})[ \t]*:[ \t]*({_NUM})[ \t]*$", re.ASCII)
+_SEG_RE = re.compile(rf"^{_W}({_NUM}){_W}:{_W}({_NUM}){_W}(?::{_W}({_NUM}){_W})?$", re.ASCII)
+_STAIRS_RE = re.compile(
+    rf"^{_W}stairs{_W}:{_W}({_INT}){_W}:{_W}({_NUM}){_W}:{_W}({_NUM}){_W}$", re.ASCII
+)
+_ROUGH_RE = re.compile(
+    rf"^{_W}rough{_W}:{_W}({_NUM}){_W}:{_W}({_NUM}){_W}:{_W}({_INT}){_W}$", re.ASCII
+)
+TRACK_HELP = (
+    "expected comma-separated 'slope_deg:length_m[:roll_deg]', 'stairs:n:rise_m:run_m' or "
+    "'rough:length_m:amplitude_m:seed' (ASCII numbers), e.g. '0:2,13:4:5,stairs:10:0.04:0.3'"
+)
+
+
+def stairs_segments(n: int, rise: float, run: float, where: str = "stairs"):
+    """n steps of a riser of `rise` (m, negative: down) and a flat tread of `run` (m)."""
+    if not 1 <= n <= MAX_STEPS:
+        raise TrackSpecError(f"{where}: {n!r} steps is not allowed; use 1..{MAX_STEPS}")
+    if not (math.isfinite(rise) and 0.0 < abs(rise) <= MAX_RISE_M):
+        raise TrackSpecError(
+            f"{where}: rise {rise!r} m is not allowed; use 0 < |rise| <= {MAX_RISE_M:g} m "
+            "(negative: down)"
+        )
+    if not (math.isfinite(run) and MIN_RUN_M <= run <= MAX_RUN_M):
+        raise TrackSpecError(
+            f"{where}: run {run!r} m is not allowed; use {MIN_RUN_M:g}..{MAX_RUN_M:g} m"
+        )
+    riser = (math.copysign(RISER_DEG, rise), abs(rise))
+    return [riser, (0.0, run)] * n
+
+
+def rough_segments(length: float, amplitude: float, seed: int, where: str = "rough"):
+    """Uneven ground: facets of ROUGH_FACET_M (m, horizontal) whose ends are at heights
+    uniform in +-amplitude (m) about the start height, drawn from default_rng(seed); it
+    starts and ends at the start height. Deterministic from (length, amplitude, seed)."""
+    if not (math.isfinite(length) and ROUGH_FACET_M <= length <= MAX_TRACK_LENGTH_M):
+        raise TrackSpecError(
+            f"{where}: length {length!r} m is not allowed; use "
+            f"{ROUGH_FACET_M:g}..{MAX_TRACK_LENGTH_M:g} m"
+        )
+    if not (math.isfinite(amplitude) and 0.0 <= amplitude <= MAX_ROUGH_M):
+        raise TrackSpecError(
+            f"{where}: amplitude {amplitude!r} m is not allowed; use 0..{MAX_ROUGH_M:g} m"
+        )
+    if not 0 <= seed < 2**63:
+        raise TrackSpecError(f"{where}: seed {seed!r} is not allowed; use 0..2^63-1")
+    n = max(1, int(round(length / ROUGH_FACET_M)))
+    amplitude = abs(amplitude)  # '-0'
+    z = np.random.default_rng(seed).uniform(-amplitude, amplitude, n + 1)
+    z[0] = z[-1] = 0.0
+    dx = length / n
+    return [
+        (math.degrees(math.atan2(z[i + 1] - z[i], dx)), math.hypot(dx, z[i + 1] - z[i]))
+        for i in range(n)
+    ]
 
 
 def parse_track(spec: str) -> Track:
-    """Parse ``"0:2,13:4,0:3,-13:4,0:3"`` (slope_deg:length_m, comma-separated)."""
+    """Parse a track spec: comma-separated items, each one of
+
+    - ``slope_deg:length_m`` (e.g. ``13:4``), ``slope_deg:length_m:roll_deg`` (a cross-
+      slope, roll > 0: the +y side higher);
+    - ``stairs:n:rise_m:run_m``: n steps of vertical risers and flat treads (rise < 0: down);
+    - ``rough:length_m:amplitude_m:seed``: uneven ground, deterministic from the seed.
+
+    Raises TrackSpecError with one line naming the bad item and what is allowed.
+    """
     if not isinstance(spec, str) or not spec.strip():
-        raise TrackSpecError(
-            f"track spec {spec!r} is empty; expected 'slope_deg:length_m,...' e.g. '0:2,13:4,0:3'"
-        )
+        raise TrackSpecError(f"track spec {spec!r} is empty; {TRACK_HELP}")
     if spec.count(",") >= MAX_SEGMENTS:
         raise TrackSpecError(
             f"a track has at most {MAX_SEGMENTS} segments, got {spec.count(',') + 1}"
         )
-    segments = []
+    segments, rolls = [], []
     for i, part in enumerate(spec.split(",")):
+        where = f"track segment {i} {part[:40]!r}"
         m = _SEG_RE.match(part)
-        if m is None:
+        if m is not None:
+            s, L = float(m.group(1)), float(m.group(2))
+            if abs(s) == RISER_DEG:
+                raise TrackSpecError(
+                    f"{where}: slope {s:g} deg is not allowed; use a finite slope within "
+                    f"+-{MAX_SLOPE_DEG:g} deg (vertical steps: 'stairs:n:rise_m:run_m')"
+                )
+            segments.append((s, L))
+            rolls.append(float(m.group(3)) if m.group(3) is not None else 0.0)
+            continue
+        m = _STAIRS_RE.match(part)
+        if m is not None:
+            n = int(m.group(1))
+            if n > MAX_STEPS:
+                raise TrackSpecError(f"{where}: {n} steps is not allowed; use 1..{MAX_STEPS}")
+            new = stairs_segments(n, float(m.group(2)), float(m.group(3)), where)
+        else:
+            m = _ROUGH_RE.match(part)
+            if m is None:
+                raise TrackSpecError(f"{where} is malformed; {TRACK_HELP}")
+            seed = int(m.group(3)) if len(m.group(3)) <= 19 else 2**63
+            new = rough_segments(float(m.group(1)), float(m.group(2)), seed, where)
+        segments += new
+        rolls += [0.0] * len(new)
+        if len(segments) > MAX_PIECES:
             raise TrackSpecError(
-                f"track segment {i} {part[:40]!r} is malformed; expected 'slope_deg:length_m' "
-                "with numbers (ASCII digits), e.g. '13:4'"
+                f"a track has at most {MAX_PIECES} segments once stairs and rough ground are "
+                f"expanded, got more at item {i}"
             )
-        segments.append((float(m.group(1)), float(m.group(2))))
-    return Track(tuple(segments))
+    has_roll = any(r != 0.0 for r in rolls)
+    return Track(tuple(segments), tuple(rolls) if has_roll else (), source=spec.strip())
+
+
+def shifted(track_bp, start_x: float):
+    """The breakpoints of a track with the robot starting at `start_x` (m along the track):
+    the track shifted by -start_x (the robot always starts at x = 0)."""
+    return {**track_bp, "x": track_bp["x"] - start_x}
 
 
 def breakpoints(track: Track, n_segments: int | None = None) -> dict[str, np.ndarray]:
     """Breakpoint arrays of a track, padded with zero-length flat segments.
 
-    Returns ``{"x": (K+1,), "z": (K+1,), "slope": (K,)}`` in metres and radians.
+    Returns ``{"x": (K+1,), "z": (K+1,), "slope": (K,)}`` in metres and radians, plus
+    ``"roll": (K,)`` (rad) for a track with cross-slopes. A riser is a segment with
+    x[i+1] == x[i] exactly (slope +-pi/2).
     """
     segs = list(track.segments)
     k = len(segs) if n_segments is None else n_segments
@@ -120,24 +308,33 @@ def breakpoints(track: Track, n_segments: int | None = None) -> dict[str, np.nda
     slope = []
     for s_deg, L in segs:
         a = math.radians(s_deg)
-        x.append(x[-1] + L * math.cos(a))
-        z.append(z[-1] + L * math.sin(a))
+        riser = abs(s_deg) == RISER_DEG
+        x.append(x[-1] if riser else x[-1] + L * math.cos(a))
+        z.append(z[-1] + math.copysign(L, s_deg) if riser else z[-1] + L * math.sin(a))
         slope.append(a)
     while len(slope) < k:
         x.append(x[-1])
         z.append(z[-1])
         slope.append(0.0)
-    return {
+    if track.start_x != 0.0:
+        x = [v - track.start_x for v in x]
+    out = {
         "x": np.asarray(x, np.float64),
         "z": np.asarray(z, np.float64),
         "slope": np.asarray(slope, np.float64),
     }
+    if track.has_roll:
+        roll = [math.radians(r) for r in track.rolls] + [0.0] * (k - len(segs))
+        out["roll"] = np.asarray(roll, np.float64)
+    return out
 
 
 def stack_tracks(tracks, n_segments: int | None = None) -> dict[str, np.ndarray]:
     """Breakpoints of several tracks padded to a common segment count, stacked on axis 0."""
     k = max(len(t.segments) for t in tracks) if n_segments is None else n_segments
     bps = [breakpoints(t, k) for t in tracks]
+    if any("roll" in b for b in bps):  # one pytree structure for the batch
+        bps = [b if "roll" in b else {**b, "roll": np.zeros(k)} for b in bps]
     return {name: np.stack([b[name] for b in bps]) for name in bps[0]}
 
 
@@ -210,9 +407,39 @@ def patch_pose(track_bp, x):
     a = slope_at(track_bp, x)
     zeros = xp.zeros_like(z)
     pos = xp.stack([x, zeros, z], axis=-1)
-    # rising in +x is a rotation of -a about +y
-    quat = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
-    return pos, quat
+    return pos, plane_quat(a, roll_at(track_bp, x) if "roll" in track_bp else None)
+
+
+def plane_quat(pitch, roll=None):
+    """(w, x, y, z) rotation (..., 4) of a z-up plane onto a segment of `pitch` (rad,
+    rising in +x: a rotation of -pitch about +y) and cross-slope `roll` (rad, +y side
+    higher: a rotation of +roll about the segment's own x axis); roll None: no roll."""
+    xp = namespace(pitch)
+    c1, s1 = xp.cos(-pitch / 2), xp.sin(-pitch / 2)
+    zeros = xp.zeros_like(c1)
+    if roll is None:
+        return xp.stack([c1, zeros, s1, zeros], axis=-1)
+    c2, s2 = xp.cos(roll / 2), xp.sin(roll / 2)
+    return xp.stack([c1 * c2, c1 * s2, s1 * c2, -s1 * s2], axis=-1)
+
+
+def roll_at(track_bp, x):
+    """Cross-slope (rad, +y side higher) of the segment under x; 0 outside the track and
+    on tracks without rolls."""
+    xp = namespace(track_bp["x"], x)
+    if "roll" not in track_bp:
+        return xp.zeros_like(xp.asarray(x, dtype=track_bp["x"].dtype))
+    return slope_at({**track_bp, "slope": track_bp["roll"]}, x)
+
+
+def surface_height(track_bp, x, y, pitch, z_line):
+    """Height (m) at (x, y) of a plane through the centreline point (x, 0, z_line) with
+    `pitch` (rad) and the cross-slope of the track under x: z_line + y tan(roll)/cos(pitch).
+    Exactly z_line on tracks without rolls."""
+    if "roll" not in track_bp:
+        return z_line
+    xp = namespace(track_bp["x"], x)
+    return z_line + y * xp.tan(roll_at(track_bp, x)) / xp.cos(pitch)
 
 
 def support_plane(track_bp, x, half_length: float = 0.0):
@@ -244,8 +471,11 @@ def support_plane(track_bp, x, half_length: float = 0.0):
     grade = xp.where(dx > 0, (zk[..., 1:] - zk[..., :-1]) / xp.where(dx > 0, dx, 1.0), 0.0)
     lo, hi = (x - h)[..., None], (x + h)[..., None]
 
+    jump = xp.where(dx > 0, 0.0, zk[..., 1:] - zk[..., :-1])  # risers (0 elsewhere)
+
     def ground(u):  # the track's height at u (..., 1): flat before and after it
-        return zk[..., 0] + xp.sum(grade * xp.clip(u - x0, 0.0, dx), axis=-1)
+        rise = xp.sum(xp.where(u >= x0, jump, 0.0), axis=-1)  # exactly 0 without risers
+        return zk[..., 0] + xp.sum(grade * xp.clip(u - x0, 0.0, dx), axis=-1) + rise
 
     za, zb_ = ground(lo), ground(hi)
     s = (zb_ - za) / (2.0 * h)
@@ -256,7 +486,7 @@ def support_plane(track_bp, x, half_length: float = 0.0):
     a = xp.arctan(s)
     zeros = xp.zeros_like(z)
     pos = xp.stack([x, zeros, z], axis=-1)
-    quat = xp.stack([xp.cos(-a / 2), zeros, xp.sin(-a / 2), zeros], axis=-1)
+    quat = plane_quat(a, roll_at(track_bp, x) if "roll" in track_bp else None)
     return pos, quat, a
 
 
@@ -311,8 +541,11 @@ def segment_planes(track_bp):
     zero = xp.zeros_like(xb[..., :1])
     a = xp.concatenate([zero, sl, zero], axis=-1)
     pos = xp.stack([x0, xp.zeros_like(x0), z0], axis=-1)
-    quat = xp.stack([xp.cos(-a / 2), xp.zeros_like(a), xp.sin(-a / 2), xp.zeros_like(a)], -1)
-    return pos, quat
+    if "roll" not in track_bp:
+        quat = xp.stack([xp.cos(-a / 2), xp.zeros_like(a), xp.sin(-a / 2), xp.zeros_like(a)], -1)
+        return pos, quat
+    r = xp.concatenate([zero, track_bp["roll"], zero], axis=-1)
+    return pos, plane_quat(a, r)
 
 
 def kinks(track_bp):
@@ -323,7 +556,11 @@ def kinks(track_bp):
     zero = xp.zeros_like(sl[..., :1])
     before = xp.concatenate([zero, sl], axis=-1)
     after = xp.concatenate([sl, zero], axis=-1)
-    return xp.where(before != after, track_bp["x"], xp.inf)
+    change = before != after
+    if "roll" in track_bp:
+        r = track_bp["roll"]
+        change = change | (xp.concatenate([zero, r], -1) != xp.concatenate([r, zero], -1))
+    return xp.where(change, track_bp["x"], xp.inf)
 
 
 def segment_index(track_bp, x):

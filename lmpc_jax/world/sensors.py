@@ -15,12 +15,15 @@ from lmpc_jax._xp import namespace
 CONTACT_CLEARANCE = 0.005
 
 
-def sole_planes(robot, track_bp, foot_x):
+def sole_planes(robot, track_bp, foot_x, foot_y=None):
     """Height (m) and pitch (rad) of the plane under each foot, (..., n_legs) each: the
     plane a flat sole rests on (`terrain.support_plane`, robot.foot_half_length), or the
-    track under a point foot (then the height is exactly `terrain.height`)."""
+    track under a point foot (then the height is exactly `terrain.height`); at the feet's
+    lateral positions foot_y on cross-slopes (`terrain.surface_height`)."""
     pos, _, pitch = terrain.support_plane(track_bp, foot_x, robot.foot_half_length)
-    return pos[..., 2], pitch
+    if foot_y is None:
+        return pos[..., 2], pitch
+    return terrain.surface_height(track_bp, foot_x, foot_y, pitch, pos[..., 2]), pitch
 
 
 def foot_contacts(robot, track_bp, foot_pos, ground=None):
@@ -28,11 +31,15 @@ def foot_contacts(robot, track_bp, foot_pos, ground=None):
     ground: the height under each foot (`sole_planes`), if already computed."""
     if ground is None:  # point feet: the track's height; flat soles: the plane they rest
         # on (above the track where a sole spans a valley)
-        x = foot_pos[..., 0]
+        x, y = foot_pos[..., 0], foot_pos[..., 1]
         if robot.foot_half_length > 0:
-            ground = sole_planes(robot, track_bp, x)[0]
+            ground = sole_planes(robot, track_bp, x, y)[0]
         else:
             ground = terrain.height(track_bp, x)
+            if "roll" in track_bp:  # cross-slopes: the height at the foot's y
+                ground = terrain.surface_height(
+                    track_bp, x, y, terrain.slope_at(track_bp, x), ground
+                )
     return foot_pos[..., 2] - robot.foot_radius - ground < CONTACT_CLEARANCE
 
 
@@ -41,7 +48,8 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
     pitch and roll under the torso (the chord of the track over robot.terrain_window on
     either side), and under each foot (..., n_legs: the plane its sole rests on,
     robot.foot_half_length; `sole_planes`, passed in if already computed); see
-    `terrain.support_plane`. Tracks run along x, so their roll is 0."""
+    `terrain.support_plane`; the roll is the cross-slope of the segment under the torso
+    and under each foot (`terrain.roll_at`, 0 on tracks without cross-slopes)."""
     xp = namespace(qpos, foot_pos)
     x = robot.torso_pose(qpos, qvel)["x"]
     pitch = terrain.support_plane(track_bp, x, robot.terrain_window)[2]
@@ -49,9 +57,9 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
         foot_pitch = sole_planes(robot, track_bp, foot_pos[..., 0])[1]
     return {
         "pitch": pitch,
-        "roll": xp.zeros_like(pitch),
+        "roll": terrain.roll_at(track_bp, x) + xp.zeros_like(pitch),
         "foot_pitch": foot_pitch,
-        "foot_roll": xp.zeros_like(foot_pitch),
+        "foot_roll": terrain.roll_at(track_bp, foot_pos[..., 0]) + xp.zeros_like(foot_pitch),
     }
 
 
@@ -61,7 +69,7 @@ def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
     plane under each sole computed once for both)."""
     if not robot.terrain_sensing:
         return robot.sensors(qpos, qvel, foot_contacts(robot, track_bp, foot_pos))
-    ground, foot_pitch = sole_planes(robot, track_bp, foot_pos[..., 0])
+    ground, foot_pitch = sole_planes(robot, track_bp, foot_pos[..., 0], foot_pos[..., 1])
     contact = foot_contacts(robot, track_bp, foot_pos, ground)
     terrain_in = terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch)
     return robot.sensors(qpos, qvel, contact, terrain=terrain_in)

@@ -1,0 +1,175 @@
+"""The extended track spec: cross-slopes, stairs, rough ground, --start-x; bad specs refused
+in one line (also fuzzed)."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lmpc_jax import terrain
+
+FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def test_plain_specs_are_unchanged():
+    t = terrain.parse_track("0:2,13:4,0:3")
+    assert t.segments == ((0.0, 2.0), (13.0, 4.0), (0.0, 3.0)) and t.rolls == ()
+    assert set(terrain.breakpoints(t)) == {"x", "z", "slope"}  # no roll key: same pytree
+
+
+def test_stairs_are_risers_and_treads():
+    t = terrain.parse_track("0:1,stairs:3:0.04:0.3,stairs:2:-0.05:0.25")
+    bp = terrain.breakpoints(t)
+    assert len(t.segments) == 1 + 6 + 4
+    # heights on the treads: 0.04, 0.08, 0.12, then down 0.05 per step
+    xs = np.array([0.5, 1.1, 1.4, 1.7, 2.05, 2.3, 2.6])
+    want = [0.0, 0.04, 0.08, 0.12, 0.07, 0.02, 0.02]
+    np.testing.assert_allclose(terrain.height(bp, xs), want, atol=1e-12)
+    np.testing.assert_allclose(terrain.slope_at(bp, xs), 0.0)  # treads are flat
+    # the riser is vertical: two breakpoints at the same x
+    assert bp["x"][1] == bp["x"][2] == 1.0 and bp["z"][2] == pytest.approx(0.04)
+    # a batch gives the same heights
+    b = terrain.stack_tracks([t, terrain.parse_track("0:3")])
+    np.testing.assert_allclose(terrain.height(b, np.stack([xs, xs]))[0], want, atol=1e-12)
+
+
+def test_sole_over_a_step_edge_sees_the_riser():
+    bp = terrain.breakpoints(terrain.parse_track("0:1,stairs:1:0.04:1"))
+    pos, _, pitch = terrain.support_plane(bp, np.array([0.98]), 0.12)
+    # heel (0.86) on z = 0, toe (1.10) on the tread at 0.04: the heel-toe chord, lifted
+    # onto the step's edge (1.0, 0.04)
+    s = 0.04 / 0.24
+    assert float(pitch[0]) == pytest.approx(math.atan(s))
+    assert float(pos[0, 2]) == pytest.approx(0.02 + (0.04 - 0.14 * s))
+
+
+def test_rough_ground_is_deterministic_and_bounded():
+    a = terrain.parse_track("rough:5:0.02:7")
+    b = terrain.parse_track("rough:5:0.02:7")
+    c = terrain.parse_track("rough:5:0.02:8")
+    assert a == b and a != c
+    bp = terrain.breakpoints(a)
+    assert np.max(np.abs(bp["z"])) <= 0.02 + 1e-12 and np.max(np.abs(bp["z"])) > 0.005
+    assert bp["z"][-1] == pytest.approx(0.0, abs=1e-12)
+    assert bp["x"][-1] == pytest.approx(5.0)
+    assert len(a.segments) == round(5 / terrain.ROUGH_FACET_M)
+
+
+def test_cross_slope_roll_reaches_the_planes_and_the_sensors():
+    t = terrain.parse_track("0:1,5:2:10,0:1")
+    bp = terrain.breakpoints(t)
+    np.testing.assert_allclose(
+        terrain.roll_at(bp, np.array([0.5, 2.0, 3.5])), [0, math.radians(10), 0]
+    )
+    pos, quat = terrain.patch_pose(bp, np.array([2.0]))
+    # the plane's normal: tilted back by the pitch, toward -y by the roll (+y side higher)
+    w, x, y, z = quat[0]
+    n = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    a, r = math.radians(5), math.radians(10)
+    np.testing.assert_allclose(
+        n, [-math.cos(r) * math.sin(a), -math.sin(r), math.cos(r) * math.cos(a)], atol=1e-12
+    )
+    # the surface height 0.2 m to the left is higher by 0.2 tan(r) / cos(a)
+    h = terrain.surface_height(bp, np.array(2.0), np.array(0.2), np.array(a), np.array(0.0))
+    assert float(h) == pytest.approx(0.2 * math.tan(r) / math.cos(a))
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.world import sensors
+
+    digit = get_robot("digit")
+    qpos = np.zeros(digit.load_model().nq)
+    qpos[0], qpos[2], qpos[3] = 2.0, 1.0, 1.0
+    reading = sensors.terrain_reading(digit, bp, qpos, np.zeros(len(qpos) - 1), np.zeros((2, 3)))
+    assert float(reading["roll"]) == pytest.approx(r)
+
+
+def test_start_x_shifts_the_track():
+    t = terrain.parse_track("0:1,10:2").starting_at(1.5)
+    bp = terrain.breakpoints(t)
+    np.testing.assert_allclose(bp["x"][:2], [-1.5, -0.5])
+    with pytest.raises(terrain.TrackSpecError, match="--start-x 9"):
+        terrain.parse_track("0:1,10:2").starting_at(9.0)
+    with pytest.raises(terrain.TrackSpecError, match="--start-x -25"):
+        terrain.parse_track("0:1").starting_at(-25.0)
+
+
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        ("stairs:0:0.04:0.3", "steps is not allowed"),
+        ("stairs:3:0.5:0.3", "rise 0.5"),
+        ("stairs:3:0:0.3", "rise 0"),
+        ("stairs:3:0.04:0.01", "run 0.01"),
+        ("stairs:2.5:0.04:0.3", "malformed"),
+        ("rough:5:0.5:1", "amplitude 0.5"),
+        ("rough:0.1:0.02:1", "length 0.1"),
+        ("rough:5:0.02:-1", "malformed"),
+        ("0:1:40", "roll 40"),
+        ("0:1:nan", "malformed"),
+        ("90:0.1", "slope 90"),
+        ("stairs:1000:0.01:0.3", "steps is not allowed"),
+        ("rough:999:0.01:1,rough:999:0.01:2", "at most"),
+    ],
+)
+def test_bad_specs_name_the_value_and_what_is_allowed(spec, match):
+    with pytest.raises(terrain.TrackSpecError, match=match) as e:
+        terrain.parse_track(spec)
+    assert "\n" not in str(e.value)
+
+
+item = st.one_of(
+    st.tuples(st.floats(-40, 40), st.floats(-1, 20)).map(lambda t: f"{t[0]}:{t[1]}"),
+    st.tuples(st.floats(-40, 40), st.floats(-1, 5), st.floats(-40, 40)).map(
+        lambda t: f"{t[0]}:{t[1]}:{t[2]}"
+    ),
+    st.tuples(st.integers(-2, 120), st.floats(-0.5, 0.5), st.floats(-0.1, 2)).map(
+        lambda t: f"stairs:{t[0]}:{t[1]}:{t[2]}"
+    ),
+    st.tuples(st.floats(-1, 30), st.floats(-0.05, 0.15), st.integers(-3, 10**20)).map(
+        lambda t: f"rough:{t[0]}:{t[1]}:{t[2]}"
+    ),
+    st.text(st.sampled_from(list("stairough:0123456789.-,")), max_size=20),
+)
+
+
+@FAST
+@given(st.lists(item, min_size=1, max_size=6))
+def test_extended_specs_parse_or_refuse_in_one_line(items):
+    spec = ",".join(items)
+    try:
+        track = terrain.parse_track(spec)
+    except terrain.TrackSpecError as e:
+        assert "\n" not in str(e).strip()
+        return
+    bp = terrain.breakpoints(track)
+    assert np.all(np.diff(bp["x"]) >= 0) and np.all(np.isfinite(bp["z"]))
+    for (s, L), r in zip(track.segments, track.rolls or (0.0,) * len(track.segments), strict=True):
+        assert (abs(s) <= terrain.MAX_SLOPE_DEG or abs(s) == 90.0) and L > 0
+        assert abs(r) <= terrain.MAX_ROLL_DEG
+    assert terrain.parse_track(track.spec()) == track
+
+
+def test_cli_refuses_a_bad_start_x_in_one_line():
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lmpc_jax.cli",
+            "evaluate",
+            "policies/rabbit_slopes.json",
+            "--track",
+            "0:1,10:2",
+            "--seconds",
+            "1",
+            "--start-x",
+            "9",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "--start-x 9" in r.stderr and "Traceback" not in r.stderr
