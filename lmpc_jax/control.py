@@ -4,9 +4,10 @@ observation -> normalise -> a = M s -> semi-ellipse at each leg's phase -> foot 
 inverse kinematics -> joint targets q*. The joint PD law tau = kp (q* - q) - kd qdot is
 applied by the actuators at every physics substep (see `pd_torque`).
 
-Controller state (dict): phase (gait clock in [0, 1)) and support_pitch / support_roll
-(rad), the support-plane estimate. The controller's input is the sensor dict of the world
-layer's sensor model (`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
+Controller state (dict): phase (gait clock in [0, 1)), support_pitch / support_roll
+(rad), the support-plane estimate, and velocity (2,) (m/s), the base velocity estimate
+of robots that need one. The controller's input is the sensor dict of the world layer's
+sensor model (`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ def initial_state(n_legs: int, xp=None):
         "support_pitch": zero,
         "support_roll": zero,
         "contact": xp.ones((n_legs,), dtype=bool),
+        # the state estimator's horizontal base velocity (m/s, heading frame: x forward,
+        # y left), for robots whose controller estimates it (Digit); unused by the others
+        "velocity": xp.zeros((2,)),
     }
 
 

@@ -205,13 +205,14 @@ def test_seed_walks_flat_ground_in_the_c_runtime():
 
 
 def _standing_sensors(q_legs, vx=0.0, vy=0.0):
-    """Sensors of an upright, level torso with the given leg joints, on flat ground."""
+    """Sensors of an upright, level torso with the given leg joints, on flat ground, with
+    the controller's state (s["ctrl"]) estimating the base velocity (vx, vy) (m/s)."""
     qpos = np.zeros(19)
     qpos[2], qpos[3] = 0.93, 1.0
     qpos[7:] = q_legs
-    qvel = np.zeros(18)
-    qvel[0], qvel[1] = vx, vy
-    return digit.sensors(qpos, qvel, np.array([True, False]))
+    s = digit.sensors(qpos, np.zeros(18), np.array([True, False]))
+    ctrl = {**control.initial_state(2, xp=np), "velocity": np.array([vx, vy])}
+    return {**s, "ctrl": ctrl}
 
 
 def test_stance_target_blends_the_feet_actual_position():
@@ -255,7 +256,7 @@ def test_support_plane_estimate_is_low_pass_filtered():
     """A step in the terrain reading reaches the estimate as 1 - (1 - k)^n after n steps."""
     k = C.support_filter
     cs = {**control.initial_state(2, xp=np)}
-    s = {"terrain_pitch": np.asarray(0.2), "terrain_roll": np.asarray(0.0), "contact": None}
+    s = {**_standing_sensors(np.zeros(12)), "terrain_pitch": np.asarray(0.2)}
     for _ in range(10):
         cs = ROBOT.support_update(cs, s, None)
     assert float(cs["support_pitch"]) == pytest.approx(0.2 * (1 - (1 - k) ** 10), rel=1e-12)

@@ -54,12 +54,13 @@ def _digit_targets(robot, xp, q_legs, vx, phase=0.25):
     qpos[2], qpos[3] = 0.93, 1.0
     qpos[7:] = q_legs
     qvel = np.zeros(18)
-    qvel[0] = vx
     a0 = np.asarray(DIGIT.nominal_action)
 
     def targets(xp, qpos, qvel):
         s = robot.sensors(qpos, qvel, xp.asarray([True, False]))
-        return robot.joint_targets(xp.asarray(a0), xp.asarray(phase), s)
+        # the base velocity is the controller's estimate (its state), not a sensor
+        ctrl = {**control.initial_state(2, xp=xp), "velocity": xp.asarray([vx, 0.0])}
+        return robot.joint_targets(xp.asarray(a0), xp.asarray(phase), {**s, "ctrl": ctrl})
 
     if xp is np:
         return targets(np, qpos, qvel)
@@ -114,7 +115,10 @@ def test_swept_passive_ankle_gain_and_support_filter():
     g = swept.actuator_gain_scale(np.asarray(0.01), s)
     np.testing.assert_allclose(g[digit.ANKLES[:2]], 0.2)
     cs = control.initial_state(2, xp=np)
-    s = {"terrain_pitch": np.asarray(0.2), "terrain_roll": np.asarray(0.0), "contact": None}
+    qpos = np.zeros(19)
+    qpos[3] = 1.0
+    s = digit.sensors(qpos, np.zeros(18), np.array([True, False]))
+    s = {**s, "terrain_pitch": np.asarray(0.2), "terrain_roll": np.asarray(0.0)}
     assert float(swept.support_update(cs, s, None)["support_pitch"]) == pytest.approx(0.1)
 
 

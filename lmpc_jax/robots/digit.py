@@ -49,9 +49,11 @@ ANKLES = np.array([4, 5, 10, 11])
 
 
 def sensors(qpos, qvel, contact, terrain=None):
-    """IMU (torso roll, pitch, yaw; gyro rates in the torso frame, as MuJoCo's free joint
-    gives them), joint encoders, contact switches and the terrain reading (support plane
-    under the torso and under each foot)."""
+    """What the robot measures: IMU (torso roll, pitch, yaw (rad); gyro rates (rad/s) in
+    the torso frame, as MuJoCo's free joint gives them), joint encoders (q (rad), qd
+    (rad/s), (..., 12) each), contact switches (bool, (..., 2)) and the terrain reading
+    (support plane under the torso and under each foot, rad). Nothing else: the base's
+    position and linear velocity (qpos[0:3], qvel[0:3]) are not read."""
     xp = namespace(qpos, qvel)
     roll, pitch, yaw = quat_to_rpy(qpos[..., 3:7])
     if terrain is None:
@@ -66,14 +68,14 @@ def sensors(qpos, qvel, contact, terrain=None):
         "roll": roll,
         "pitch": pitch,
         "yaw": yaw,
-        # the state estimator's horizontal velocity (m/s) in the heading frame (the
-        # simulator's: MuJoCo's free joint gives it in the world frame)
-        "vx": xp.cos(yaw) * qvel[..., 0] + xp.sin(yaw) * qvel[..., 1],
-        "vy": -xp.sin(yaw) * qvel[..., 0] + xp.cos(yaw) * qvel[..., 1],
+        # gyro (rad/s): MuJoCo's free joint gives the angular velocity in the torso frame
         "roll_rate": qvel[..., 3],
         "pitch_rate": qvel[..., 4],
         "yaw_rate": qvel[..., 5],
         "q": qpos[..., 7:19],
+        # joint encoder rates (rad/s); the base's linear velocity qvel[0:3] is not measured:
+        # the controller estimates it (DigitController.estimate_velocity)
+        "qd": qvel[..., 6:18],
         "contact": contact,
         "terrain_pitch": terrain["pitch"],
         "terrain_roll": terrain["roll"],

@@ -12,10 +12,12 @@ from lmpc_jax.robots.base import Controller, Gait
 from lmpc_jax.robots.digit_kinematics import (
     ANKLE_HEIGHT,
     ankle_targets,
+    ankles_from_encoders,
     leg_fk,
     leg_ik,
     level_to_pelvis,
     pelvis_to_level,
+    stance_velocity,
 )
 
 GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
@@ -76,20 +78,90 @@ class DigitController(Controller):
     passive_before: float = 0.04
     passive_after: float = 0.08
 
+    #: share of the way the base velocity estimate moves to the stance legs' kinematic
+    #: velocity per control step (100 Hz): a first-order filter, time constant about
+    #: 0.04 s (`estimate_velocity`)
+    velocity_filter: float = 0.2
+    #: the kinematic velocity is clipped to +-this (m/s) before the filter
+    max_velocity: float = 2.0
+    #: 1: the support plane is estimated from foot contacts (the chord through both
+    #: ankles when a foot lands, forward kinematics from the encoders and the IMU, as
+    #: Rabbit does); 0: read from perceived terrain (`support_update`)
+    terrain_from_contacts: float = 0.0
+    #: the ankles must be this far apart along x for a contact slope estimate (m)
+    min_contact_spacing: float = 0.08
+    #: largest slope accepted from foot contacts (rad, about 25 deg)
+    max_contact_slope: float = 0.44
+
+    def estimate_velocity(self, velocity, s):
+        """The base velocity estimate (m/s, heading frame), (..., 2), after one control
+        step: from the stance legs' kinematics (`digit_kinematics.stance_velocity`: joint
+        encoders and rates, gyro, IMU roll and pitch), averaged over the legs whose contact
+        switch is closed, clipped to +-max_velocity and low-pass filtered (velocity_filter
+        of the way per step). Held while no foot is in contact."""
+        xp = namespace(s["q"], velocity)
+        gyro = (s["roll_rate"], s["pitch_rate"], s["yaw_rate"])
+        vx, vy, _ = stance_velocity(s["q"], s["qd"], gyro, s["roll"], s["pitch"])
+        w = xp.asarray(s["contact"], dtype=vx.dtype)
+        n = xp.sum(w, axis=-1)
+        safe = xp.where(n > 0.0, n, 1.0)
+        meas = xp.stack([xp.sum(w * vx, axis=-1) / safe, xp.sum(w * vy, axis=-1) / safe], -1)
+        meas = xp.clip(meas, -self.max_velocity, self.max_velocity)
+        gain = self.velocity_filter * (n > 0.0)[..., None]
+        return velocity + gain * (meas - velocity)
+
+    def contact_slope(self, ctrl_state, s):
+        """Support-plane pitch (rad) from foot contacts: when double support begins, the
+        slope of the chord through both ankles in the level frame (encoders, FK, IMU roll
+        and pitch); the previous estimate otherwise, and while the ankles are closer than
+        min_contact_spacing along x."""
+        xp = namespace(s["q"], ctrl_state["support_pitch"])
+        both = xp.all(s["contact"], axis=-1)
+        landing = both & ~xp.all(ctrl_state["contact"], axis=-1)
+        x, y, z = ankles_from_encoders(s["q"])
+        x, _, z = pelvis_to_level(x, y, z, s["roll"][..., None], s["pitch"][..., None])
+        dx = x[..., 0] - x[..., 1]
+        dz = z[..., 0] - z[..., 1]
+        ok = xp.abs(dx) > self.min_contact_spacing
+        slope = xp.arctan(dz / xp.where(ok, dx, 1.0))
+        slope = xp.clip(slope, -self.max_contact_slope, self.max_contact_slope)
+        return xp.where(landing & ok, slope, ctrl_state["support_pitch"])
+
     def support_update(self, ctrl_state, s, touchdown):
-        """The support plane is read from the terrain under the torso (perception) and
-        low-pass filtered: each control step moves the estimate support_filter of the way
-        to the reading (1: the raw reading, which jumps where the torso crosses a slope
-        change)."""
+        """The controller's estimates after one control step: the base velocity
+        (`estimate_velocity`) and the support plane. The plane is read from the terrain
+        under the torso (perception) and low-pass filtered: each control step moves the
+        estimate support_filter of the way to the reading (1: the raw reading, which jumps
+        where the torso crosses a slope change); or, with terrain_from_contacts = 1, the
+        support pitch is the last contact chord (`contact_slope`) and the roll 0 (the
+        chord cannot tell roll from pitch)."""
         k = self.support_filter
+        w = self.terrain_from_contacts
+        pitch = ctrl_state["support_pitch"]
+        roll = ctrl_state["support_roll"]
+        read_pitch = pitch + k * (s["terrain_pitch"] - pitch)
+        read_roll = roll + k * (s["terrain_roll"] - roll)
         return {
             **ctrl_state,
-            "support_pitch": ctrl_state["support_pitch"]
-            + k * (s["terrain_pitch"] - ctrl_state["support_pitch"]),
-            "support_roll": ctrl_state["support_roll"]
-            + k * (s["terrain_roll"] - ctrl_state["support_roll"]),
+            "support_pitch": (1.0 - w) * read_pitch + w * self.contact_slope(ctrl_state, s),
+            "support_roll": (1.0 - w) * read_roll + w * 0.0 * roll,
             "contact": s["contact"],
+            "velocity": self.estimate_velocity(ctrl_state["velocity"], s),
         }
+
+    def foot_planes(self, s):
+        """The planes under the feet for the ankle targets (rad), (..., 2) each: the
+        perceived ones (s["foot_pitch"], s["foot_roll"]) or, with terrain_from_contacts,
+        the support-plane estimate (s["ctrl"]) under both feet."""
+        xp = namespace(s["foot_pitch"])
+        w = self.terrain_from_contacts
+        ctrl = s["ctrl"]
+        est_pitch = xp.asarray(ctrl["support_pitch"])[..., None] + 0.0 * s["foot_pitch"]
+        est_roll = xp.asarray(ctrl["support_roll"])[..., None] + 0.0 * s["foot_roll"]
+        return (
+            (1.0 - w) * s["foot_pitch"] + w * est_pitch,
+            (1.0 - w) * s["foot_roll"] + w * est_roll,
+        )
 
     def foot_targets(self, action, phase, support_pitch=0.0):
         """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame
@@ -118,7 +190,8 @@ class DigitController(Controller):
         roll and pitch before the leg IK.
         """
         xp = namespace(action, phase, s["pitch"])
-        x, y, z = self.foot_targets(action, phase, s["terrain_pitch"])
+        ctrl = s["ctrl"]
+        x, y, z = self.foot_targets(action, phase, ctrl["support_pitch"])
         ph = gait.leg_phases(phase, 2)
         # stance weight: 1 through the stance (leg phase < 0.5), ramping at both ends
         w_st = xp.clip(xp.minimum(ph, 0.5 - ph) / self.ramp, 0.0, 1.0) * (ph < 0.5)
@@ -130,12 +203,13 @@ class DigitController(Controller):
         servo = self.stance_servo * w_st
         x = x + servo * (xa - x)
         y = y + servo * (ya - y)
-        # foot placement from the estimated velocity (Raibert): the swing foot lands ahead
-        # of the hip by velocity_placement x velocity, sideways by lateral_placement x
-        # velocity
+        # foot placement from the estimated velocity (Raibert; the controller's state
+        # estimate s["ctrl"]["velocity"]): the swing foot lands ahead of the hip by
+        # velocity_placement x velocity, sideways by lateral_placement x velocity
         w_sw = 1.0 - w_st
-        x = x + w_sw * self.velocity_placement * s["vx"][..., None]
-        y = y + w_sw * self.lateral_placement * s["vy"][..., None]
+        v = ctrl["velocity"]
+        x = x + w_sw * self.velocity_placement * v[..., 0:1]
+        y = y + w_sw * self.lateral_placement * v[..., 1:2]
         roll = f * s["roll"][..., None]
         pitch = f * s["pitch"][..., None]
         xt, yt, zt = level_to_pelvis(x, y, z, roll, pitch)
@@ -151,8 +225,7 @@ class DigitController(Controller):
             q_knee,
             self.ankle_level * s["roll"][..., None],
             self.ankle_level * s["pitch"][..., None],
-            s["foot_pitch"],
-            s["foot_roll"],
+            *self.foot_planes(s),
         )
         hip_roll = hip_roll + self.stance_hip_roll * w_st * xp.asarray([1.0, -1.0])
         cols = []

@@ -55,6 +55,43 @@ def leg_fk(roll, q_hip, q_knee, yaw=0.0):
     return u[0], u[1] * cr - u[2] * sr, u[1] * sr + u[2] * cr
 
 
+#: the hips' lateral offsets (m) from the torso origin (the IMU), (left, right)
+HIP_Y = (HIP_OFFSET, -HIP_OFFSET)
+#: joint indices of each leg in the 12 actuated joints, (left, right): hip roll, hip yaw,
+#: hip pitch, knee
+HIP_ROLL, HIP_YAW, HIP_PITCH, KNEE = (0, 6), (1, 7), (2, 8), (3, 9)
+
+
+def ankles_from_encoders(q):
+    """Both ankles (x, y, z) from the torso origin in the pelvis frame (m), (..., 2) each,
+    from the joint encoders q (..., 12) (rad)."""
+    xp = namespace(q)
+    x, y, z = leg_fk(
+        q[..., list(HIP_ROLL)], q[..., list(HIP_PITCH)], q[..., list(KNEE)], q[..., list(HIP_YAW)]
+    )
+    return x, y + xp.asarray(HIP_Y), z
+
+
+def stance_velocity(q, qd, gyro, roll, pitch):
+    """The torso's velocity (m/s) in the level (heading, z-up) frame that each leg's ankle
+    would give if it stood still on the ground, (vx, vy, vz), (..., 2) each.
+
+    q, qd: joint encoders (rad) and their rates (rad/s), (..., 12); gyro: (wx, wy, wz)
+    (rad/s, pelvis frame), (...,) each; roll, pitch: the IMU's (rad), (...,). With the
+    ankle p at rest, the torso moves at v = -(dp/dt + w x p) in the pelvis frame; dp/dt =
+    J(q) qd is taken as the central difference of the FK along qd (5 ms either side)."""
+    eps = 0.005
+    px, py, pz = ankles_from_encoders(q)
+    fwd = ankles_from_encoders(q + eps * qd)
+    back = ankles_from_encoders(q - eps * qd)
+    dx, dy, dz = ((a - b) / (2.0 * eps) for a, b in zip(fwd, back, strict=True))
+    wx, wy, wz = (w[..., None] for w in gyro)
+    vx = -(dx + wy * pz - wz * py)
+    vy = -(dy + wz * px - wx * pz)
+    vz = -(dz + wx * py - wy * px)
+    return pelvis_to_level(vx, vy, vz, roll[..., None], pitch[..., None])
+
+
 def level_to_pelvis(x, y, z, roll, pitch):
     """A vector in the level (heading, z-up) frame expressed in the pelvis frame:
     Rx(-roll) Ry(-pitch) v (the torso's R = Rz(yaw) Ry(pitch) Rx(roll))."""

@@ -79,14 +79,20 @@ def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
 _IMU = ("roll", "pitch")
 _RATES = ("roll_rate", "pitch_rate", "yaw_rate")
 _TERRAIN = (("terrain_roll", 0), ("terrain_pitch", 1), ("foot_roll", 0), ("foot_pitch", 1))
+#: joint rates (robots whose sensors include "qd") are read as the difference of two
+#: encoder readings this far apart (s): their noise is sqrt(2) encoder_noise / window
+ENCODER_RATE_WINDOW = 0.01
+_QD_SALT = 0x5BD1E995  # seeds the rates' noise stream, apart from the other channels
 
 
 def corrupt(s, draw, step):
     """The sensors s (robot.sensors' dict) as an imperfect robot reads them at control
     step `step`: IMU angles with bias and white noise, rates with bias and noise, joint
-    angles with noise and quantisation, the perceived terrain planes with bias and noise
-    (robots with terrain perception). draw: the episode's `randomize.sample`. The noise is
-    `noise.normal(draw["noise_seed"], step, ...)`: the same in both backends."""
+    angles with noise and quantisation, joint rates (where measured, "qd") with the noise
+    of a difference of two noisy angle readings ENCODER_RATE_WINDOW apart, the perceived
+    terrain planes with bias and noise (robots with terrain perception). draw: the
+    episode's `randomize.sample`. The noise is `noise.normal(draw["noise_seed"], step,
+    ...)`: the same in both backends."""
     from lmpc_jax.world import noise
 
     xp = namespace(s["q"], draw["imu_noise"])
@@ -100,6 +106,11 @@ def corrupt(s, draw, step):
     for i, key in enumerate(_RATES):
         if key in s:
             out[key] = s[key] + draw["gyro_bias"][..., i] + draw["gyro_noise"] * z[..., 2 + i]
+    if "qd" in s:  # encoder rates: their own noise stream (the draws above stay as they were)
+        seed_qd = xp.bitwise_xor(xp.asarray(draw["noise_seed"], dtype=xp.uint32), _QD_SALT)
+        z_qd = noise.normal(seed_qd, step, nq, xp)
+        std_qd = draw["encoder_noise"][..., None] * (2.0**0.5 / ENCODER_RATE_WINDOW)
+        out["qd"] = s["qd"] + std_qd * z_qd
     q = s["q"] + draw["encoder_noise"][..., None] * z[..., 5 : 5 + nq]
     step_q = draw["encoder_step"][..., None]
     safe = xp.where(step_q > 0, step_q, 1.0)
