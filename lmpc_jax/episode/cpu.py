@@ -19,9 +19,10 @@ from mujoco import batch as mjbatch
 from lmpc_jax import control, terrain
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.reward import reward_and_done
-from lmpc_jax.world import actuators, randomize, sensors, start
+from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
 from lmpc_jax.world.contact import PatchTable
 from lmpc_jax.world.pushes import push_rows_force
+from lmpc_jax.world.terrain_window import WindowTable, check_terrain
 
 
 def body_id(model, name: str) -> int:
@@ -31,9 +32,20 @@ def body_id(model, name: str) -> int:
 class Episodes:
     """Batched episodes of linear policies on one robot model, in MuJoCo C."""
 
-    def __init__(self, robot, model: mujoco.MjModel | None = None, nthread: int = 0):
+    def __init__(
+        self,
+        robot,
+        model: mujoco.MjModel | None = None,
+        nthread: int = 0,
+        terrain: str = "patches",
+    ):
         self.robot = robot
-        self.model = robot.load_model() if model is None else model
+        self.terrain = check_terrain(terrain)
+        if model is None:
+            model = (
+                robot.load_model() if terrain == "patches" else terrain_window.geometry_model(robot)
+            )
+        self.model = model
         self.nthread = nthread
         self.dt = robot.control_dt(self.model)
         m = self.model
@@ -48,6 +60,8 @@ class Episodes:
         lo = int(self.patch_mocap.min())
         contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
         self._patch_slice = slice(lo, lo + len(self.patch_mocap)) if contiguous else None
+        if self.terrain == "geometry":
+            self.box_mocap, self.box_geoms = terrain_window.slot_ids(m)
 
     @property
     def nu(self) -> int:
@@ -73,7 +87,12 @@ class Episodes:
 
     # -- the world, every physics substep -------------------------------------------
     def _place_patches(self, b, table, ids):
-        """Each foot's support patch on the track's plane under it (sims `ids`, or all)."""
+        """Each foot's support patch on the track's plane under it (sims `ids`, or all);
+        with terrain="geometry" the window of terrain boxes around each torso instead."""
+        if self.terrain != "patches":
+            if self.terrain == "geometry":
+                self._place_window(b, table, ids)
+            return
         foot_x = (
             b.site_xpos[:, self.foot_sites, 0]
             if ids is None
@@ -87,6 +106,19 @@ class Episodes:
             rows = table.rows if ids is None else ids[:, None]
             b.mocap_pos[rows, self.patch_mocap[None, :]] = pos
             b.mocap_quat[rows, self.patch_mocap[None, :]] = quat
+
+    def _place_window(self, b, table, ids):
+        """The terrain boxes around each torso (sims `ids`, or all): poses and sizes."""
+        rows = table.rows if ids is None else ids[:, None]
+        torso_x = b.xpos[:, self.torso, 0] if ids is None else b.xpos[ids, self.torso, 0]
+        pos, quat, size = table.boxes(torso_x, ids)
+        b.mocap_pos[rows, self.box_mocap[None, :]] = pos
+        b.mocap_quat[rows, self.box_mocap[None, :]] = quat
+        rbound, aabb = terrain_window.box_rbound_aabb(size)
+        g = self.box_geoms[None, :]
+        self._expand(b, "geom_size")[rows, g] = size
+        self._expand(b, "geom_rbound")[rows, g] = rbound
+        self._expand(b, "geom_aabb")[rows, g] = aabb
 
     def _substeps(self, b, table, ids, R, pushes, t0, watch):
         """The physics substeps of one control step for the simulations `ids`.
@@ -176,7 +208,7 @@ class Episodes:
         b.xfrc_applied[:] = 0.0
         b.qpos[:] = start.initial_qpos(robot, tr, noise, self.model.nq, self.nu)
         b.forward()
-        table = PatchTable(robot, tr)
+        table = PatchTable(robot, tr) if self.terrain == "patches" else WindowTable(tr)
         self._place_patches(b, table, None)
         b.forward()
         ctrl = {

@@ -1,0 +1,264 @@
+"""Terrain as real geometry: a sliding window of the track's segments as collision boxes.
+
+Every body of the robot (feet, shins, thighs, torso; Digit's legs with each other too)
+collides with the terrain. The track stays data (one compiled model for a batch of
+different tracks): the model carries `WINDOW_BOXES` box geoms on mocap bodies, and each
+control step the boxes are put on the track's real pieces around the robot, from the
+track's breakpoint arrays:
+
+- a *piece* is the flat before the track, each segment, and the flat after it; its box
+  has its top face on the piece (pitch and cross-slope) and is BOX_THICKNESS_M thick;
+- risers (vertical segments) and padding carry no box: a tread's box is thicker than any
+  rise (terrain.MAX_RISE_M), so its end face is the riser;
+- the window is the K solid pieces from the first one that reaches REACH_M behind the
+  torso; boxes left over are parked far below the track.
+
+The boxes' sizes differ from piece to piece, so the slots' geom_size, geom_rbound and
+geom_aabb are per-simulation model fields written with the poses (MuJoCo C: expanded
+fields of mujoco.batch). A static model with all of a track's pieces compiled as world
+boxes (`static_model`) is the reference the window must reproduce
+(tests/test_terrain_geometry.py).
+
+The boxes have zero friction: MuJoCo takes the larger friction of the two geoms, so every
+contact uses the robot geom's own friction (the feet's, which world.randomize scales).
+
+Array API: `solid_pieces` and `window` are the same code under numpy and jax.numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lmpc_jax import terrain
+from lmpc_jax._xp import namespace
+
+#: box slots of the window
+WINDOW_BOXES = 16
+#: thickness of a terrain box (m): more than any stair rise
+BOX_THICKNESS_M = 0.5
+#: full width (y) of a terrain box (m)
+BOX_WIDTH_M = 3.0
+#: length of the flats modelled before and after the track (m)
+FLAT_M = 60.0
+#: the window starts at the first piece that reaches this far behind the torso and must
+#: reach this far ahead of it (m): more than any body of either robot reaches
+REACH_M = 1.2
+#: where unused boxes wait (m below the track's start) and their half-size (m)
+PARK_Z_M = -50.0
+PARK_SIZE_M = 0.01
+#: collision bits: robot geoms that touch the terrain, and Digit's two legs
+TERRAIN_BIT, LEFT_LEG_BIT, RIGHT_LEG_BIT = 8, 16, 32
+SLOT_BODY = "terrain_box_{}"
+#: half-sizes (m) the slots are compiled with: the largest box (a flat before or after)
+MAX_BOX_HALF_SIZE = (FLAT_M / 2 + 1.0, BOX_WIDTH_M / 2, BOX_THICKNESS_M / 2)
+
+
+def solid_pieces(track_bp):
+    """The track's pieces that carry a box, in order, as box tables (..., P) with P = K+2:
+    "x0", "x1" (m, horizontal extent), "pos" (..., P, 3), "quat" (..., P, 4), "size"
+    (..., P, 3) half-sizes, and "n" (...) the number of solid pieces (the first n entries;
+    the rest are parked boxes)."""
+    xp = namespace(track_bp["x"])
+    xb, zb = track_bp["x"], track_bp["z"]
+    x0 = xp.concatenate([xb[..., :1] - FLAT_M, xb[..., :-1], xb[..., -1:]], axis=-1)
+    x1 = xp.concatenate([xb[..., :1], xb[..., 1:], xb[..., -1:] + FLAT_M], axis=-1)
+    z0 = xp.concatenate([zb[..., :1], zb[..., :-1], zb[..., -1:]], axis=-1)
+    z1 = xp.concatenate([zb[..., :1], zb[..., 1:], zb[..., -1:]], axis=-1)
+    zero = xp.zeros_like(xb[..., :1])
+    roll = track_bp.get("roll")
+    r = xp.zeros_like(x0) if roll is None else xp.concatenate([zero, roll, zero], axis=-1)
+    dx, dz = x1 - x0, z1 - z0
+    solid = dx > 0  # risers and padding have no tread
+    # solid pieces first, in track order (a stable sort on "not solid")
+    order = xp.argsort(xp.where(solid, 0, 1), axis=-1, stable=True)
+
+    def take(a):
+        return xp.take_along_axis(a, order, axis=-1)
+
+    x0, x1, z0, z1, r, dx, dz = (take(a) for a in (x0, x1, z0, z1, r, dx, dz))
+    n = xp.sum(solid.astype(xp.int32), axis=-1)
+    ok = xp.arange(x0.shape[-1]) < n[..., None]
+    a = xp.arctan2(dz, xp.where(ok, dx, 1.0))
+    length = xp.sqrt(dx * dx + dz * dz)
+    # the box's top face is the piece: its centre lies half a thickness below the piece's
+    # midpoint along the (pitched, rolled) normal
+    normal = xp.stack([-xp.cos(r) * xp.sin(a), -xp.sin(r), xp.cos(r) * xp.cos(a)], axis=-1)
+    mid = xp.stack([(x0 + x1) / 2, xp.zeros_like(x0), (z0 + z1) / 2], axis=-1)
+    pos = mid - normal * (BOX_THICKNESS_M / 2)
+    size = xp.stack(
+        [
+            length / 2,
+            xp.full_like(length, BOX_WIDTH_M / 2),
+            xp.full_like(length, BOX_THICKNESS_M / 2),
+        ],
+        axis=-1,
+    )
+    quat = terrain.plane_quat(a, r)
+    parked_pos = xp.stack([x0 * 0.0, x0 * 0.0, x0 * 0.0 + PARK_Z_M], axis=-1)
+    pos = xp.where(ok[..., None], pos, parked_pos)
+    size = xp.where(ok[..., None], size, PARK_SIZE_M)
+    return {"x0": x0, "x1": x1, "pos": pos, "quat": quat, "size": size, "n": n}
+
+
+def window(pieces, torso_x, k: int = WINDOW_BOXES):
+    """The k boxes around a torso at torso_x (...): pos (..., k, 3), quat (..., k, 4),
+    size (..., k, 3), and `covered` (...): the window reaches REACH_M ahead of the torso.
+
+    Slot j holds solid piece i0 + j, i0 the first solid piece that ends beyond
+    torso_x - REACH_M; slots past the last solid piece hold parked boxes."""
+    xp = namespace(pieces["x1"], torso_x)
+    x1, n = pieces["x1"], pieces["n"]
+    ok = xp.arange(x1.shape[-1]) < n[..., None]
+    behind = ok & (x1 <= (torso_x - REACH_M)[..., None])
+    i0 = xp.sum(behind.astype(xp.int32), axis=-1)
+    idx = i0[..., None] + xp.arange(k)
+    valid = idx < n[..., None]
+    idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
+
+    def take(a):  # (..., P, c) -> (..., k, c)
+        i = xp.broadcast_to(idx_c[..., None], idx_c.shape + a.shape[-1:])
+        return xp.take_along_axis(a, i, axis=-2)
+
+    pos, quat, size = take(pieces["pos"]), take(pieces["quat"]), take(pieces["size"])
+    parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
+    pos = xp.where(valid[..., None], pos, parked)
+    size = xp.where(valid[..., None], size, PARK_SIZE_M)
+    last = xp.take_along_axis(x1, xp.clip(i0 + k - 1, 0, x1.shape[-1] - 1)[..., None], -1)
+    covered = (i0 + k >= n) | (last[..., 0] >= torso_x + REACH_M)
+    return pos, quat, size, covered
+
+
+def box_rbound_aabb(size, xp=np):
+    """geom_rbound (...) and geom_aabb (..., 6) of boxes of half-sizes size (..., 3)."""
+    rbound = xp.sqrt(xp.sum(size * size, axis=-1))
+    return rbound, xp.concatenate([xp.zeros_like(size), size], axis=-1)
+
+
+# -- models ---------------------------------------------------------------------------------
+def _collide_everything(spec, robot) -> None:
+    """Every robot geom touches the terrain bit; Digit-like robots' legs touch each other;
+    the support patches are switched off."""
+    import mujoco
+
+    patches = set(robot.patch_bodies)
+    legs = {}  # body name -> bit, for the bodies under a leg's root
+    for side, bit in (("left", LEFT_LEG_BIT), ("right", RIGHT_LEG_BIT)):
+        root = spec.body(f"{side}_hip_roll")
+        if root is None:
+            continue
+        stack = [root]
+        while stack:
+            b = stack.pop()
+            legs[b.name] = bit
+            stack += list(b.bodies)
+    other = {LEFT_LEG_BIT: RIGHT_LEG_BIT, RIGHT_LEG_BIT: LEFT_LEG_BIT}
+    for g in spec.geoms:
+        body = g.parent.name
+        if body in patches:
+            g.contype, g.conaffinity = 0, 0
+            continue
+        if body == "world" or g.type == mujoco.mjtGeom.mjGEOM_PLANE:
+            continue
+        g.contype = int(g.contype) | TERRAIN_BIT
+        if body in legs:
+            g.contype = int(g.contype) | legs[body]
+            g.conaffinity = int(g.conaffinity) | other[legs[body]]
+
+
+def _add_box(parent, name, pos, quat, size, rgba=(0.5, 0.55, 0.45, 1.0)):
+    import mujoco
+
+    return parent.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[float(v) for v in size],
+        pos=[float(v) for v in pos],
+        quat=[float(v) for v in quat],
+        contype=0,
+        conaffinity=TERRAIN_BIT,
+        condim=3,
+        friction=[0.0, 0.0, 0.0],
+        rgba=list(rgba),
+    )
+
+
+def geometry_model(robot, k: int = WINDOW_BOXES):
+    """The robot's model with k terrain boxes on mocap bodies (SLOT_BODY) and every robot
+    body colliding with them; the robot's bodies, joints and geoms keep their ids."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(robot.model_path())
+    _collide_everything(spec, robot)
+    for j in range(k):
+        body = spec.worldbody.add_body(name=SLOT_BODY.format(j), mocap=True, pos=[0, 0, PARK_Z_M])
+        # compiled at the largest size a piece can have: the body's bounding volume
+        # (bvh_aabb, MuJoCo's mid-phase) then holds every box the slot will carry
+        _add_box(body, f"terrain_box_{j}", [0, 0, 0], [1, 0, 0, 0], MAX_BOX_HALF_SIZE)
+    return spec.compile()
+
+
+def static_model(robot, track: terrain.Track):
+    """The reference: the robot's model with every piece of `track` compiled as a static
+    collision box (the boxes of `solid_pieces`), colliding as in `geometry_model`."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(robot.model_path())
+    _collide_everything(spec, robot)
+    pc = solid_pieces(terrain.breakpoints(track))
+    for i in range(int(pc["n"])):
+        _add_box(spec.worldbody, f"track_box_{i}", pc["pos"][i], pc["quat"][i], pc["size"][i])
+    return spec.compile()
+
+
+def slot_ids(model, k: int = WINDOW_BOXES):
+    """(mocap ids (k,), geom ids (k,)) of the window's box slots in a geometry model."""
+    import mujoco
+
+    bodies = [
+        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(j)) for j in range(k)
+    ]
+    if min(bodies) < 0:
+        raise ValueError(
+            "the model has no terrain window (use world.terrain_window.geometry_model)"
+        )
+    mocap = np.array([model.body_mocapid[b] for b in bodies])
+    geoms = np.array([model.body_geomadr[b] for b in bodies])
+    return mocap, geoms
+
+
+class WindowTable:
+    """The window of a batch of R tracks in MuJoCo C: the pieces computed once per batch,
+    the boxes placed from the torsos' x (duck-types contact.PatchTable for episode.cpu)."""
+
+    def __init__(self, track_bp, k: int = WINDOW_BOXES):
+        self.k = k
+        self.pieces = solid_pieces(track_bp)
+        self.rows = np.arange(track_bp["x"].shape[0])[:, None]
+
+    def boxes(self, torso_x, ids=None):
+        """pos, quat, size (n, k, ...) of the simulations ids (None: all) with torsos at
+        torso_x (n,); raises if a track's pieces are too short for the window."""
+        pc = self.pieces if ids is None else {key: v[ids] for key, v in self.pieces.items()}
+        pos, quat, size, covered = window(pc, torso_x, self.k)
+        if not np.all(covered):
+            raise ValueError(
+                f"the terrain window of {self.k} boxes does not reach {REACH_M:g} m ahead of "
+                "the robot on this track (too many short segments); use fewer, longer ones"
+            )
+        return pos, quat, size
+
+    def near_kink(self, foot_x, ids):
+        """Geometry needs no re-placement within a control step: all False."""
+        return np.zeros(len(ids), bool)
+
+
+#: how the robot touches the terrain: "patches" (a support plane under each foot, the
+#: default), "geometry" (this module's window of boxes; every body collides), "static"
+#: (a model with the track compiled in, `static_model`: nothing is placed)
+TERRAINS = ("patches", "geometry", "static")
+
+
+def check_terrain(terrain: str) -> str:
+    if terrain not in TERRAINS:
+        raise ValueError(f"terrain {terrain!r} is not allowed; use one of {', '.join(TERRAINS)}")
+    return terrain
