@@ -2,6 +2,8 @@
 
 No module of the controller imports JAX at import time; `namespace` picks `jax.numpy`
 only when it is handed a JAX array (or tracer), so `lmpc_jax.deploy` stays numpy-only.
+Handed a symbolic array (`lmpc_jax.codegen.symbolic`: the C generator tracing the
+controller) it returns the symbolic namespace.
 """
 
 from __future__ import annotations
@@ -10,7 +12,8 @@ import numpy as np
 
 
 def namespace(*arrays):
-    """Return `jax.numpy` if any argument is a JAX array or tracer, else `numpy`."""
+    """Return `jax.numpy` if any argument is a JAX array or tracer, the symbolic
+    namespace for a symbolic array, else `numpy`."""
     for a in arrays:
         t = type(a)
         if t in _NUMPY_TYPES:
@@ -20,6 +23,10 @@ def namespace(*arrays):
             import jax.numpy as jnp
 
             return jnp
+        if mod == "lmpc_jax.codegen.symbolic":
+            from lmpc_jax.codegen.symbolic import XP
+
+            return XP
     return np
 
 

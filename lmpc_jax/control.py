@@ -12,8 +12,7 @@ sensor model (`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
 
 from __future__ import annotations
 
-from lmpc_jax import gait, policy
-from lmpc_jax._xp import namespace
+from lmpc_jax import faults, gait, policy
 
 
 def initial_state(n_legs: int, xp=None):
@@ -61,11 +60,17 @@ def actuate(robot, action, ctrl_state, s, dt: float):
 
 
 def control_step(robot, params, ctrl_state, s, dt: float):
-    """One control step: perceive, a = policy(obs), actuate.
+    """One control step: perceive, a = policy(obs), actuate; bad (non-finite or
+    out-of-range) sensor readings take the fallback of `lmpc_jax.faults` (hold, then damp).
 
     Returns (joint_targets, new_ctrl_state, obs, action). s: the robot's sensors
     (robot.sensors(qpos, qvel, contact)); dt: control period (s).
     """
+    return faults.guarded(_step, robot, params, ctrl_state, s, dt)
+
+
+def _step(robot, params, ctrl_state, s, dt: float):
+    """The control step on good sensor readings (see `control_step`)."""
     ctrl_state, obs = perceive(robot, ctrl_state, s, dt)
     action = policy.act(params, obs)
     targets, ctrl_state = actuate(robot, action, ctrl_state, s, dt)
@@ -73,6 +78,6 @@ def control_step(robot, params, ctrl_state, s, dt: float):
 
 
 def pd_torque(q_target, q, qdot, kp, kd, limit):
-    """Joint PD law (N m): clip(kp (q* - q) - kd qdot, -limit, limit)."""
-    xp = namespace(q_target, q, qdot)
-    return xp.clip(kp * (q_target - q) - kd * qdot, -limit, limit)
+    """Joint PD law (N m): clip(kp (q* - q) - kd qdot, -limit, limit); never NaN (a
+    non-finite error or rate gives no torque, `faults.pd_torque`)."""
+    return faults.pd_torque(q_target, q, qdot, kp, kd, limit)

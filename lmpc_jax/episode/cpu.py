@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from lmpc_jax import control, terrain
+from lmpc_jax import control, faults, terrain
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
@@ -55,6 +55,7 @@ class Episodes:
         self.patch_mocap = np.array([m.body_mocapid[body_id(m, n)] for n in robot.patch_bodies])
         self.torso = body_id(m, robot.torso_body)
         self._batch = None
+        self._c = None  # the compiled C controller (controller="c"), built on first use
         self._expanded = {}  # model fields made per-simulation: their nominal values
         self.nominal = randomize.nominal_arrays(self.model, robot)
         lo = int(self.patch_mocap.min())
@@ -167,6 +168,22 @@ class Episodes:
         )
 
     # -- the episode ------------------------------------------------------------------
+    def controller_fn(self, controller):
+        """The control step function for `run`'s `controller` argument."""
+        if controller is None or controller == "numpy":
+            return control.control_step
+        if controller in ("c", "auto"):
+            from lmpc_jax.codegen import runtime
+
+            if controller == "auto" and runtime.find_compiler() is None:
+                return control.control_step
+            if self._c is None:
+                self._c = runtime.build_for_robot(self.robot, self.model)
+            return self._c
+        if isinstance(controller, str):
+            raise ValueError(f"controller {controller!r} is unknown; choose numpy, c or auto")
+        return controller
+
     def run(
         self,
         params,
@@ -181,13 +198,18 @@ class Episodes:
         """Episodes of R policies (params: dict of (R, ...)) in R worlds; returns the
         requested per-episode sums (`lmpc_jax.episode.metrics`) and `fell`, numpy (R, ...).
 
-        controller: replaces `control.control_step` (same signature and return value,
-        batched over R); watch(batch): called before every physics substep; on_step(k,
-        record): called after every control step with the metrics record plus "ctrl",
-        "action", "ground" (m under the torso), "t" (s).
+        controller: None or "numpy" (`control.control_step`), "c" (the generated C
+        controller, compiled once per robot: `lmpc_jax.codegen`; NoCompilerError without
+        a C compiler), "auto" ("c" when a compiler is found, else "numpy": the same
+        results to rounding), or a callable with control_step's signature and return
+        value, batched over R (one with `step_with_gains` also gives the gain scale);
+        watch(batch): called before every physics substep; on_step(k, record): called
+        after every control step with the metrics record plus "ctrl", "action", "ground"
+        (m under the torso), "t" (s).
         """
         robot = self.robot
-        step_fn = control.control_step if controller is None else controller
+        step_fn = self.controller_fn(controller)
+        with_gains = getattr(step_fn, "step_with_gains", None)
         p = {k: np.asarray(v, np.float64) for k, v in params.items()}
         tr = {k: np.asarray(v, np.float64) for k, v in worlds["track"].items()}
         noise = np.asarray(worlds["joint_noise"], np.float64)
@@ -211,9 +233,10 @@ class Episodes:
         table = PatchTable(robot, tr) if self.terrain == "patches" else WindowTable(tr)
         self._place_patches(b, table, None)
         b.forward()
+        # the controller's state, with the fault fallback's memory (lmpc_jax.faults)
+        state0 = {**control.initial_state(robot.n_legs, xp=np), **faults.initial_state(self.nu)}
         ctrl = {
-            k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy()
-            for k, v in control.initial_state(robot.n_legs, xp=np).items()
+            k: np.broadcast_to(np.asarray(v), (R,) + np.shape(v)).copy() for k, v in state0.items()
         }
         scaled = robot.actuator_gain_scale is not None or rand is not None
         if scaled:
@@ -236,15 +259,18 @@ class Episodes:
             ids = np.flatnonzero(alive)
             if ids.size == 0:
                 break
+            if with_gains is not None:  # the C controller: targets and gains in one call
+                targets, ctrl_next, obs, action, scale = with_gains(robot, p, ctrl, s, self.dt)
+            else:
+                scale = control.gain_scale(robot, ctrl, s) if scaled else None
+                targets, ctrl_next, obs, action = step_fn(robot, p, ctrl, s, self.dt)
             if scaled:
-                scale = control.gain_scale(robot, ctrl, s)
                 scale = np.ones((R, self.nu)) if scale is None else scale
                 scale = np.broadcast_to(scale, (R, self.nu))
                 if rand is not None:
                     scale = scale * rand["motor_scale"][:, None]
                 gain[:, :, 0], bias[:, :, 1:3] = actuators.scaled_gains(kp0, bias0, scale)
             pose0 = pose
-            targets, ctrl_next, obs, action = step_fn(robot, p, ctrl, s, self.dt)
             if rand is not None:  # control latency: the targets of `latency` steps ago act
                 line_t, targets = sensors.delayed(line_t, targets, rand["latency"])
             b.ctrl[ids] = targets[ids]

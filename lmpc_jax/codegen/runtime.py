@@ -1,0 +1,231 @@
+"""The generated C in Python: compile it with the system compiler, load it with ctypes,
+and call it with the signature of `control.control_step`, batched (`CController`).
+
+The structs cross as numpy structured arrays whose layout is checked against the
+library's own `sizeof`s. `CController` is what `Episodes.run(..., controller=...)`,
+`lmpc evaluate --controller c` and the tests put in the loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+
+from lmpc_jax.codegen import emit_c
+
+#: C99, warnings as errors: the generated file must be clean under a strict compiler.
+#: No -ffast-math (isfinite and NaN tests must work), no fused multiply-adds: the
+#: arithmetic mirrors numpy's operation by operation.
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror")
+
+
+class NoCompilerError(RuntimeError):
+    """No C compiler on this machine."""
+
+
+def find_compiler() -> str | None:
+    """The system C compiler ($CC, cc, gcc or clang), or None."""
+    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def compile_shared(src_dir: str, out_path: str, extra=()) -> str:
+    """Compile DIR/lmpc_controller.c into a shared library (for ctypes); returns its path."""
+    cc = find_compiler()
+    if cc is None:
+        raise NoCompilerError(
+            "no C compiler found (tried $CC, cc, gcc, clang): install one (Debian: "
+            "apt-get install gcc) or use --controller numpy"
+        )
+    cmd = [cc, *CFLAGS, "-fPIC", "-shared", "-o", out_path]
+    cmd += [os.path.join(src_dir, emit_c.SOURCE_NAME), *extra, "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"compiling the generated C failed: {' '.join(cmd)}\n{r.stderr}")
+    return out_path
+
+
+def _cache_dir() -> str:
+    base = os.environ.get("LMPC_C_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "lmpc_jax",
+        "c",
+    )
+    try:
+        os.makedirs(base, exist_ok=True)
+        return base
+    except OSError:
+        return tempfile.mkdtemp(prefix="lmpc_c_")
+
+
+def build(out_dir: str | None, robot, params, name: str = "policy", model=None):
+    """Generate, compile and load: a `CController` for `robot` with `params`.
+
+    out_dir None: a cache folder keyed by the generated source (compiled once)."""
+    model = robot.load_model() if model is None else model
+    src = emit_c.generate(robot, params, name=name, model=model)
+    if out_dir is None:
+        key = hashlib.sha256((src.header + src.source).encode()).hexdigest()[:20]
+        out_dir = os.path.join(_cache_dir(), f"{robot.name}_{key}")
+    lib = os.path.join(out_dir, "liblmpc_controller.so")
+    if not os.path.exists(lib) or _stale(out_dir, src):
+        emit_c.write(out_dir, robot, params, name=name, model=model)
+        tmp = f"{lib}.{os.getpid()}.tmp"
+        compile_shared(out_dir, tmp)
+        os.replace(tmp, lib)
+    return CController(lib, robot, robot.control_dt(model), emit_c.layout(robot, params, model))
+
+
+def _stale(out_dir: str, src) -> bool:
+    try:
+        with open(os.path.join(out_dir, emit_c.SOURCE_NAME)) as f:
+            return f.read() != src.source
+    except OSError:
+        return True
+
+
+def _dtype(fields) -> np.dtype:
+    return np.dtype([f.numpy() for f in fields], align=True)
+
+
+class CController:
+    """A compiled controller library, callable like `control.control_step` on a batch.
+
+    `ctrl(robot, params, ctrl_state, s, dt) -> (q_target, ctrl_state, obs, action)` for
+    arrays of any batch shape (that of ctrl_state["phase"]); `params` are the policy's
+    arrays, shared ((m, n) M) or one policy per simulation ((R, m, n) M): the policy is
+    an input of the generated step, so one library serves every policy of the robot. The
+    state goes in and out of the dicts at every call (a pure function, like numpy's).
+    `step_with_gains` also returns the actuator gain scale of the step (control.gain_scale).
+    """
+
+    batched = True
+
+    def __init__(self, lib_path: str, robot, dt: float, layout: emit_c.Layout):
+        self.robot = robot
+        self.dt = float(dt)
+        self.layout = layout
+        self.lib = ctypes.CDLL(os.path.abspath(lib_path))
+        self.dtypes = {
+            "inputs": _dtype(layout.inputs),
+            "state": _dtype(layout.state),
+            "policy": _dtype(layout.policy),
+            "outputs": _dtype(layout.outputs),
+        }
+        L = self.lib
+        L.lmpc_struct_size.argtypes = [ctypes.c_int]
+        L.lmpc_struct_size.restype = ctypes.c_size_t
+        for i, (what, dt_) in enumerate(self.dtypes.items()):
+            size = L.lmpc_struct_size(i)
+            if size != dt_.itemsize:
+                raise RuntimeError(
+                    f"struct lmpc_{what}: {size} bytes in C, {dt_.itemsize} in numpy"
+                )
+        vp = ctypes.c_void_p
+        L.lmpc_step_batch.argtypes = [ctypes.c_int, vp, ctypes.c_int, vp, vp, vp]
+        L.lmpc_step_batch.restype = None
+        L.lmpc_init.argtypes = [vp]
+        L.lmpc_pd_torque.argtypes = [vp, vp, vp, vp]
+        self._policy_cache = None
+
+    # -- packing -------------------------------------------------------------------------
+    @staticmethod
+    def _pack(dtype, fields, values: dict, batch: tuple) -> np.ndarray:
+        """The dict's arrays (batch + field shape, or broadcastable) as a struct array."""
+        n = int(np.prod(batch))
+        a = np.empty(n, dtype)
+        for f in fields:
+            v = np.broadcast_to(np.asarray(values[f.key]), batch + f.shape)
+            a[f.name] = v.reshape((n,) + f.shape)
+        return a
+
+    def _policy(self, params, n: int):
+        """(struct array, stride): one shared policy or one per simulation."""
+        m = np.asarray(params["M"])
+        per_sim = m.ndim == 3
+        k = int(np.prod(m.shape[:-2])) if per_sim else 1
+        if per_sim and k != n:
+            raise ValueError(f"{k} policies for {n} simulations")
+        key = tuple(id(params[f.key]) for f in self.layout.policy)
+        if self._policy_cache is not None and self._policy_cache[0] == key:
+            arr = self._policy_cache[1]
+        else:
+            arr = np.empty(k, self.dtypes["policy"])
+            for f in self.layout.policy:
+                arr[f.name] = np.asarray(params[f.key], np.float64).reshape((k,) + f.shape)
+            self._policy_cache = (key, arr, params)  # params kept alive: ids stay valid
+        return arr, 1 if per_sim else 0
+
+    def step_with_gains(self, robot, params, ctrl_state, s, dt):
+        """(q_target, new ctrl_state, obs, action, gain_scale), batch-shaped."""
+        if abs(float(dt) - self.dt) > 1e-12:
+            raise ValueError(f"the C controller was generated for dt={self.dt} s, got {dt}")
+        batch = np.shape(ctrl_state["phase"])
+        n = int(np.prod(batch))
+        pol, stride = self._policy(params, n)
+        ins = self._pack(self.dtypes["inputs"], self.layout.inputs, s, batch)
+        st = self._pack(self.dtypes["state"], self.layout.state, ctrl_state, batch)
+        out = np.empty(n, self.dtypes["outputs"])
+        self.lib.lmpc_step_batch(
+            n, pol.ctypes.data, stride, ins.ctypes.data, st.ctypes.data, out.ctypes.data
+        )
+        new = dict(ctrl_state)
+        for f in self.layout.state:
+            v = st[f.name].reshape(batch + f.shape)
+            new[f.key] = v.astype(bool) if f.dtype == "b" else v
+        o = {f.key: out[f.name].reshape(batch + f.shape) for f in self.layout.outputs}
+        return o["q_target"], new, o["obs"], o["action"], o["gain_scale"]
+
+    def __call__(self, robot, params, ctrl_state, s, dt):
+        return self.step_with_gains(robot, params, ctrl_state, s, dt)[:4]
+
+    def step_outputs(self, params, ctrl_state, s):
+        """The raw lmpc_outputs struct array (inputs_ok included) of one step, and the
+        new state struct array (batch flattened)."""
+        batch = np.shape(ctrl_state["phase"])
+        n = int(np.prod(batch))
+        pol, stride = self._policy(params, n)
+        ins = self._pack(self.dtypes["inputs"], self.layout.inputs, s, batch)
+        st = self._pack(self.dtypes["state"], self.layout.state, ctrl_state, batch)
+        out = np.empty(n, self.dtypes["outputs"])
+        self.lib.lmpc_step_batch(
+            n, pol.ctypes.data, stride, ins.ctypes.data, st.ctypes.data, out.ctypes.data
+        )
+        return out, st
+
+    def initial_state(self) -> dict:
+        """lmpc_init's state as a dict (numpy)."""
+        st = np.zeros(1, self.dtypes["state"])
+        self.lib.lmpc_init(st.ctypes.data)
+        return {
+            f.key: (st[f.name][0].astype(bool) if f.dtype == "b" else st[f.name][0].copy())
+            for f in self.layout.state
+        }
+
+    def pd_torque(self, q_target, q, qdot, gain_scale=None) -> np.ndarray:
+        """tau = lmpc_pd_torque (N m), (nu,)."""
+        nu = len(self.robot.joint_names)
+        out = np.zeros(1, self.dtypes["outputs"])
+        out["q_target"][0] = np.asarray(q_target, np.float64)
+        out["gain_scale"][0] = 1.0 if gain_scale is None else np.asarray(gain_scale, np.float64)
+        qa = np.ascontiguousarray(q, np.float64).reshape(nu)
+        qd = np.ascontiguousarray(qdot, np.float64).reshape(nu)
+        tau = np.zeros(nu)
+        self.lib.lmpc_pd_torque(out.ctypes.data, qa.ctypes.data, qd.ctypes.data, tau.ctypes.data)
+        return tau
+
+
+def build_for_robot(robot, model=None):
+    """The compiled controller of `robot` for any of its policies (the policy is an input
+    of `lmpc_step_policy`; the library's own LMPC_POLICY is the seed), cached by source."""
+    from lmpc_jax import policy
+
+    return build(None, robot, policy.seed_params(robot), name="seed", model=model)
