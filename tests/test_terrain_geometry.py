@@ -1,0 +1,138 @@
+"""Terrain as real geometry (world.terrain_window): the sliding window of boxes reproduces,
+in MuJoCo C, a static model with the whole track compiled as collision boxes (same falls,
+distances within 2 %), and every robot body collides with it."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from lmpc_jax import terrain
+from lmpc_jax.episode.cpu import Episodes
+from lmpc_jax.experiments.acceptance import tracks_for
+from lmpc_jax.policy_file import load_policy, robot_of
+from lmpc_jax.world import terrain_window as tw
+from lmpc_jax.world.start import seeded_joint_noise
+
+
+def _walk(robot, params, tracks, seconds, terrain_mode, model=None):
+    eps = Episodes(robot, model, terrain=terrain_mode)
+    R = len(tracks)
+    worlds = {
+        "track": terrain.stack_tracks(tracks),
+        "joint_noise": np.stack([seeded_joint_noise([9001, i, 0], eps.nu) for i in range(R)]),
+    }
+    p = {
+        k: np.broadcast_to(np.asarray(v, np.float64), (R,) + np.shape(v)) for k, v in params.items()
+    }
+    out = eps.run(p, worlds, int(round(seconds / eps.dt)), ("distance", "steps"))
+    return out["fell"], out["distance"]
+
+
+def compare(policy, specs, seconds):
+    """(window fell, window distance, static fell, static distance) per track spec."""
+    pol = load_policy(policy)
+    robot = robot_of(pol)
+    tracks = [terrain.parse_track(s) for s in specs]
+    fell_w, dist_w = _walk(robot, pol.params, tracks, seconds, "geometry")
+    fell_s, dist_s = [], []
+    for i, t in enumerate(tracks):
+        # the same episode (joint offsets of episode i) in the track's own static model
+        eps = Episodes(robot, tw.static_model(robot, t), terrain="static")
+        worlds = {
+            "track": terrain.stack_tracks([t]),
+            "joint_noise": seeded_joint_noise([9001, i, 0], eps.nu)[None],
+        }
+        p = {k: np.asarray(v, np.float64)[None] for k, v in pol.params.items()}
+        out = eps.run(p, worlds, int(round(seconds / eps.dt)), ("distance", "steps"))
+        fell_s.append(bool(out["fell"][0]))
+        dist_s.append(float(out["distance"][0]))
+    return fell_w, dist_w, np.array(fell_s), np.array(dist_s)
+
+
+def _assert_agree(specs, fell_w, dist_w, fell_s, dist_s):
+    for spec, fw, dw, fs, ds in zip(specs, fell_w, dist_w, fell_s, dist_s, strict=True):
+        assert bool(fw) == bool(fs), (spec, fw, fs, dw, ds)
+        assert abs(dw - ds) <= 0.02 * max(abs(ds), 0.5), (spec, dw, ds)
+
+
+def sweep_tracks(step=5.0):
+    return [f"0:1.5,{s:g}:5" for s in np.arange(-20.0, 20.0 + 1e-9, step) if s != 0]
+
+
+NEW_TERRAIN = [
+    "0:1,stairs:10:0.04:0.3,0:1,stairs:10:-0.04:0.3,0:10",
+    "0:1,rough:12:0.02:3,0:10",
+    "0:1,10:0.25,-10:0.25,10:0.25,-10:0.25,0:10",
+]
+
+
+@pytest.mark.parametrize(
+    "policy,specs,seconds",
+    [
+        ("policies/rabbit_slopes.json", tracks_for([13.0]) + NEW_TERRAIN[:1], 8.0),
+        ("policies/digit_slopes.json", tracks_for([11.0])[:1] + ["0:1,5:3:8,0:5"], 6.0),
+    ],
+)
+def test_window_matches_the_static_model(policy, specs, seconds):
+    _assert_agree(specs, *compare(policy, specs, seconds))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["policies/rabbit_slopes.json", "policies/digit_slopes.json"])
+def test_window_matches_the_static_model_everywhere(policy):
+    specs = tracks_for([7.0, 11.0, 13.0, 15.0, 17.0, 20.0]) + sweep_tracks() + NEW_TERRAIN
+    _assert_agree(specs, *compare(policy, specs, 20.0))
+
+
+def test_every_body_collides_with_the_terrain_and_digit_legs_with_each_other():
+    from lmpc_jax.robots import get_robot
+
+    for name in ("rabbit", "digit"):
+        robot = get_robot(name)
+        m = tw.geometry_model(robot)
+        base = robot.load_model()
+        assert (m.nbody, m.nq, m.nu) == (base.nbody + tw.WINDOW_BOXES, base.nq, base.nu)
+        _, slots = tw.slot_ids(m)
+        robot_geoms = [g for g in range(base.ngeom) if m.geom_bodyid[g] > 0]
+        for g in robot_geoms:
+            body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
+            if body in robot.patch_bodies:  # the patches are off
+                assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
+            else:
+                assert m.geom_contype[g] & m.geom_conaffinity[slots[0]]
+    m = tw.geometry_model(get_robot("digit"))
+    gid = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): g for g in range(m.ngeom)}
+
+    def collide(a, b):
+        a, b = gid[a], gid[b]
+        return bool(
+            m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]
+        )
+
+    assert collide("left_tarsus", "right_tarsus") and collide("left_foot", "right_thigh")
+    assert not collide("left_thigh", "left_foot") and not collide("left_thigh", "chest")
+
+
+def test_window_is_the_same_in_numpy_and_jax():
+    import jax.numpy as jnp
+
+    bp = terrain.stack_tracks(
+        [terrain.parse_track(s) for s in ("0:1,stairs:5:0.05:0.3,3:2:6", "rough:6:0.03:1")]
+    )
+    x = np.array([1.7, 3.1])
+    want = tw.window(tw.solid_pieces(bp), x)
+    got = tw.window(tw.solid_pieces({k: jnp.asarray(v) for k, v in bp.items()}), jnp.asarray(x))
+    for a, b in zip(want, got, strict=True):
+        np.testing.assert_allclose(np.asarray(b), a, atol=1e-5)
+    pos, quat, size, covered = want
+    assert covered.all() and pos.shape == (2, tw.WINDOW_BOXES, 3)
+    # the top face of every real box lies on the track: its top-centre is on the profile
+    # (rolled pieces at y = 0)
+    w, qx, qy, qz = np.moveaxis(quat, -1, 0)
+    n = np.stack([2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), 1 - 2 * (qx * qx + qy * qy)], -1)
+    top = pos + n * size[..., 2:3]
+    real = size[..., 0] > tw.PARK_SIZE_M
+    for r in range(2):
+        got_z = top[r, real[r], 2]
+        want_z = terrain.height({k: v[r] for k, v in bp.items()}, top[r, real[r], 0])
+        np.testing.assert_allclose(got_z, want_z, atol=1e-9)
