@@ -52,7 +52,14 @@ def run_evaluate(cfg: Evaluate):
     pol = load_policy(cfg.policy)
     robot = robot_of(pol)
     if cfg.episodes is None:
-        result = evaluate(robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed)
+        from lmpc_jax.codegen.runtime import NoCompilerError
+
+        try:
+            result = evaluate(
+                robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed, cfg.controller
+            )
+        except NoCompilerError as e:
+            raise BadInputError(f"--controller c: {e}") from None
     else:
         from lmpc_jax.stats import evaluate_many
 

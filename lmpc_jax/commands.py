@@ -70,6 +70,9 @@ class Evaluate(_Episode):
     """simulated time (s)"""
     backend: Literal["mujoco", "mjx"] = "mujoco"
     """mujoco (MuJoCo C, numpy controller) or mjx (MuJoCo XLA, jitted)"""
+    controller: Literal["numpy", "c"] = "numpy"
+    """with --backend mujoco, one episode: numpy (the Python controller) or c (the
+    generated C controller, compiled with the system cc, in the loop)"""
     seed: int | None = None
     """seed of small initial joint offsets (None: none); with --episodes, of every
     episode's world (None: 0)"""
@@ -103,6 +106,10 @@ class Evaluate(_Episode):
             from lmpc_jax.stats import check_episodes
 
             check_episodes(self.episodes)
+        if self.controller == "c" and self.backend != "mujoco":
+            raise ValueError(f"--controller c needs --backend mujoco, got {self.backend!r}")
+        if self.controller == "c" and self.episodes is not None:
+            raise ValueError("--controller c runs one episode: drop --episodes")
 
     def episode(self):
         """(track or stats.RandomTracks, seconds, pushes) of the specs."""

@@ -127,7 +127,9 @@ class Runner:
             params,
             world,
             max(1, int(round(seconds / self.dt))),
-            controller=None if controller is None else _batch_of_one(controller),
+            controller=controller
+            if controller is None or getattr(controller, "batched", False)
+            else _batch_of_one(controller),
             watch=watch,
             on_step=on_step if record else None,
         )

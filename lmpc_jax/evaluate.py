@@ -17,6 +17,7 @@ from lmpc_jax.world.pushes import MAX_PUSHES, Push, push_rows
 from lmpc_jax.world.start import seeded_joint_noise
 
 BACKENDS = ("mujoco", "mjx")
+CONTROLLERS = ("numpy", "c")
 MAX_SECONDS = 3600.0
 #: what an evaluation reports (max_abs_pitch / roll over the whole walk)
 EVAL_METRICS = ("steps", "distance", "max_abs_pitch", "max_abs_roll", "max_abs_y")
@@ -61,11 +62,20 @@ def evaluate(
     backend: str = "mujoco",
     pushes: tuple[Push, ...] = (),
     seed: int | None = None,
+    controller: str = "numpy",
 ) -> dict:
     """Metrics of one episode: robot, backend, fell, time_s, distance_m, mean_speed_mps,
-    max_abs_pitch_deg, max_abs_roll_deg."""
+    max_abs_pitch_deg, max_abs_roll_deg.
+
+    controller (backend mujoco): "numpy" or "c", the generated C controller compiled with
+    the system compiler and stepped in the loop (`lmpc_jax.codegen`; NoCompilerError
+    without one)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is unknown; choose one of: {', '.join(BACKENDS)}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller {controller!r} is unknown; choose one of: numpy, c")
+    if controller == "c" and backend != "mujoco":
+        raise ValueError(f"the C controller runs in the mujoco backend, not {backend!r}")
     if isinstance(track, str):
         track = terrain.parse_track(track)
     seconds = check_seconds(seconds)
@@ -74,7 +84,13 @@ def evaluate(
 
         runner = Runner(robot, params)
         noise = joint_noise(seed, runner.model.nu)
-        return runner.run(track, seconds, pushes=tuple(pushes), joint_noise=noise).summary()
+        ctrl = None
+        if controller == "c":
+            from lmpc_jax.codegen.runtime import build_for_robot
+
+            ctrl = build_for_robot(robot, runner.model)
+        out = runner.run(track, seconds, pushes=tuple(pushes), joint_noise=noise, controller=ctrl)
+        return out.summary()
     return evaluate_mjx(robot, params, track, seconds, pushes, seed)
 
 

@@ -218,7 +218,6 @@ RABBIT = RobotSpec(
     torso_pose=torso_pose,
     initial_qpos=initial_qpos,
     kinematics={"thigh": THIGH, "shin": SHIN},
-    c_generator="lmpc_jax.robots.rabbit_c:c_parts",
     behaviours=BEHAVIOURS,
     experiments=ExperimentDefaults(
         train={
