@@ -68,8 +68,14 @@ def _manager(directory: str, max_to_keep: int = 3):
     import orbax.checkpoint as ocp
 
     os.makedirs(directory, exist_ok=True)
+    extra = {}
+    if jax.process_count() > 1:  # a distributed run: this process alone reads and writes
+        me = jax.process_index()
+        extra["multiprocessing_options"] = ocp.options.MultiprocessingOptions(
+            primary_host=me, active_processes={me}
+        )
     options = ocp.CheckpointManagerOptions(
-        max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False
+        max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False, **extra
     )
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 

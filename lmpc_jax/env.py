@@ -11,7 +11,7 @@ and PD live inside the step, as on the robot.
 
 from __future__ import annotations
 
-from lmpc_jax._mjx import mjx  # isort: skip  (first: silences MJX's import-time prints)
+from lmpc_jax._mjx import mjx, put_model  # isort: skip  (first: silences MJX's prints)
 
 import dataclasses
 
@@ -39,9 +39,25 @@ class LmpcEnv:
     torso_body: int
     dt: float  #: control period (s)
     nominal: dict = dataclasses.field(default_factory=dict)  #: world.randomize.nominal_arrays
+    #: terrain as real geometry (`create_geometry`): the window's box slots, mocap ids and
+    #: geom ids (k,); None: support patches
+    box_mocap: np.ndarray | None = None
+    box_geoms: np.ndarray | None = None
 
     @classmethod
-    def create(cls, robot, model: mujoco.MjModel | None = None):
+    def create_geometry(cls, robot, k: int | None = None):
+        """The environment with the terrain as real geometry (world.terrain_window): every
+        body collides with a window of k boxes carrying the track's pieces."""
+        from lmpc_jax.world import terrain_window
+
+        k = terrain_window.WINDOW_BOXES if k is None else k
+        env = cls.create(robot, terrain_window.geometry_model(robot, k))
+        mocap, geoms = terrain_window.slot_ids(env.model, k)
+        return dataclasses.replace(env, box_mocap=mocap, box_geoms=geoms)
+
+    @classmethod
+    def create(cls, robot, model: mujoco.MjModel | None = None, impl: str = "jax"):
+        """impl: the MJX implementation (jax, or warp on a GPU: `lmpc_jax._mjx`)."""
         model = robot.load_model() if model is None else model
         foot_sites = np.array(
             [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
@@ -56,7 +72,7 @@ class LmpcEnv:
         return cls(
             robot=robot,
             model=model,
-            mjx_model=mjx.put_model(model),
+            mjx_model=put_model(model, impl),  # on this process's device
             foot_sites=foot_sites,
             patch_mocap=patch,
             torso_body=int(torso),
@@ -70,7 +86,29 @@ class LmpcEnv:
         return int(self.model.nu)
 
     # -- physics ------------------------------------------------------------------
+    def _place_window(self, m, d, track):
+        """(model, data) with the terrain boxes around the torso: poses and sizes."""
+        from lmpc_jax.world import terrain_window
+
+        k = len(self.box_mocap)
+        pieces = terrain_window.solid_pieces(track)
+        pos, quat, size, _ = terrain_window.window(pieces, d.xpos[self.torso_body, 0], k)
+        rbound, aabb = terrain_window.box_rbound_aabb(size, jnp)
+        g = self.box_geoms
+        m = m.replace(
+            geom_size=m.geom_size.at[g].set(size.astype(m.geom_size.dtype)),
+            geom_rbound=m.geom_rbound.at[g].set(rbound.astype(m.geom_rbound.dtype)),
+            geom_aabb=m.geom_aabb.at[g].set(aabb.astype(m.geom_aabb.dtype)),
+        )
+        d = d.replace(
+            mocap_pos=d.mocap_pos.at[self.box_mocap].set(pos),
+            mocap_quat=d.mocap_quat.at[self.box_mocap].set(quat),
+        )
+        return m, d
+
     def _place_patches(self, d, track):
+        if self.box_mocap is not None:  # real geometry: placed once per control step
+            return d
         pos, quat = contact.patch_poses(self.robot, track, d.site_xpos[self.foot_sites, 0])
         return d.replace(
             mocap_pos=d.mocap_pos.at[self.patch_mocap].set(pos),
@@ -136,7 +174,10 @@ class LmpcEnv:
         d = d.replace(qpos=qpos)
         d = mjx.forward(self.mjx_model, d)
         d = self._place_patches(d, track)
-        d = mjx.forward(self.mjx_model, d)
+        m = self.mjx_model
+        if self.box_mocap is not None:
+            m, d = self._place_window(m, d, track)
+        d = mjx.forward(m, d)
         if pushes is None:
             pushes = jnp.zeros((MAX_PUSHES, 4)).at[:, 0].set(jnp.inf)
         ctrl = control.initial_state(robot.n_legs, xp=jnp)
@@ -184,6 +225,8 @@ class LmpcEnv:
             line, targets = sensors.delayed(info["lines"]["targets"], targets, rand["latency"])
             info = {**info, "lines": {**info["lines"], "targets": line}}
         d = d0.replace(ctrl=targets)
+        if self.box_mocap is not None:
+            model, d = self._place_window(model, d, track)
 
         def substep(d, _):
             d = self._place_patches(d, track)

@@ -20,17 +20,20 @@ def randomize_of(cfg: TrainConfig, env):
     return (spec, env.dt, int(env.model.nbody)) if spec else None
 
 
-def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
+def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str, cluster=None):
     """The ARS iteration function (state, hyper) -> (state, metrics) for a backend.
 
     mjx: the whole iteration is one jitted function. mujoco: the jitted `ask` and world
     sampling, the episodes in MuJoCo C (mujoco.batch), the jitted `tell`; same sampling
-    and update.
+    and update. With a `cluster` of several processes (`lmpc_jax.distributed`): each
+    process rolls out its share, the sums are all-gathered, every process updates.
     """
     import jax
 
     from lmpc_jax import ars
 
+    if cluster is not None and cluster.count > 1:
+        return _distributed_iteration(env, cfg, sample_worlds, floor, backend, cluster)
     if backend == "mjx":
         return jax.jit(functools.partial(ars.iteration, env, cfg.ars, sample_worlds, floor))
     from lmpc_jax.episode.cpu import Episodes
@@ -55,6 +58,55 @@ def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str):
             for k, v in out.items()
         }
         return tell(state, hyper, asked, out)
+
+    return step
+
+
+def _distributed_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend, cluster):
+    """The iteration of one process of several: the whole `ask` and worlds (same key in
+    every process), the episodes of this process's rows only, all-gather of the sums in
+    rollout order, the same jitted `tell` as one process, then process 0's new state
+    broadcast (so float differences between hosts can never make them drift)."""
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax import ars, distributed
+    from lmpc_jax.episode.metrics import TRAINING
+
+    shape = (cfg.ars.n_directions + 1, cfg.ars.tracks_per_direction)
+    R = (2 * cfg.ars.n_directions + 1) * cfg.ars.tracks_per_direction
+    rows = distributed.share(R, cluster.index, cluster.count)
+    n_steps = ars.n_episode_steps(env, cfg.ars)
+
+    @jax.jit
+    def ask(state, hyper):
+        asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
+        worlds = ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
+        mine = jax.tree_util.tree_map(lambda a: a[rows], (pb, worlds))
+        return asked, *mine
+
+    tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
+    if backend == "mjx":
+        from lmpc_jax.episode import mjx as episode
+
+        rollout = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))
+
+        def roll(pb, worlds):
+            return jax.device_get(rollout(pb, worlds))
+    else:
+        from lmpc_jax.episode.cpu import Episodes
+
+        cpu = Episodes(env.robot, env.model, nthread=cluster.threads)
+
+        def roll(pb, worlds):
+            return cpu.run(*jax.device_get((pb, worlds)), n_steps, metrics=TRAINING)
+
+    def step(state, hyper):
+        asked, pb, worlds = ask(state, hyper)
+        out = distributed.gather_rows(roll(pb, worlds), R, cluster)
+        out = {k: jnp.asarray(v) for k, v in out.items()}
+        new, metrics = tell(state, hyper, asked, out)
+        return distributed.broadcast(new), metrics
 
     return step
 

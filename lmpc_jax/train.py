@@ -74,9 +74,14 @@ class TrainConfig:
     """seed rollouts that initialise the observation statistics"""
     progress: bool = True
     """show a progress bar"""
+    mjx_impl: str = "auto"
+    """MJX implementation of the mjx backend: jax, warp (NVIDIA GPU, the mujoco-warp
+    package: pip install 'lmpc-jax[gpu]'), auto (warp where it can run, else jax)"""
     distributed: bool = False
-    """call jax.distributed.initialize() first (multi-host: one process per host, e.g.
-    under SLURM); rollouts are sharded over every device of every host"""
+    """join a multi-process run (jax.distributed): the cluster from LMPC_COORDINATOR,
+    LMPC_NUM_PROCESSES, LMPC_PROCESS_ID or as JAX detects it (SLURM, ...); each process
+    rolls out its share of the directions x tracks, the sums are gathered, process 0
+    writes the run folder (docs/scaling.md)"""
     tensorboard: bool = False
     """also log metrics to TensorBoard (needs tensorboardX)"""
 
@@ -118,6 +123,12 @@ class TrainConfig:
             raise ValueError(f"validation_episodes={v!r} must be an integer in [0, 10000]")
         if self.warmup_rollouts < 1:
             raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
+        from lmpc_jax._mjx import IMPLS
+
+        if self.mjx_impl not in IMPLS:
+            raise ValueError(
+                f"--mjx-impl {self.mjx_impl!r} is unknown; choose one of: {', '.join(IMPLS)}"
+            )
         from lmpc_jax.world import randomize
 
         randomize.load(self.randomize)
@@ -158,6 +169,10 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
     from lmpc_jax import checkpoint, runlock, safeio
 
     cfg.validate()
+    if cfg.mjx_impl == "warp" and resolve_backend(cfg.backend) == "mjx":
+        from lmpc_jax._mjx import resolve_impl
+
+        resolve_impl(cfg.mjx_impl)  # warp where it cannot run: one line, before writing
     run_dir = cfg.run_dir
     held = None if locked else runlock.holder(run_dir)
     if held is not None:
@@ -209,44 +224,73 @@ def _json_path(path: str) -> str:
 
 
 def train(cfg: TrainConfig, log=print):
-    """Run (or resume) a training. Returns (final ARSState, path of the exported policy).
+    """Run (or resume) a training. Returns (final ARSState, path of the exported policy;
+    None on processes other than 0 of a distributed run).
 
     Checks everything first (`check_run`), then locks the run folder (`runlock`) and only
     then writes: config.json and the metrics atomically, checkpoints through orbax. A
-    damaged newest checkpoint is set aside and the run resumes from the one before it."""
-    import jax
+    damaged newest checkpoint is set aside and the run resumes from the one before it.
 
+    With `distributed`, every process joins the cluster (`lmpc_jax.distributed`); only
+    process 0 checks, locks and writes the run folder (the others need none: on resume
+    process 0 restores and broadcasts the state), and its verdict stops them all."""
     from lmpc_jax import runlock, safeio
 
     cfg.validate()
-    if cfg.distributed:  # first: every process but the first works under its lock
-        jax.distributed.initialize()
-        log(
-            f"process {jax.process_index()} of {jax.process_count()}, "
-            f"{jax.device_count()} devices in all"
-        )
-    check_run(cfg, locked=jax.process_index() != 0)
-    try:
-        os.makedirs(cfg.run_dir, exist_ok=True)
-    except OSError as e:
-        from lmpc_jax.safeio import os_error_message
+    cluster = None
+    if cfg.distributed:  # first: every process must join before anyone computes
+        import jax
 
-        if e.errno in safeio.ENVIRONMENT_ERRNOS:
-            raise safeio.EnvironmentUnavailableError(
-                os_error_message(e, cfg.run_dir, "creating")
-            ) from None
-        raise ValueError(f"--run-dir: {os_error_message(e, cfg.run_dir, 'creating')}") from None
-    lock = None
-    if jax.process_index() == 0:  # one lock per run, taken by the first process
-        lock = runlock.RunLock.acquire(cfg.run_dir, warn=_warn)
+        from lmpc_jax import distributed
+
+        cluster = distributed.initialize()
+        log(
+            f"process {cluster.index} of {cluster.count}, {jax.device_count()} devices in "
+            f"all" + (f", {cluster.threads} MuJoCo thread(s)" if cluster.count > 1 else "")
+        )
+    main = cluster is None or cluster.is_main
+    lock, error = None, None
     try:
-        return _train_locked(cfg, log)
+        if main:
+            try:
+                check_run(cfg)
+                _make_run_dir(cfg.run_dir)
+                lock = runlock.RunLock.acquire(cfg.run_dir, warn=_warn)
+            except (ValueError, OSError, safeio.EnvironmentUnavailableError) as e:
+                if cluster is None or cluster.count == 1:
+                    raise
+                error = f"{type(e).__name__}: {e}"
+                distributed.agree(error)  # the others stop with it
+                raise
+        if cluster is not None and cluster.count > 1:
+            if main:
+                distributed.agree(None)
+            else:
+                error = distributed.agree(None)
+                if error is not None:
+                    raise ValueError(f"process 0 stopped the run: {error}")
+        return _train_locked(cfg, log, cluster)
     finally:
         if lock is not None:
             lock.release()
 
 
-def _train_locked(cfg: TrainConfig, log):
+def _make_run_dir(run_dir: str) -> None:
+    from lmpc_jax import safeio
+
+    try:
+        os.makedirs(run_dir, exist_ok=True)
+    except OSError as e:
+        from lmpc_jax.safeio import os_error_message
+
+        if e.errno in safeio.ENVIRONMENT_ERRNOS:
+            raise safeio.EnvironmentUnavailableError(
+                os_error_message(e, run_dir, "creating")
+            ) from None
+        raise ValueError(f"--run-dir: {os_error_message(e, run_dir, 'creating')}") from None
+
+
+def _train_locked(cfg: TrainConfig, log, cluster=None):
     import jax
     import jax.numpy as jnp
 
@@ -255,10 +299,19 @@ def _train_locked(cfg: TrainConfig, log):
     from lmpc_jax.robots import get_robot
     from lmpc_jax.world import sample as world_sample
 
-    check_run(cfg, locked=True)  # again, under the lock: nothing changes the run now
+    many = cluster is not None and cluster.count > 1
+    main = cluster is None or cluster.is_main  # only process 0 writes the run folder
+    if main:
+        check_run(cfg, locked=True)  # again, under the lock: nothing changes the run now
     t_start = time.time()
     robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
-    env = LmpcEnv.create(robot)
+    backend = resolve_backend(cfg.backend)
+    impl = "jax"
+    if backend == "mjx":
+        from lmpc_jax._mjx import resolve_impl
+
+        impl = resolve_impl(cfg.mjx_impl)
+    env = LmpcEnv.create(robot, impl=impl)
     pool = tracks.track_pool(cfg.tracks)
     sample_worlds = world_sample.sampler(
         pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu, randomize_of(cfg, env)
@@ -268,9 +321,8 @@ def _train_locked(cfg: TrainConfig, log):
 
     key = jax.random.PRNGKey(cfg.seed)
     t0 = time.time()
-    backend = resolve_backend(cfg.backend)
     state, start = None, 0
-    if cfg.resume:
+    if cfg.resume and main:
         restored, step = checkpoint.restore(
             ckpt_dir,
             seed_state_template(robot, cfg.ars.optimizer),
@@ -288,28 +340,42 @@ def _train_locked(cfg: TrainConfig, log):
             f"warming up: {cfg.warmup_rollouts} episodes of the seed policy for the "
             "observation statistics" + (" (compiling them first)..." if backend == "mjx" else "...")
         )
+    if many:  # the others learn from process 0 whether and where it resumed
+        from lmpc_jax import distributed
+
+        start = int(distributed.broadcast(np.array([start], np.int32))[0])
+    if state is None and not (many and start > 0):
         state = seed_state(env, robot, cfg, pool, key, backend)
-    # every check passed: now the run folder is written
-    safeio.atomic_write(
-        os.path.join(cfg.run_dir, "config.json"), json.dumps(_to_jsonable(cfg), indent=2)
-    )
-    metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
+    if many:  # every process goes on from process 0's state (restored or seeded)
+        if state is None:
+            template = seed_state_template(robot, cfg.ars.optimizer)
+            state = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), template)
+        state = distributed.broadcast(state)
+    # every check passed: now the run folder is written (by process 0 only)
+    metrics_log = None
+    if main:
+        safeio.atomic_write(
+            os.path.join(cfg.run_dir, "config.json"), json.dumps(_to_jsonable(cfg), indent=2)
+        )
+        metrics_log = MetricsLog(cfg.run_dir, start if cfg.resume else None)
     floor = jnp.asarray(robot.obs_std_floor, jnp.float32)
-    step_fn = make_iteration(env, cfg, sample_worlds, floor, backend)
+    step_fn = make_iteration(env, cfg, sample_worlds, floor, backend, cluster)
     writer = None
-    if cfg.tensorboard:
+    if cfg.tensorboard and main:
         from tensorboardX import SummaryWriter
 
         writer = SummaryWriter(os.path.join(cfg.run_dir, "tb"))
     bar = None
-    if cfg.progress:
+    if cfg.progress and main:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.iterations, initial=start, desc=f"ARS {robot.name}", unit="it")
-    wall = float(metrics_log.rows[-1]["wall_s"]) if metrics_log.rows else 0.0
+    wall = float(metrics_log.rows[-1]["wall_s"]) if main and metrics_log.rows else 0.0
     t_setup = time.time() - t0
     log(
-        f"training {robot.name} on the {backend} backend ({jax.default_backend()} JAX, "
+        f"training {robot.name} on the {backend} backend"
+        + (f" ({impl} MJX)" if backend == "mjx" else "")
+        + f" ({jax.default_backend()} JAX, "
         f"{jax.device_count()} device(s))"
     )
     if backend == "mjx" and start < cfg.iterations:
@@ -328,6 +394,8 @@ def _train_locked(cfg: TrainConfig, log):
             "env_steps_per_s": round(m["env_steps"] / dt, 1),
             "physics_steps_per_s": round(m["env_steps"] * robot.n_substeps / dt, 1),
         }
+        if not main:
+            continue
         metrics_log.append(row)
         if writer is not None:
             for k, v in row.items():
@@ -352,6 +420,9 @@ def _train_locked(cfg: TrainConfig, log):
         bar.close()
     if writer is not None:
         writer.close()
+    if not main:
+        log(f"process {cluster.index}: done (process 0 writes {cfg.run_dir})")
+        return state, None
     if (cfg.iterations == 0 or start == cfg.iterations) and checkpoint.latest_step(ckpt_dir) != int(
         state.iteration
     ):
@@ -383,7 +454,7 @@ def _train_locked(cfg: TrainConfig, log):
     if cfg.export:
         path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
     check = None
-    if cfg.validation_episodes > 0 and jax.process_index() == 0:
+    if cfg.validation_episodes > 0:
         from lmpc_jax import policy
 
         seed_params = policy.seed_params(robot)

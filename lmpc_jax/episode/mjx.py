@@ -69,10 +69,11 @@ def batched(
     """`run` vmapped over a flat batch: params (R, ...) (or one policy for all with
     `shared_params`), worlds (R, ...).
 
-    With several devices the batch is sharded over them (padded to a multiple of their
-    count); results are identical to one device's.
+    With several local devices the batch is sharded over them (padded to a multiple of
+    their count); results are identical to one device's. In a multi-process run each
+    process shards its own share over its own devices (`lmpc_jax.distributed` gathers).
     """
-    n_dev = jax.device_count()
+    n_dev = jax.local_device_count()
     R = worlds["joint_noise"].shape[0]
 
     def one(p, w):
@@ -84,7 +85,12 @@ def batched(
     from jax.sharding import PartitionSpec
 
     pad = (-R) % n_dev
-    mesh = jax.make_mesh((n_dev,), ("rollouts",), axis_types=(jax.sharding.AxisType.Auto,))
+    mesh = jax.make_mesh(
+        (n_dev,),
+        ("rollouts",),
+        axis_types=(jax.sharding.AxisType.Auto,),
+        devices=jax.local_devices(),
+    )
 
     def prep(x):
         return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0) if pad else x
