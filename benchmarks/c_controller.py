@@ -2,12 +2,13 @@
 
     python benchmarks/c_controller.py [--policy policies/rabbit_slopes.json] [--json]
 
-C: a small C driver (compiled with the same flags as the tests, -O2) calls lmpc_control
-in a loop over a table of recorded-like sensor vectors and times it with
-clock_gettime(CLOCK_MONOTONIC); the figure is the best of several repeats, in
-microseconds per step (goal: under 2 us). numpy: `control.control_step` on numpy arrays,
-as `deploy.Runner` calls it. Without --policy the exported Rabbit policy is used when it
-exists, else the seed policy.
+C: a small C driver (compiled with the same flags as the tests, -O2) calls lmpc_step in
+a loop over a table of sensor records (the model's standing pose plus noise, written by
+Python in the layout of `lmpc_inputs`) and times it with clock_gettime(CLOCK_MONOTONIC);
+the figure is the best of several repeats, in microseconds per step (goal: under 2 us).
+numpy: `control.control_step` on numpy arrays, as `deploy.Runner` calls it. Without
+--policy the exported Rabbit policy is used when it exists, else the seed policy; any
+robot's policy works (the C is generated from its description).
 """
 
 from __future__ import annotations
@@ -27,12 +28,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from lmpc_jax import codegen_c, control, policy  # noqa: E402
-from lmpc_jax.policy_file import load_policy  # noqa: E402
+from lmpc_jax.codegen import emit_c, runtime  # noqa: E402
+from lmpc_jax.policy_file import load_policy, robot_of  # noqa: E402
 from lmpc_jax.robots import get_robot  # noqa: E402
 
 DEFAULT_POLICY = os.path.join(ROOT, "policies", "rabbit_slopes.json")
+N_TABLE = 1024
 
-# The driver varies the sensors from step to step (a table of N_TABLE vectors) so that the
+# The driver varies the sensors from step to step (a table of N_TABLE records) so that the
 # compiler cannot hoist the work out of the loop, and sums the targets so it cannot drop it.
 _DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -52,31 +55,23 @@ static double now_s(void)
 
 int main(int argc, char **argv)
 {
-    static lmpc_real sensors[N_TABLE][LMPC_N_SENSORS];
-    static int contact[N_TABLE][LMPC_N_LEGS];
-    long steps = argc > 1 ? atol(argv[1]) : 1000000L;
-    int repeats = 7, r, i, j;
+    static lmpc_inputs table[N_TABLE];
+    long steps = argc > 2 ? atol(argv[2]) : 1000000L;
+    int repeats = 7, r;
     double best = 1e30, checksum = 0.0;
-    unsigned long seed = 12345UL;
-    for (i = 0; i < N_TABLE; ++i) {
-        for (j = 0; j < LMPC_N_SENSORS; ++j) {
-            seed = seed * 6364136223846793005UL + 1442695040888963407UL;
-            sensors[i][j] = (lmpc_real)(((double)(seed >> 11) / 9007199254740992.0 - 0.5) * 0.8);
-        }
-        sensors[i][LMPC_S_Q + 1] += (lmpc_real)0.5; /* knees flexed */
-        sensors[i][LMPC_S_Q + 3] += (lmpc_real)0.5;
-        for (j = 0; j < LMPC_N_LEGS; ++j) contact[i][j] = ((i >> (j + 2)) & 1) == 0;
-    }
+    FILE *f = argc > 1 ? fopen(argv[1], "rb") : NULL;
+    if (f == NULL || fread(table, sizeof(lmpc_inputs), N_TABLE, f) != N_TABLE) return 2;
+    fclose(f);
     for (r = 0; r < repeats; ++r) {
         lmpc_state st;
-        lmpc_real q[LMPC_N_JOINTS];
+        lmpc_outputs out;
         long k;
         double t0, dt;
         lmpc_init(&st);
         t0 = now_s();
         for (k = 0; k < steps; ++k) {
-            lmpc_control(&st, sensors[k & (N_TABLE - 1)], contact[k & (N_TABLE - 1)], q);
-            checksum += q[0] + q[3];
+            lmpc_step(&table[k & (N_TABLE - 1)], &st, &out);
+            checksum += out.q_target[0] + out.q_target[LMPC_N_JOINTS - 1];
         }
         dt = now_s() - t0;
         if (dt < best) best = dt;
@@ -87,36 +82,54 @@ int main(int argc, char **argv)
 """
 
 
-def time_c(robot, params, steps: int, real: str = "double") -> float:
-    """Best-of-7 microseconds per lmpc_control call (compiled with codegen_c.CFLAGS)."""
+def _table(robot, model, ctrl) -> np.ndarray:
+    """N_TABLE sensor records around the standing pose (contacts alternating)."""
+    rng = np.random.default_rng(0)
+    s0 = emit_c.example_sensors(robot, model)
+    s = {}
+    for k, v in s0.items():
+        v = np.asarray(v)
+        if v.dtype == bool:
+            s[k] = (np.arange(N_TABLE)[:, None] >> (2 + np.arange(v.size))) % 2 == 0
+        else:
+            s[k] = v + rng.normal(0, 0.05, (N_TABLE,) + v.shape)
+    return ctrl._pack(ctrl.dtypes["inputs"], ctrl.layout.inputs, s, (N_TABLE,))
+
+
+def time_c(robot, params, steps: int) -> float:
+    """Best-of-7 microseconds per lmpc_step call (compiled with codegen_c.CFLAGS)."""
     cc = codegen_c.find_compiler()
     if cc is None:
         raise RuntimeError("no C compiler (cc) found")
+    model = robot.load_model()
     with tempfile.TemporaryDirectory() as d:
-        codegen_c.write(d, robot, params, name="bench")
+        ctrl = runtime.build(d, robot, params, name="bench", model=model)
+        table = os.path.join(d, "table.bin")
+        _table(robot, model, ctrl).tofile(table)
         with open(os.path.join(d, "bench.c"), "w") as f:
             f.write(_DRIVER)
         exe = os.path.join(d, "bench")
-        cmd = [cc, *codegen_c.CFLAGS, f"-DLMPC_REAL={real}", "-I", d]
-        cmd += ["-o", exe, os.path.join(d, "bench.c"), os.path.join(d, codegen_c.SOURCE_NAME)]
-        cmd += ["-lm"]
+        cmd = [cc, *codegen_c.CFLAGS, "-I", d, "-o", exe, os.path.join(d, "bench.c")]
+        cmd += [os.path.join(d, codegen_c.SOURCE_NAME), "-lm"]
         subprocess.run(cmd, check=True, capture_output=True, text=True)
-        out = subprocess.run([exe, str(steps)], check=True, capture_output=True, text=True)
+        out = subprocess.run([exe, table, str(steps)], check=True, capture_output=True, text=True)
     return float(out.stdout.split()[0])
 
 
 def time_numpy(robot, params, steps: int) -> float:
     """Best-of-5 microseconds per control.control_step call on numpy arrays."""
+    model = robot.load_model()
     rng = np.random.default_rng(0)
-    qpos = np.zeros((64, 7))
-    qpos[:, 2:7] = rng.uniform(-0.4, 0.4, (64, 5))
-    qvel = rng.normal(0, 1, (64, 7))
-    contact = rng.uniform(size=(64, 2)) < 0.6
-    sens = [robot.sensors(qpos[i], qvel[i], contact[i]) for i in range(64)]
-    dt = robot.control_dt(robot.load_model())
+    s0 = emit_c.example_sensors(robot, model)
+    sens = [
+        {k: v if np.asarray(v).dtype == bool else v + rng.normal(0, 0.05, np.shape(v))
+         for k, v in s0.items()}
+        for _ in range(64)
+    ]  # fmt: skip
+    dt = robot.control_dt(model)
     best = float("inf")
     for _ in range(5):
-        cs = control.initial_state(robot.n_legs, xp=np)
+        cs = emit_c.initial_state(robot, len(robot.joint_names))
         t0 = time.perf_counter()
         for k in range(steps):
             _, cs, _, _ = control.control_step(robot, params, cs, sens[k & 63], dt)
@@ -140,15 +153,14 @@ def main(argv=None) -> int:
     path = a.policy or (DEFAULT_POLICY if os.path.exists(DEFAULT_POLICY) else None)
     if path:
         pol = load_policy(path)
-        robot, params, name = get_robot(pol.robot), pol.params, path
+        robot, params, name = robot_of(pol), pol.params, path
     else:
         robot = get_robot("rabbit")
         params, name = policy.seed_params(robot), "seed"
     result = {
         "robot": robot.name,
         "policy": _shown(name) if path else name,
-        "c_double_us_per_step": round(time_c(robot, params, a.steps, "double"), 4),
-        "c_float_us_per_step": round(time_c(robot, params, a.steps, "float"), 4),
+        "c_double_us_per_step": round(time_c(robot, params, a.steps), 4),
         "numpy_us_per_step": round(time_numpy(robot, params, a.numpy_steps), 2),
         "goal_c_us_per_step": 2.0,
         "cflags": " ".join(codegen_c.CFLAGS),

@@ -9,6 +9,9 @@ falls and every backend does the same work):
                            (the paper's gym-style setup)
   mujoco_batch_controller  mujoco.batch on all cores, closed loop with the vectorised
                            numpy controller (our CPU backend)
+  mujoco_batch_c_controller the same with the generated C controller stepping the whole
+                           batch in one call per control step (lmpc_jax.codegen; None
+                           without a C compiler)
   mujoco_batch_physics     mujoco.batch physics alone, constant controls (the ceiling)
   mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
 steps are physics steps (a control step is robot.n_substeps of them).
@@ -50,16 +53,16 @@ def bench_loop(robot, seconds, n_episodes=2):
     return steps / (time.perf_counter() - t)
 
 
-def bench_batch_controller(robot, n, seconds):
+def bench_batch_controller(robot, n, seconds, controller=None):
     from lmpc_jax.episode.cpu import Episodes
     from lmpc_jax.episode.metrics import TRAINING
 
     cpu = Episodes(robot)
     pb, worlds = _batch_inputs(robot, n)
     n_steps = int(round(seconds / cpu.dt))
-    cpu.run(pb, worlds, 2, metrics=TRAINING)  # warm up the batch
+    cpu.run(pb, worlds, 2, metrics=TRAINING, controller=controller)  # warm up (and compile)
     t = time.perf_counter()
-    out = cpu.run(pb, worlds, n_steps, metrics=TRAINING)
+    out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
     return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
 
 
@@ -107,17 +110,21 @@ def main(argv=None):
     p.add_argument("--skip-mjx", action="store_true", help="leave out MJX (slow to compile)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    from lmpc_jax.codegen.runtime import find_compiler
     from lmpc_jax.episode import resolve_backend
     from lmpc_jax.robots import get_robot
 
     robot = get_robot(a.robot)
     default = resolve_backend("auto")
+    has_cc = find_compiler() is not None
     per_batch = {}
     for n in a.batch:
         row = {
             "mujoco_batch_controller": bench_batch_controller(robot, n, a.seconds),
             "mujoco_batch_physics": bench_batch_physics(robot, n, a.seconds),
         }
+        if has_cc:
+            row["mujoco_batch_c_controller"] = bench_batch_controller(robot, n, a.seconds, "c")
         if not a.skip_mjx or default == "mjx":
             row["mjx"] = bench_mjx(robot, n, a.seconds)
         row["default"] = row["mjx"] if default == "mjx" else row["mujoco_batch_controller"]
@@ -127,6 +134,7 @@ def main(argv=None):
     steps = {k: round(v, 1) for k, v in per_batch[best].items()}
     steps["mujoco_loop"] = round(loop, 1)
     steps.setdefault("mjx", None)
+    steps.setdefault("mujoco_batch_c_controller", None)
     out = {
         "robot": robot.name,
         "device": device_name(),
@@ -136,6 +144,12 @@ def main(argv=None):
         "ratios": {
             "default_vs_loop": round(steps["default"] / loop, 3),
             "default_vs_batch_physics": round(steps["default"] / steps["mujoco_batch_physics"], 3),
+            "numpy_controller_vs_batch_physics": round(
+                steps["mujoco_batch_controller"] / steps["mujoco_batch_physics"], 3
+            ),
+            "c_controller_vs_batch_physics": None
+            if steps["mujoco_batch_c_controller"] is None
+            else round(steps["mujoco_batch_c_controller"] / steps["mujoco_batch_physics"], 3),
         },
         "per_batch": {str(n): {k: round(v, 1) for k, v in r.items()} for n, r in per_batch.items()},
     }
