@@ -96,7 +96,8 @@ class Runner:
         fall. joint_noise: initial joint offsets (nu,) (None: none).
 
         controller: replaces `control.control_step` for one robot (same signature and
-        return value), e.g. a compiled C controller (`lmpc_jax.codegen_c.CController`);
+        return value); a batched one (`batched` attribute, e.g. the compiled C controller
+        `lmpc_jax.codegen.runtime.CController`) is passed to the episode as it is;
         None = numpy. watch(batch): called before every physics substep (rendering).
         """
         if isinstance(track, str):

@@ -187,9 +187,6 @@ class RobotSpec:
     mirror: tuple | None = None
     #: the MuJoCo body that carries the IMU and takes the pushes
     torso_body: str = "torso"
-    #: "module:function" of the C code generator's robot part, (robot, model) ->
-    #: `codegen_c.RobotParts`; None: no C export for this robot
-    c_generator: str | None = None
     #: settings of the behaviours (`lmpc_jax.behaviours`) other than forward walking:
     #: name -> Behaviour
     behaviours: Mapping[str, Behaviour] = dataclasses.field(default_factory=dict)
