@@ -74,6 +74,7 @@ def run_evaluate(cfg: Evaluate):
             pushes=pushes,
             backend=cfg.backend,
             randomize=cfg.randomize,
+            terrain_mode=cfg.terrain,
             **where,
         )
     if cfg.json:

@@ -85,8 +85,15 @@ class Evaluate(_Episode):
     of ranges (lmpc_jax.world.randomize), each episode its own draw"""
     json: bool = False
     """print one JSON object"""
+    terrain: Literal["patches", "geometry"] = "patches"
+    """with --episodes: how the robot touches the ground: patches (a support plane under
+    each foot) or geometry (the track's real pieces as boxes, every body colliding)"""
 
     def validate(self):
+        if self.terrain != "patches" and self.episodes is None:
+            raise ValueError(
+                f"--terrain {self.terrain} needs --episodes N (--episodes 1 for one walk)"
+            )
         if self.track is None and self.tracks is None:
             raise ValueError(
                 "missing required option --track (or --tracks random:... with --episodes)"

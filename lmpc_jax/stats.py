@@ -254,11 +254,14 @@ def run_episodes(
     backend: str = "mujoco",
     randomize=None,
     chunk: int | None = None,
+    terrain_mode: str = "patches",
 ) -> dict:
     """Per-episode results of episodes 0 .. n-1 of `seed` (numpy, shape (n,)): fell
     (bool), time_s, distance_m, mean_speed_mps, max_abs_pitch_deg, max_abs_roll_deg;
     plus "dt" (s, the control step). chunk: episodes per batched call (default C_CHUNK
-    in MuJoCo C, MJX_CHUNK in MJX)."""
+    in MuJoCo C, MJX_CHUNK in MJX). terrain_mode: "patches" (support patches under the
+    feet) or "geometry" (the track's real pieces, every body colliding:
+    `world.terrain_window`)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is unknown; choose one of: {', '.join(BACKENDS)}")
     n, seed, seconds = check_episodes(n), check_seed(seed), check_seconds(seconds)
@@ -267,11 +270,13 @@ def run_episodes(
     from lmpc_jax.world.randomize import load
 
     randomize = load(randomize)
+    if terrain_mode not in ("patches", "geometry"):
+        raise ValueError(f"terrain {terrain_mode!r} is not allowed; use patches or geometry")
     runner = _run_mjx if backend == "mjx" else _run_cpu
     default = MJX_CHUNK if backend == "mjx" else C_CHUNK
     chunk = default if chunk is None else max(1, int(chunk))
     world_kw = {"track": track, "random_tracks": random_tracks, "pushes": pushes}
-    out, dt = runner(robot, params, n, seed, seconds, chunk, world_kw, randomize)
+    out, dt = runner(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrain_mode)
     steps = out["steps"].astype(np.int64)
     t = steps * dt
     dist = out["distance"].astype(np.float64)
@@ -295,10 +300,10 @@ def _concat(parts):
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize):
+def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrain_mode):
     from lmpc_jax.episode.cpu import Episodes
 
-    eps = Episodes(robot)
+    eps = Episodes(robot, terrain=terrain_mode)
     n_steps = max(1, int(round(seconds / eps.dt)))
     p1 = {k: np.asarray(v, np.float64) for k, v in params.items()}
     parts = []
@@ -319,7 +324,7 @@ def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize):
     return _concat(parts), eps.dt
 
 
-def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize):
+def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrain_mode):
     import jax
     import jax.numpy as jnp
 
@@ -329,7 +334,7 @@ def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize):
     pushes = world_kw["pushes"]
     if len(pushes) > MAX_PUSHES:
         raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(pushes)}")
-    env = LmpcEnv.create(robot)
+    env = LmpcEnv.create(robot) if terrain_mode == "patches" else LmpcEnv.create_geometry(robot)
     n_steps = max(1, int(round(seconds / env.dt)))
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
     run = jax.jit(
@@ -405,15 +410,30 @@ def evaluate_many(
     backend: str = "mujoco",
     randomize=None,
     chunk: int | None = None,
+    terrain_mode: str = "patches",
 ) -> dict:
     """Statistics of n episodes of `params` (see the module docstring): exactly one of
     `track` (Track or spec string: every episode on it) and `random_tracks` (RandomTracks,
     (slope_max_deg, seg_min_m, seg_max_m) or "random:..." spec: one random track per
-    episode); `pushes` (tuple of Push) act in every episode. Adds "track" (the spec)."""
+    episode); `pushes` (tuple of Push) act in every episode; terrain_mode as in
+    `run_episodes`. Adds "track" (the spec) and, with real geometry, "terrain"."""
     res = run_episodes(
-        robot, params, n, seed, seconds, track, random_tracks, pushes, backend, randomize, chunk
+        robot,
+        params,
+        n,
+        seed,
+        seconds,
+        track,
+        random_tracks,
+        pushes,
+        backend,
+        randomize,
+        chunk,
+        terrain_mode,
     )
     out = summarize(robot, backend, res, seed)
     rt = as_random_tracks(random_tracks)
     out["track"] = rt.spec() if rt is not None else _scenario(track, None, seconds)[0].spec()
+    if terrain_mode != "patches":  # (the default's output keeps its keys)
+        out["terrain"] = terrain_mode
     return out

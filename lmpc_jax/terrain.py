@@ -498,29 +498,38 @@ def add_track_visual(
     before: float = 5.0,
     after: float = 20.0,
 ) -> None:
-    """Add the track's segments to an MjSpec as visual-only boxes (no collisions)."""
+    """Add the track's pieces to an MjSpec as visual-only boxes (no collisions): the boxes
+    of the real-geometry terrain (`world.terrain_window.solid_pieces`: slopes with their
+    cross-slope, stair treads whose end faces are the risers, rough-ground facets), with
+    `before` / `after` m of flat ground, shaded by slope. thickness, width: m."""
     import mujoco
 
-    bp = breakpoints(track)
-    xs, zs = list(bp["x"]), list(bp["z"])
-    pieces = [(xs[0] - before, zs[0], xs[0], zs[0])]
-    pieces += [(xs[i], zs[i], xs[i + 1], zs[i + 1]) for i in range(len(xs) - 1)]
-    pieces.append((xs[-1], zs[-1], xs[-1] + after, zs[-1]))
-    for j, (x0, z0, x1, z1) in enumerate(pieces):
-        length = math.hypot(x1 - x0, z1 - z0)
-        if length <= 0:
-            continue
-        a = math.atan2(z1 - z0, x1 - x0)
-        n = (-math.sin(a), math.cos(a))  # upward normal of the segment
-        cx = (x0 + x1) / 2 - n[0] * thickness / 2
-        cz = (z0 + z1) / 2 - n[1] * thickness / 2
-        shade = 0.45 + 0.25 * min(abs(a) / math.radians(20), 1.0)
+    from lmpc_jax.world.terrain_window import BOX_THICKNESS_M, solid_pieces
+
+    pc = solid_pieces(breakpoints(track))
+    x_lo = float(pc["x1"][0]) - before  # the flat before the track ends at its start
+    for j in range(int(pc["n"])):
+        size = np.array(pc["size"][j], np.float64)
+        pos = np.array(pc["pos"][j], np.float64)
+        quat = pc["quat"][j]
+        x0, x1 = float(pc["x0"][j]), float(pc["x1"][j])
+        if j == 0 or j == int(pc["n"]) - 1:  # the flats: cut to before / after
+            lo, hi = (x_lo, x1) if j == 0 else (x0, x0 + after)
+            size[0], pos[0] = (hi - lo) / 2, (hi + lo) / 2
+        # the same top face, drawn `thickness` thick and `width` wide
+        w, qx, qy, qz = (float(v) for v in quat)
+        normal = np.array(
+            [2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), 1 - 2 * (qx * qx + qy * qy)]
+        )
+        pos = pos + normal * (BOX_THICKNESS_M - thickness) / 2
+        pitch = math.atan2(-normal[0], normal[2])
+        shade = 0.45 + 0.25 * min(abs(pitch) / math.radians(20), 1.0)
         spec.worldbody.add_geom(
             name=f"track_{j}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[length / 2, width / 2, thickness / 2],
-            pos=[cx, 0.0, cz],
-            quat=[math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0],
+            size=[float(size[0]), width / 2, thickness / 2],
+            pos=[float(v) for v in pos],
+            quat=[w, qx, qy, qz],
             contype=0,
             conaffinity=0,
             rgba=[shade, 0.55, 0.45, 1.0],
