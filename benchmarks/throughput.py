@@ -13,7 +13,11 @@ falls and every backend does the same work):
                            batch in one call per control step (lmpc_jax.codegen; None
                            without a C compiler)
   mujoco_batch_physics     mujoco.batch physics alone, constant controls (the ceiling)
+  mujoco_batch_controller_geometry  mujoco_batch_controller with the terrain as real
+                           geometry (world.terrain_window: a window of boxes, every body
+                           colliding) instead of the support patches
   mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
+  mjx_geometry             MJX with the real-geometry terrain
 steps are physics steps (a control step is robot.n_substeps of them).
 """
 
@@ -53,11 +57,11 @@ def bench_loop(robot, seconds, n_episodes=2):
     return steps / (time.perf_counter() - t)
 
 
-def bench_batch_controller(robot, n, seconds, controller=None):
+def bench_batch_controller(robot, n, seconds, controller=None, terrain="patches"):
     from lmpc_jax.episode.cpu import Episodes
     from lmpc_jax.episode.metrics import TRAINING
 
-    cpu = Episodes(robot)
+    cpu = Episodes(robot, terrain=terrain)
     pb, worlds = _batch_inputs(robot, n)
     n_steps = int(round(seconds / cpu.dt))
     cpu.run(pb, worlds, 2, metrics=TRAINING, controller=controller)  # warm up (and compile)
@@ -85,14 +89,14 @@ def bench_batch_physics(robot, n, seconds):
     return n * n_phys / (time.perf_counter() - t)
 
 
-def bench_mjx(robot, n, seconds):
+def bench_mjx(robot, n, seconds, terrain="patches"):
     import jax
     import jax.numpy as jnp
 
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.episode import mjx as episode
 
-    env = LmpcEnv.create(robot)
+    env = LmpcEnv.create(robot) if terrain == "patches" else LmpcEnv.create_geometry(robot)
     pb, worlds = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
     n_steps = int(round(seconds / env.dt))
     fn = jax.jit(lambda a, w: episode.batched(env, a, w, n_steps))
@@ -108,6 +112,9 @@ def main(argv=None):
     p.add_argument("--batch", type=int, nargs="+", default=[16, 64, 256])
     p.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per episode")
     p.add_argument("--skip-mjx", action="store_true", help="leave out MJX (slow to compile)")
+    p.add_argument(
+        "--skip-mjx-geometry", action="store_true", help="leave out the MJX geometry row"
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     from lmpc_jax.codegen.runtime import find_compiler
@@ -122,11 +129,16 @@ def main(argv=None):
         row = {
             "mujoco_batch_controller": bench_batch_controller(robot, n, a.seconds),
             "mujoco_batch_physics": bench_batch_physics(robot, n, a.seconds),
+            "mujoco_batch_controller_geometry": bench_batch_controller(
+                robot, n, a.seconds, terrain="geometry"
+            ),
         }
         if has_cc:
             row["mujoco_batch_c_controller"] = bench_batch_controller(robot, n, a.seconds, "c")
         if not a.skip_mjx or default == "mjx":
             row["mjx"] = bench_mjx(robot, n, a.seconds)
+            if not a.skip_mjx_geometry:
+                row["mjx_geometry"] = bench_mjx(robot, n, a.seconds, terrain="geometry")
         row["default"] = row["mjx"] if default == "mjx" else row["mujoco_batch_controller"]
         per_batch[n] = row
     loop = bench_loop(robot, a.seconds)
@@ -134,6 +146,7 @@ def main(argv=None):
     steps = {k: round(v, 1) for k, v in per_batch[best].items()}
     steps["mujoco_loop"] = round(loop, 1)
     steps.setdefault("mjx", None)
+    steps.setdefault("mjx_geometry", None)
     steps.setdefault("mujoco_batch_c_controller", None)
     out = {
         "robot": robot.name,
@@ -147,6 +160,12 @@ def main(argv=None):
             "numpy_controller_vs_batch_physics": round(
                 steps["mujoco_batch_controller"] / steps["mujoco_batch_physics"], 3
             ),
+            "geometry_vs_patches_mujoco": round(
+                steps["mujoco_batch_controller_geometry"] / steps["mujoco_batch_controller"], 3
+            ),
+            "geometry_vs_patches_mjx": None
+            if steps["mjx_geometry"] is None or steps["mjx"] is None
+            else round(steps["mjx_geometry"] / steps["mjx"], 3),
             "c_controller_vs_batch_physics": None
             if steps["mujoco_batch_c_controller"] is None
             else round(steps["mujoco_batch_c_controller"] / steps["mujoco_batch_physics"], 3),

@@ -61,11 +61,29 @@ COVER_MARGIN_M = 5.0
 STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
 
 _SPEC_HELP = (
-    "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M with "
-    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, 0 < min <= max"
+    "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...] with "
+    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, 0 < min <= max; keys: stairs=P, rough=P "
+    "(shares of stairs / rough segments, P >= 0, sum <= 1), roll=DEG (cross-slopes of slope "
+    f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rise up to M <= "
+    f"{terrain.MAX_RISE_M:g}), run=M (tread), steps=N (1..{terrain.MAX_STEPS}), amp=M "
+    f"(rough amplitude <= {terrain.MAX_ROUGH_M:g})"
 )
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_SPEC_RE = re.compile(rf"^\s*random\s*:\s*({_NUM})\s*:\s*({_NUM})\s*:\s*({_NUM})\s*$")
+_SPEC_RE = re.compile(
+    rf"^\s*random\s*:\s*({_NUM})\s*:\s*({_NUM})\s*:\s*({_NUM})\s*((?::\s*[a-z]+\s*=\s*{_NUM}\s*)*)$",
+    re.ASCII,
+)
+_KEY_RE = re.compile(rf"\s*([a-z]+)\s*=\s*({_NUM})\s*", re.ASCII)
+#: the optional keys of a random-track spec: RandomTracks field, default
+_MIX_KEYS = {
+    "stairs": ("stairs_share", 0.0),
+    "rough": ("rough_share", 0.0),
+    "roll": ("roll_max_deg", 0.0),
+    "rise": ("rise_max_m", 0.04),
+    "run": ("run_m", 0.3),
+    "steps": ("steps_max", 10),
+    "amp": ("amplitude_m", 0.02),
+}
 
 
 class RandomTrackSpecError(terrain.TrackSpecError):
@@ -75,24 +93,64 @@ class RandomTrackSpecError(terrain.TrackSpecError):
 @dataclass(frozen=True)
 class RandomTracks:
     """Random tracks: slopes uniform in +-slope_max_deg, lengths in [seg_min_m, seg_max_m]
-    (see the module docstring)."""
+    (see the module docstring); optionally a mix of segment types: each segment is stairs
+    with probability stairs_share (1..steps_max steps of a rise of 0.5..1 x rise_max_m up
+    or down, treads of run_m), rough ground with probability rough_share (a length in the
+    segment range, amplitude_m), else a slope (with a cross-slope uniform in
+    +-roll_max_deg). Without a mix the draws are exactly those of plain random tracks."""
 
     slope_max_deg: float
     seg_min_m: float
     seg_max_m: float
+    stairs_share: float = 0.0
+    rough_share: float = 0.0
+    roll_max_deg: float = 0.0
+    rise_max_m: float = 0.04
+    run_m: float = 0.3
+    steps_max: int = 10
+    amplitude_m: float = 0.02
 
     def __post_init__(self):
-        vals = (self.slope_max_deg, self.seg_min_m, self.seg_max_m)
+        vals = (
+            self.slope_max_deg,
+            self.seg_min_m,
+            self.seg_max_m,
+            self.stairs_share,
+            self.rough_share,
+            self.roll_max_deg,
+            self.rise_max_m,
+            self.run_m,
+            self.amplitude_m,
+        )
         ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals)
         if not (
             ok
             and 0.0 <= self.slope_max_deg <= terrain.MAX_SLOPE_DEG
             and 0.0 < self.seg_min_m <= self.seg_max_m
+            and self.stairs_share >= 0.0
+            and self.rough_share >= 0.0
+            and self.stairs_share + self.rough_share <= 1.0
+            and 0.0 <= self.roll_max_deg <= terrain.MAX_ROLL_DEG
+            and 0.0 < self.rise_max_m <= terrain.MAX_RISE_M
+            and terrain.MIN_RUN_M <= self.run_m <= terrain.MAX_RUN_M
+            and float(self.steps_max).is_integer()
+            and 1 <= self.steps_max <= terrain.MAX_STEPS
+            and 0.0 <= self.amplitude_m <= terrain.MAX_ROUGH_M
+            and (self.rough_share == 0.0 or self.seg_max_m >= terrain.ROUGH_FACET_M)
         ):
             raise RandomTrackSpecError(f"--tracks {self.spec()!r}: {_SPEC_HELP}")
 
+    @property
+    def mixed(self) -> bool:
+        return self.stairs_share > 0 or self.rough_share > 0 or self.roll_max_deg > 0
+
     def spec(self) -> str:
-        return f"random:{self.slope_max_deg:g}:{self.seg_min_m:g}:{self.seg_max_m:g}"
+        out = f"random:{self.slope_max_deg:g}:{self.seg_min_m:g}:{self.seg_max_m:g}"
+        for key, (name, default) in _MIX_KEYS.items():
+            v = getattr(self, name)
+            if v != default:
+                out += f":{key}={v:g}"
+        return out
 
     def cover_m(self, seconds: float) -> float:
         """Track length (m) the segments must reach for a walk of `seconds`."""
@@ -102,11 +160,18 @@ class RandomTracks:
         """Most segments a track for `seconds` can have (run-up included): the padded
         segment count of every episode's track."""
         need = math.ceil(max(self.cover_m(seconds) - RUN_UP_M, 0.0) / self.seg_min_m) + 1
-        return int(min(terrain.MAX_SEGMENTS, max(need, 2)))
+        if not self.mixed:
+            return int(min(terrain.MAX_SEGMENTS, max(need, 2)))
+        # stairs: two pieces (riser, tread) per run; rough: one per facet
+        shortest = min(self.seg_min_m, self.run_m / 2, terrain.ROUGH_FACET_M)
+        need = math.ceil(max(self.cover_m(seconds) - RUN_UP_M, 0.0) / shortest) + 2
+        return int(min(terrain.MAX_PIECES, need + 2 * self.steps_max))
 
     def sample(self, rng: np.random.Generator, seconds: float) -> terrain.Track:
         """One random track for a walk of `seconds`, drawn from `rng`."""
         cover, k_max = self.cover_m(seconds), self.n_segments(seconds)
+        if self.mixed:
+            return self._sample_mixed(rng, cover, k_max)
         segs, total = [(0.0, RUN_UP_M)], RUN_UP_M
         while total < cover and len(segs) < k_max:
             slope = float(rng.uniform(-self.slope_max_deg, self.slope_max_deg)) + 0.0
@@ -116,15 +181,58 @@ class RandomTracks:
             total += length
         return terrain.Track(tuple(segs))
 
+    def _sample_mixed(self, rng, cover, k_max) -> terrain.Track:
+        segs, rolls, total = [(0.0, RUN_UP_M)], [0.0], RUN_UP_M
+        while total < cover:
+            u = float(rng.uniform())
+            if u < self.stairs_share:
+                n = int(rng.integers(1, self.steps_max + 1))
+                rise = (
+                    float(rng.choice([-1.0, 1.0])) * self.rise_max_m * float(rng.uniform(0.5, 1.0))
+                )
+                new = terrain.stairs_segments(n, rise, self.run_m)
+                length = n * (abs(rise) + self.run_m)
+            elif u < self.stairs_share + self.rough_share:
+                length = max(float(rng.uniform(self.seg_min_m, self.seg_max_m)), 0.25)
+                seed = int(rng.integers(0, 2**31))
+                new = terrain.rough_segments(length, self.amplitude_m, seed)
+            else:
+                slope = float(rng.uniform(-self.slope_max_deg, self.slope_max_deg)) + 0.0
+                length = float(rng.uniform(self.seg_min_m, self.seg_max_m))
+                roll = 0.0
+                if self.roll_max_deg > 0:
+                    roll = float(rng.uniform(-self.roll_max_deg, self.roll_max_deg)) + 0.0
+                new, rolls_new = [(slope, length)], [roll]
+            if len(new) > 1 or u < self.stairs_share + self.rough_share:
+                rolls_new = [0.0] * len(new)
+            if len(segs) + len(new) > k_max or total + length > terrain.MAX_TRACK_LENGTH_M:
+                break
+            segs += new
+            rolls += rolls_new
+            total += length
+        has_roll = any(r != 0.0 for r in rolls)
+        return terrain.Track(tuple(segs), tuple(rolls) if has_roll else ())
+
 
 def parse_random_tracks(spec: str) -> RandomTracks:
-    """`"random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M"` -> RandomTracks (RandomTrackSpecError
-    with one line otherwise)."""
+    """`"random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]"` -> RandomTracks
+    (RandomTrackSpecError with one line otherwise)."""
     m = _SPEC_RE.match(spec) if isinstance(spec, str) else None
     if m is None:
         raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
+    kw = {}
+    for item in m.group(4).split(":")[1:]:
+        km = _KEY_RE.fullmatch(item)
+        if km is None or km.group(1) not in _MIX_KEYS or km.group(1) in kw:
+            raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
+        kw[km.group(1)] = float(km.group(2))
+    if "steps" in kw:
+        if not kw["steps"].is_integer():
+            raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
+        kw["steps"] = int(kw["steps"])
+    fields = {_MIX_KEYS[k][0]: v for k, v in kw.items()}
     try:
-        return RandomTracks(*(float(g) for g in m.groups()))
+        return RandomTracks(*(float(g) for g in m.groups()[:3]), **fields)
     except RandomTrackSpecError:
         raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}") from None
 

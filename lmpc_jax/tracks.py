@@ -32,8 +32,10 @@ class TrackConfig:
     include_flat: bool = False
     """also train on flat ground (the paper does not)"""
     random_tracks: str | None = None
-    """also train on random tracks 'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M' (a 1 m run-up,
-    then slopes and lengths uniform in the ranges; see lmpc_jax.stats), drawn with `seed`"""
+    """also train on random tracks 'random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]'
+    (a 1 m run-up, then slopes and lengths uniform in the ranges; keys stairs=P, rough=P,
+    roll=DEG, rise=M, run=M, steps=N, amp=M mix in stairs, rough ground and cross-slopes;
+    see lmpc_jax.stats.RandomTracks), drawn with `seed`"""
     random_count: int = 24
     """how many random tracks join the pool (with random_tracks)"""
     random_cover_s: float = 12.0
@@ -118,4 +120,5 @@ def sample_tracks(key, pool, shape, start_range):
     idx = jax.random.randint(k1, shape, 0, n_pool)
     start = jax.random.uniform(k2, shape, minval=start_range[0], maxval=start_range[1])
     x = jnp.asarray(pool["x"])[idx] - start[..., None]
-    return {"x": x, "z": jnp.asarray(pool["z"])[idx], "slope": jnp.asarray(pool["slope"])[idx]}
+    # every array of the pool (z, slope; roll where the pool has cross-slopes)
+    return {"x": x, **{k: jnp.asarray(v)[idx] for k, v in pool.items() if k != "x"}}

@@ -173,3 +173,65 @@ def test_cli_refuses_a_bad_start_x_in_one_line():
     )
     assert r.returncode == 2, r.stderr
     assert "--start-x 9" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_random_track_mix_of_segment_types():
+    from lmpc_jax import stats
+
+    plain = stats.parse_random_tracks("random:10:1:3")
+    assert not plain.mixed and plain.spec() == "random:10:1:3"
+    rt = stats.parse_random_tracks("random:10:0.25:2:stairs=0.3:rough=0.3:roll=8:rise=0.05")
+    assert rt.mixed and stats.parse_random_tracks(rt.spec()) == rt
+    k = rt.n_segments(20.0)
+    kinds = {"riser": 0, "roll": 0, "facet": 0}
+    for i in range(6):
+        t = rt.sample(np.random.default_rng([9001, i, 1]), 20.0)
+        assert len(t.segments) <= k and t.length >= rt.cover_m(20.0) - 3.0
+        for (s, L), r in zip(t.segments, t.rolls or (0.0,) * len(t.segments), strict=True):
+            kinds["riser"] += abs(s) == 90.0 and 0.025 <= L <= 0.05
+            kinds["roll"] += r != 0.0 and abs(r) <= 8.0
+            kinds["facet"] += L < 0.26 and abs(s) < 90.0
+    assert min(kinds.values()) > 0, kinds
+    # a batch of mixed tracks is one pytree of fixed shapes (roll included)
+    w = stats.episode_worlds(4, 9001, range(3), 20.0, random_tracks=rt)
+    assert {n: v.shape for n, v in w["track"].items()} == {
+        "x": (3, k + 1),
+        "z": (3, k + 1),
+        "slope": (3, k),
+        "roll": (3, k),
+    }
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "random:10:1:2:stairs=2",
+        "random:10:1:2:foo=1",
+        "random:10:1:2:steps=2.5",
+        "random:10:1:2:stairs=0.5:rough=0.6",
+        "random:10:1:2:roll=40",
+        "random:10:1:2:rise=0.5",
+        "random:10:1:2:stairs=0.1:stairs=0.2",
+    ],
+)
+def test_bad_random_mix_is_refused_in_one_line(spec):
+    from lmpc_jax import stats
+
+    with pytest.raises(stats.RandomTrackSpecError, match="keys: stairs=P") as e:
+        stats.parse_random_tracks(spec)
+    assert "\n" not in str(e.value)
+
+
+def test_training_pool_samples_keep_the_roll():
+    import jax
+
+    from lmpc_jax import tracks
+
+    cfg = tracks.TrackConfig(random_tracks="random:8:1:2:roll=10", random_count=3)
+    pool = tracks.track_pool(cfg)
+    assert "roll" in pool
+    out = tracks.sample_tracks(jax.random.PRNGKey(0), pool, (4,), cfg.start_range_m)
+    assert (
+        set(out) == {"x", "z", "slope", "roll"}
+        and out["roll"].shape == (4,) + pool["roll"].shape[1:]
+    )
