@@ -1,0 +1,235 @@
+"""Multi-process training (`lmpc train --distributed`): two processes on localhost give
+the update of one process, only process 0 writes, and a resume goes on exactly.
+
+Each process runs in its own working folder with the same relative --run-dir, as on
+hosts without a shared file system: process 1's folder must stay empty.
+"""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lmpc_jax import distributed
+
+# N = 2 directions x T = 2 tracks: R = (2N + 1) T = 10 rollouts, 5 a process (the
+# warm-up's batch size, so MJX compiles one episode program for both)
+ARGS = [
+    "--checkpoint-every",
+    "1",
+    "--ars.n-directions",
+    "2",
+    "--ars.tracks-per-direction",
+    "2",
+    "--ars.episode-seconds",
+    "0.1",
+    "--warmup-rollouts",
+    "5",
+    "--validation-episodes",
+    "0",
+    "--no-progress",
+    "--seed",
+    "5",
+    "--run-dir",
+    "run",
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _cmd(backend, iterations, *extra):
+    return [
+        sys.executable,
+        "-m",
+        "lmpc_jax.cli",
+        "train",
+        "rabbit",
+        "--backend",
+        backend,
+        "--iterations",
+        str(iterations),
+        *ARGS,
+        *extra,
+    ]
+
+
+def _env(**extra):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("LMPC_")}
+    env.update(extra)
+    return env
+
+
+def _one(folder, backend, iterations):
+    """A one-process run in folder/run; returns its exported policy arrays."""
+    folder.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run(
+        _cmd(backend, iterations),
+        cwd=folder,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return _policy(folder)
+
+
+def _policy(folder) -> dict:
+    """The arrays of folder/run/policy.json (read as JSON: the numbers themselves)."""
+    with open(folder / "run" / "policy.json") as f:
+        doc = json.load(f)["policy"]
+    return {k: np.asarray(v, float) for k, v in doc.items() if isinstance(v, list)}
+
+
+def _checkpoint_m(folder, step):
+    """M of checkpoint `step` of folder/run."""
+    import orbax.checkpoint as ocp
+
+    path = folder / "run" / "checkpoints" / str(step) / "default"
+    tree = ocp.StandardCheckpointer().restore(str(path))
+    return np.asarray(tree["params"]["M"], float)
+
+
+def _two(folder, backend, iterations, *extra):
+    """Two processes of one run, each in folder/p<i>; returns their (rc, output)."""
+    port = _free_port()
+    procs = []
+    for i in range(2):
+        cwd = folder / f"p{i}"
+        cwd.mkdir(parents=True, exist_ok=True)
+        env = _env(
+            LMPC_COORDINATOR=f"localhost:{port}",
+            LMPC_NUM_PROCESSES="2",
+            LMPC_PROCESS_ID=str(i),
+            LMPC_THREADS="1",
+        )
+        procs.append(
+            subprocess.Popen(
+                _cmd(backend, iterations, "--distributed", *extra),
+                cwd=cwd,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+        )
+    outs = []
+    try:
+        for p in procs:
+            out, _ = p.communicate(timeout=600)
+            outs.append((p.returncode, out))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for rc, out in outs:
+        assert rc == 0, out[-3000:]
+    return outs
+
+
+def _assert_same(a, b, what):
+    for k in a:
+        np.testing.assert_allclose(
+            np.asarray(b[k]), np.asarray(a[k]), rtol=0, atol=1e-6, err_msg=f"{what}: {k}"
+        )
+
+
+def _steps(folder):
+    ckpt = folder / "run" / "checkpoints"
+    return sorted(int(d) for d in os.listdir(ckpt) if d.isdigit())
+
+
+def _two_processes_train_as_one_and_resume(tmp_path, backend):
+    ref = _one(tmp_path / "ref", backend, 3)  # checkpoints 1, 2, 3 and the final policy
+
+    outs = _two(tmp_path / "dist", backend, 2)
+    assert "process 0 of 2" in outs[0][1] and "process 1 of 2" in outs[1][1]
+    p0, p1 = tmp_path / "dist" / "p0", tmp_path / "dist" / "p1"
+    np.testing.assert_allclose(
+        _policy(p0)["M"], _checkpoint_m(tmp_path / "ref", 2), rtol=0, atol=1e-6
+    )
+    assert _steps(p0) == [1, 2]
+    assert os.listdir(p1) == []  # process 1 wrote nothing: no run folder, no checkpoint
+
+    # resume: process 0 restores step 2 and broadcasts it; process 1 has no files at all
+    outs = _two(tmp_path / "dist", backend, 3, "--resume")
+    assert "resumed run at iteration 2" in outs[0][1]
+    got = _policy(p0)
+    for k in ref:
+        np.testing.assert_allclose(got[k], ref[k], rtol=0, atol=1e-6, err_msg=k)
+    assert _steps(p0) == [1, 2, 3]
+    assert os.listdir(p1) == []
+
+
+def test_two_processes_train_as_one_and_resume_mujoco(tmp_path):
+    _two_processes_train_as_one_and_resume(tmp_path, "mujoco")
+
+
+@pytest.mark.slow  # three MJX compiles: minutes on 2 CPU cores
+def test_two_processes_train_as_one_and_resume_mjx(tmp_path, monkeypatch):
+    # one compile cache for the runs: the processes' share is the size of the warm-up
+    # batch, so the resumed and distributed runs reuse the reference's episode program
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax_cache"))
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "-1")
+    _two_processes_train_as_one_and_resume(tmp_path, "mjx")
+
+
+def test_cluster_from_env():
+    assert distributed.cluster_from_env({}) is None
+    got = distributed.cluster_from_env(
+        {"LMPC_COORDINATOR": "node1:1234", "LMPC_NUM_PROCESSES": "4", "LMPC_PROCESS_ID": "3"}
+    )
+    assert got == {"coordinator_address": "node1:1234", "num_processes": 4, "process_id": 3}
+    bad = [
+        ({"LMPC_NUM_PROCESSES": "2"}, "LMPC_COORDINATOR, LMPC_PROCESS_ID not"),
+        (
+            {"LMPC_COORDINATOR": "node1", "LMPC_NUM_PROCESSES": "2", "LMPC_PROCESS_ID": "0"},
+            "host:port",
+        ),
+        (
+            {"LMPC_COORDINATOR": "n:1", "LMPC_NUM_PROCESSES": "two", "LMPC_PROCESS_ID": "0"},
+            "'two' must be an integer",
+        ),
+        (
+            {"LMPC_COORDINATOR": "n:1", "LMPC_NUM_PROCESSES": "2", "LMPC_PROCESS_ID": "2"},
+            "LMPC_PROCESS_ID=2 must be in [0, LMPC_NUM_PROCESSES=2)",
+        ),
+    ]
+    for env, msg in bad:
+        with pytest.raises(ValueError, match=None) as e:
+            distributed.cluster_from_env(env)
+        assert msg in str(e.value)
+
+
+def test_shares_cover_the_rollouts_in_order():
+    for n in (1, 5, 7, 33):
+        for count in (1, 2, 3, 8):
+            parts = [distributed.share(n, i, count) for i in range(count)]
+            rows = np.concatenate([np.arange(n)[s] for s in parts])
+            np.testing.assert_array_equal(rows, np.arange(n))
+            sizes = [s.stop - s.start for s in parts]
+            assert max(sizes) - min(sizes) <= 1
+
+
+def test_bad_cluster_variables_are_one_line(tmp_path, monkeypatch, capsys):
+    from lmpc_jax import cli
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("LMPC_COORDINATOR", "localhost:1")
+    monkeypatch.setenv("LMPC_NUM_PROCESSES", "2")
+    monkeypatch.setenv("LMPC_PROCESS_ID", "7")
+    argv = ["train", "rabbit", "--backend", "mujoco", "--distributed", *ARGS]
+    assert cli.main(argv) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1, lines
+    assert "LMPC_PROCESS_ID=7 must be in [0, LMPC_NUM_PROCESSES=2)" in lines[0]
+    assert not (tmp_path / "run").exists()
