@@ -318,6 +318,25 @@ class SymArray(np.ndarray):
             "be generated as C"
         )
 
+    # array methods that numpy would evaluate with object comparisons
+    def max(self, axis=None, keepdims=False):
+        return XP.max(self, axis, keepdims)
+
+    def min(self, axis=None, keepdims=False):
+        return XP.min(self, axis, keepdims)
+
+    def all(self, axis=None, keepdims=False):
+        return XP.all(self, axis, keepdims)
+
+    def any(self, axis=None, keepdims=False):
+        return XP.any(self, axis, keepdims)
+
+    def sum(self, axis=None, keepdims=False):
+        return XP.sum(self, axis, keepdims)
+
+    def clip(self, lo, hi):
+        return XP.clip(self, lo, hi)
+
     def astype(self, dtype, copy=True):
         if np.dtype(dtype) == np.bool_:
             return _map(lambda x: x if _dtype(x) == BOOL else binary("ne", x, 0.0), self)
