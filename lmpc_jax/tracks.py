@@ -41,8 +41,13 @@ class TrackConfig:
     random_cover_s: float = 12.0
     """random tracks cover a walk of this long at 2 m/s (s)"""
     seed: int = 0
+    terrain: str = "patches"
+    """how the robot touches the tracks: patches (a support plane under each foot) or
+    geometry (the tracks' real pieces as boxes, every body colliding: world.terrain_window)"""
 
     def __post_init__(self):
+        if self.terrain not in ("patches", "geometry"):
+            raise ValueError(f"terrain={self.terrain!r} is not allowed; use patches or geometry")
         for s in self.slopes_deg:
             if not np.isfinite(s) or not 0 <= abs(s) <= terrain.MAX_SLOPE_DEG:
                 raise ValueError(

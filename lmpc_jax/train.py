@@ -312,6 +312,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
 
         impl = resolve_impl(cfg.mjx_impl)
     env = LmpcEnv.create(robot, impl=impl)
+    if cfg.tracks.terrain == "geometry":  # the tracks' real geometry (world.terrain_window)
+        env = LmpcEnv.create_geometry(robot)
     pool = tracks.track_pool(cfg.tracks)
     sample_worlds = world_sample.sampler(
         pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu, randomize_of(cfg, env)

@@ -136,3 +136,16 @@ def test_window_is_the_same_in_numpy_and_jax():
         got_z = top[r, real[r], 2]
         want_z = terrain.height({k: v[r] for k, v in bp.items()}, top[r, real[r], 0])
         np.testing.assert_allclose(got_z, want_z, atol=1e-9)
+
+
+def test_episodes_take_the_terrain_of_their_model_and_configs_check_it():
+    from lmpc_jax import tracks
+    from lmpc_jax.robots import get_robot
+
+    rabbit = get_robot("rabbit")
+    assert Episodes(rabbit).terrain == "patches"
+    assert Episodes(rabbit, tw.geometry_model(rabbit)).terrain == "geometry"  # training's env
+    with pytest.raises(ValueError, match="terrain 'boxes' is not allowed"):
+        Episodes(rabbit, terrain="boxes")
+    with pytest.raises(ValueError, match="terrain='boxes' is not allowed"):
+        tracks.TrackConfig(terrain="boxes")

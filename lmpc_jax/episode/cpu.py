@@ -22,7 +22,7 @@ from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
 from lmpc_jax.world.contact import PatchTable
 from lmpc_jax.world.pushes import push_rows_force
-from lmpc_jax.world.terrain_window import WindowTable, check_terrain
+from lmpc_jax.world.terrain_window import WindowTable, check_terrain, has_window
 
 
 def body_id(model, name: str) -> int:
@@ -37,9 +37,11 @@ class Episodes:
         robot,
         model: mujoco.MjModel | None = None,
         nthread: int = 0,
-        terrain: str = "patches",
+        terrain: str | None = None,
     ):
         self.robot = robot
+        if terrain is None:  # the model's own: geometry if it carries a terrain window
+            terrain = "geometry" if model is not None and has_window(model) else "patches"
         self.terrain = check_terrain(terrain)
         if model is None:
             model = (

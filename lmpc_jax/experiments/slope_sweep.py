@@ -62,6 +62,9 @@ class SlopeSweepConfig:
     gait needs them to get past the end of the slope)"""
     backend: str = "mujoco"
     """mujoco (CPU runtime, one walk at a time) or mjx (all walks in one vmapped call)"""
+    terrain: str = "patches"
+    """patches (a support plane under each foot) or geometry (the track's real pieces as
+    boxes, every body colliding: lmpc_jax.world.terrain_window; the walks are batched)"""
     out: str | None = None
     """output path without extension; None: results/slope_sweep_<robot>"""
 
@@ -104,6 +107,8 @@ class SlopeSweepConfig:
         if not math.isfinite(c.slope_length_m) or not 0 < c.slope_length_m <= 500:
             raise ValueError(f"slope_length_m={c.slope_length_m!r} must be in (0, 500] m")
         check_seconds(c.seconds)
+        if c.terrain not in ("patches", "geometry"):
+            raise ValueError(f"terrain {c.terrain!r} is not allowed; use patches or geometry")
         if c.backend not in BACKENDS:
             raise ValueError(
                 f"backend {c.backend!r} is unknown; choose one of: {', '.join(BACKENDS)}"
@@ -135,6 +140,12 @@ def walk_all(robot, params, cfg: SlopeSweepConfig, jobs):
     from lmpc_jax import evaluate as ev
     from lmpc_jax.terrain import parse_track
 
+    if cfg.terrain == "geometry":
+        from lmpc_jax.experiments.acceptance import _walks_c, _walks_mjx
+
+        tracks = [parse_track(track_spec(s, r, cfg.slope_length_m)) for s, r in jobs]
+        walks = _walks_mjx if cfg.backend == "mjx" else _walks_c
+        return walks(robot, params, tracks, seconds_for(cfg), "geometry")
     if cfg.backend == "mjx":
         tracks = [parse_track(track_spec(s, r, cfg.slope_length_m)) for s, r in jobs]
         batch = getattr(ev, "evaluate_mjx_batch", None)
@@ -218,7 +229,8 @@ def contiguous_range(per_slope) -> list[float] | None:
 
 
 def command_line(cfg: SlopeSweepConfig) -> str:
-    return f"python -m experiments.slope_sweep --robot {cfg.robot}"
+    extra = "" if cfg.terrain == "patches" else f" --terrain {cfg.terrain}"
+    return f"python -m experiments.slope_sweep --robot {cfg.robot}{extra}"
 
 
 def run(cfg: SlopeSweepConfig, log=print) -> dict:

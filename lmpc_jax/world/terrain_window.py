@@ -210,6 +210,13 @@ def static_model(robot, track: terrain.Track):
     return spec.compile()
 
 
+def has_window(model) -> bool:
+    """Whether a compiled model carries the terrain window's box slots."""
+    import mujoco
+
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(0)) >= 0
+
+
 def slot_ids(model, k: int = WINDOW_BOXES):
     """(mocap ids (k,), geom ids (k,)) of the window's box slots in a geometry model."""
     import mujoco
