@@ -134,7 +134,6 @@ class CController:
         L.lmpc_step_batch.restype = None
         L.lmpc_init.argtypes = [vp]
         L.lmpc_pd_torque.argtypes = [vp, vp, vp, vp]
-        self._policy_cache = None
 
     # -- packing -------------------------------------------------------------------------
     @staticmethod
@@ -154,14 +153,10 @@ class CController:
         k = int(np.prod(m.shape[:-2])) if per_sim else 1
         if per_sim and k != n:
             raise ValueError(f"{k} policies for {n} simulations")
-        key = tuple(id(params[f.key]) for f in self.layout.policy)
-        if self._policy_cache is not None and self._policy_cache[0] == key:
-            arr = self._policy_cache[1]
-        else:
-            arr = np.empty(k, self.dtypes["policy"])
-            for f in self.layout.policy:
-                arr[f.name] = np.asarray(params[f.key], np.float64).reshape((k,) + f.shape)
-            self._policy_cache = (key, arr, params)  # params kept alive: ids stay valid
+        # packed at every call (a few small copies): params may change in place between calls
+        arr = np.empty(k, self.dtypes["policy"])
+        for f in self.layout.policy:
+            arr[f.name] = np.asarray(params[f.key], np.float64).reshape((k,) + f.shape)
         return arr, 1 if per_sim else 0
 
     def step_with_gains(self, robot, params, ctrl_state, s, dt):
