@@ -116,16 +116,17 @@ def _two(folder, backend, iterations, *extra):
                 _cmd(backend, iterations, "--distributed", *extra),
                 cwd=cwd,
                 env=env,
-                stdout=subprocess.PIPE,
+                stdout=open(cwd.parent / f"log{i}", "w"),  # a file: no pipe to fill up
                 stderr=subprocess.STDOUT,
                 text=True,
             )
         )
     outs = []
     try:
-        for p in procs:
-            out, _ = p.communicate(timeout=600)
-            outs.append((p.returncode, out))
+        for i, p in enumerate(procs):
+            p.wait(timeout=600)
+            p.stdout.close()
+            outs.append((p.returncode, (folder / f"log{i}").read_text()))
     finally:
         for p in procs:
             if p.poll() is None:
