@@ -27,7 +27,10 @@ contributes no torque.
 
 from __future__ import annotations
 
+import functools
 import math
+
+import numpy as np
 
 from lmpc_jax._xp import namespace
 from lmpc_jax.codegen.symbolic import BOOL, Sym
@@ -43,6 +46,7 @@ LIMITS = {
     "yaw": 2.0 * math.pi,
     "q": 2.0 * math.pi,  # rad, joint encoders
     "qdot": 200.0,  # rad/s, joint rates
+    "qd": 200.0,
     "vx": 20.0,  # m/s
     "vy": 20.0,
 }
@@ -106,11 +110,43 @@ def check(s, batch_ndim: int, xp):
     return good, clean
 
 
+@functools.lru_cache(maxsize=64)
+def _limit_vector(sizes: tuple) -> np.ndarray:
+    """The limits of a concatenation of readings ((key, size) pairs)."""
+    return np.concatenate([np.full(n, limit(k)) for k, n in sizes])
+
+
+def _good_numpy(s, batch_ndim: int):
+    """`check`'s verdict alone, in few numpy calls (the numpy runtime's common case)."""
+    vals, sizes = [], []
+    for key, v in s.items():
+        if isinstance(v, dict):
+            continue
+        v = np.asarray(v)
+        if v.dtype == bool:
+            continue
+        flat = v.reshape(v.shape[:batch_ndim] + (-1,))
+        vals.append(flat)
+        sizes.append((key, flat.shape[-1]))
+    if not vals:
+        return None
+    x = np.concatenate(vals, axis=-1)
+    return np.all(np.abs(x) <= _limit_vector(tuple(sizes)), axis=-1)
+
+
 def guarded(step, robot, params, ctrl_state, s, dt: float):
     """`step(robot, params, ctrl_state, s, dt)` (the control step) with the fallback of
     this module around it. Same return value: (targets, new state, obs, action)."""
     xp = namespace(ctrl_state["phase"], s.get("q"), params["M"])
     batch_ndim = xp.asarray(ctrl_state["phase"]).ndim
+    if xp is np:  # numpy, all inputs good: the general path's result, without its copies
+        good = _good_numpy(s, batch_ndim)
+        if good is None or bool(np.all(good)):
+            targets, new, obs, action = step(robot, params, ctrl_state, s, dt)
+            if good is not None and "fault_hold" in ctrl_state:
+                count = np.zeros(np.shape(good))
+                new = {**new, "fault_hold": targets, "fault_count": count}
+            return targets, new, obs, action
     good, clean = check(s, batch_ndim, xp)
     targets, new, obs, action = step(robot, params, ctrl_state, clean, dt)
     if good is None:  # no real-valued sensor: nothing can be bad

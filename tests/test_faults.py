@@ -196,3 +196,21 @@ def test_c_fallback_matches_numpy(name, key, value):
         {**_setup(robot)[1], key: np.full(np.shape(_setup(robot)[1][key]), value)},
     )
     assert out["inputs_ok"][0] == 0
+
+
+def test_batch_with_some_bad_rows():
+    """A batch where some simulations read NaN: the good ones are untouched (bit for bit),
+    the bad ones take the fallback (a state without good targets: damp)."""
+    p, s, st, dt = _setup(DIGIT)
+    n = 8
+    sb = {k: np.broadcast_to(v, (n,) + v.shape).copy() for k, v in s.items()}
+    stb = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)).copy() for k, v in st.items()}
+    sb["pitch"][::2] = np.nan
+    targets, new, _, _ = control.control_step(DIGIT, p, stb, sb, dt)
+    good = np.arange(n) % 2 == 1
+    clean = control._step(DIGIT, p, stb, {**sb, "pitch": np.where(good, sb["pitch"], 0.0)}, dt)
+    np.testing.assert_array_equal(targets[good], clean[0][good])
+    np.testing.assert_array_equal(targets[~good], sb["q"][~good])  # damp: measured angles
+    np.testing.assert_array_equal(new["phase"][~good], stb["phase"][~good])
+    assert np.all(new["phase"][good] > 0) and np.all(np.isfinite(targets))
+    assert np.array_equal(new["fault_count"], np.where(good, 0.0, faults.HOLD_STEPS))

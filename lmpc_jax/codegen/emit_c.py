@@ -44,6 +44,7 @@ DOCS = {
     "yaw_rate": ("rad/s", "torso yaw rate (gyro, torso frame)"),
     "q": ("rad", "joint angles (encoders), in joint order"),
     "qdot": ("rad/s", "joint rates, in joint order"),
+    "qd": ("rad/s", "joint rates (encoders), in joint order"),
     "contact": ("bool", "foot contact switches, one per leg (0: swing, else down)"),
     "vx": ("m/s", "forward base velocity, heading frame"),
     "vy": ("m/s", "lateral base velocity, heading frame"),
