@@ -234,3 +234,17 @@ def test_bad_cluster_variables_are_one_line(tmp_path, monkeypatch, capsys):
     assert len(lines) == 1, lines
     assert "LMPC_PROCESS_ID=7 must be in [0, LMPC_NUM_PROCESSES=2)" in lines[0]
     assert not (tmp_path / "run").exists()
+
+
+def test_mjx_impl_choice():
+    from lmpc_jax import _mjx
+    from lmpc_jax.train import TrainConfig
+
+    warp = _mjx.warp_available()
+    assert _mjx.resolve_impl("auto") == ("warp" if warp else "jax")
+    assert _mjx.resolve_impl("jax") == "jax"
+    if not warp:  # this machine: a one-line refusal, not a crash inside MJX
+        with pytest.raises(ValueError, match="--mjx-impl warp needs an NVIDIA GPU"):
+            _mjx.resolve_impl("warp")
+    with pytest.raises(ValueError, match="--mjx-impl 'fast' is unknown; choose one of: auto"):
+        TrainConfig(mjx_impl="fast").validate()
