@@ -160,12 +160,16 @@ def lit(x) -> str:
     return f"({s})" if s.startswith("-") else s
 
 
-def initializer(a) -> str:
-    """A C initializer of a numeric array (nested braces)."""
+def initializer(a, indent: str = "    ") -> str:
+    """A C initializer of a numeric array (nested braces; rows of a matrix on lines)."""
     a = np.asarray(a)
     if a.ndim == 0:
         return lit(a[()])
-    return "{" + ", ".join(initializer(x) for x in a) + "}"
+    if a.ndim == 1:
+        return "{" + ", ".join(lit(x) for x in a) + "}"
+    inner = indent + "    "
+    rows = f",\n{inner}".join(initializer(x, inner) for x in a)
+    return "{\n" + inner + rows + "\n" + indent + "}"
 
 
 # -- the expression DAG as C ----------------------------------------------------------
