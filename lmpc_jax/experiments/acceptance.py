@@ -211,9 +211,8 @@ def markdown(rows, seconds) -> str:
                 if x["fell"]
                 else f"walked {x['distance_m']:.2f} m"
             )
-        lines.append(
-            f"| `{r['track']}` | {cells[0]} | {cells[1]} | {100 * r['mjx_vs_c_10s']:.1f} % |"
-        )
+        agree = "-" if r["mjx"] is None else f"{100 * r['mjx_vs_c_10s']:.1f} %"
+        lines.append(f"| `{r['track']}` | {cells[0]} | {cells[1]} | {agree} |")
     return "\n".join(lines)
 
 
