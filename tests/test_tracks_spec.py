@@ -152,27 +152,27 @@ def test_extended_specs_parse_or_refuse_in_one_line(items):
     assert terrain.parse_track(track.spec()) == track
 
 
-def test_cli_refuses_a_bad_start_x_in_one_line():
+@pytest.mark.parametrize(
+    "args,says",
+    [
+        (["--track", "0:1,10:2", "--start-x", "9"], "--start-x 9"),
+        (["--track", "0:1,stairs:3:0.5:0.3"], "rise 0.5 m is not allowed"),
+        (["--tracks", "random:10:1:2:foo=1", "--episodes", "2"], "keys: stairs=P"),
+        (["--track", "0:1", "--terrain", "geometry"], "needs --episodes"),
+    ],
+)
+def test_cli_refuses_bad_terrain_input_in_one_line(args, says):
     r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "lmpc_jax.cli",
-            "evaluate",
-            "policies/rabbit_slopes.json",
-            "--track",
-            "0:1,10:2",
-            "--seconds",
-            "1",
-            "--start-x",
-            "9",
-        ],
+        [sys.executable, "-m", "lmpc_jax.cli", "evaluate", "policies/rabbit_slopes.json"]
+        + args
+        + ["--seconds", "1"],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert r.returncode == 2, r.stderr
-    assert "--start-x 9" in r.stderr and "Traceback" not in r.stderr
+    assert says in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_random_track_mix_of_segment_types():
