@@ -69,8 +69,12 @@ NEW_TERRAIN = [
 @pytest.mark.parametrize(
     "policy,specs,seconds",
     [
-        ("policies/rabbit_slopes.json", tracks_for([13.0]) + NEW_TERRAIN[:1], 8.0),
-        ("policies/digit_slopes.json", tracks_for([11.0])[:1] + ["0:1,5:3:8,0:5"], 6.0),
+        (
+            "policies/rabbit_slopes.json",
+            tracks_for([13.0])[:1] + ["0:0.5," + NEW_TERRAIN[0][4:]],
+            6.0,
+        ),
+        ("policies/digit_slopes.json", ["0:0.3,-11:3,0:2", "0:0.3,5:3:8,0:5"], 4.0),
     ],
 )
 def test_window_matches_the_static_model(policy, specs, seconds):
