@@ -98,10 +98,10 @@ def _checkpoint_m(folder, step):
     return np.asarray(tree["params"]["M"], float)
 
 
-def _two(folder, backend, iterations, *extra):
+def _two(folder, backend, iterations, *extra, expect=0):
     """Two processes of one run, each in folder/p<i>; returns their (rc, output)."""
     port = _free_port()
-    procs = []
+    procs, logs = [], []
     for i in range(2):
         cwd = folder / f"p{i}"
         cwd.mkdir(parents=True, exist_ok=True)
@@ -111,12 +111,13 @@ def _two(folder, backend, iterations, *extra):
             LMPC_PROCESS_ID=str(i),
             LMPC_THREADS="1",
         )
+        logs.append(open(folder / f"log{i}", "w"))  # a file: no pipe to fill up and stall
         procs.append(
             subprocess.Popen(
                 _cmd(backend, iterations, "--distributed", *extra),
                 cwd=cwd,
                 env=env,
-                stdout=open(cwd.parent / f"log{i}", "w"),  # a file: no pipe to fill up
+                stdout=logs[-1],
                 stderr=subprocess.STDOUT,
                 text=True,
             )
@@ -125,22 +126,15 @@ def _two(folder, backend, iterations, *extra):
     try:
         for i, p in enumerate(procs):
             p.wait(timeout=600)
-            p.stdout.close()
+            logs[i].close()
             outs.append((p.returncode, (folder / f"log{i}").read_text()))
     finally:
         for p in procs:
             if p.poll() is None:
                 p.kill()
     for rc, out in outs:
-        assert rc == 0, out[-3000:]
+        assert rc == expect, out[-3000:]
     return outs
-
-
-def _assert_same(a, b, what):
-    for k in a:
-        np.testing.assert_allclose(
-            np.asarray(b[k]), np.asarray(a[k]), rtol=0, atol=1e-6, err_msg=f"{what}: {k}"
-        )
 
 
 def _steps(folder):
@@ -172,6 +166,10 @@ def _two_processes_train_as_one_and_resume(tmp_path, backend):
 
 def test_two_processes_train_as_one_and_resume_mujoco(tmp_path):
     _two_processes_train_as_one_and_resume(tmp_path, "mujoco")
+    # process 0 refuses a run folder with checkpoints (no --resume): both stop, one line
+    outs = _two(tmp_path / "dist", "mujoco", 3, expect=2)
+    assert "already holds checkpoints; pass --resume" in outs[0][1]
+    assert "process 0 stopped the run: FileExistsError: run_dir 'run'" in outs[1][1]
 
 
 @pytest.mark.slow  # three MJX compiles: minutes on 2 CPU cores
@@ -206,7 +204,7 @@ def test_cluster_from_env():
         ),
     ]
     for env, msg in bad:
-        with pytest.raises(ValueError, match=None) as e:
+        with pytest.raises(ValueError) as e:
             distributed.cluster_from_env(env)
         assert msg in str(e.value)
 
