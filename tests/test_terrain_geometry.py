@@ -153,3 +153,18 @@ def test_episodes_take_the_terrain_of_their_model_and_configs_check_it():
         Episodes(rabbit, terrain="boxes")
     with pytest.raises(ValueError, match="terrain='boxes' is not allowed"):
         tracks.TrackConfig(terrain="boxes")
+
+
+@pytest.mark.slow
+def test_mjx_window_matches_mujoco_c():
+    """The same window in MJX (LmpcEnv.create_geometry) walks as MuJoCo C does."""
+    from lmpc_jax.experiments.acceptance import _walks_c, _walks_mjx
+
+    pol = load_policy("policies/rabbit_slopes.json")
+    robot = robot_of(pol)
+    tracks = [terrain.parse_track(s) for s in ("0:1,13:3,0:2", "0:0.5,stairs:5:0.03:0.3,0:5")]
+    c = _walks_c(robot, pol.params, tracks, 4.0, "geometry")
+    j = _walks_mjx(robot, pol.params, tracks, 4.0, "geometry")
+    for a, b in zip(c, j, strict=True):
+        assert a["fell"] == b["fell"]
+        assert abs(a["distance_m"] - b["distance_m"]) <= 0.02 * max(abs(a["distance_m"]), 0.5)
