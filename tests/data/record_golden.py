@@ -4,6 +4,8 @@ clean checkout of the revision to keep:
     git worktree add /tmp/golden_wt REV
     LMPC_GOLDEN_ROOT=/tmp/golden_wt PYTHONPATH=/tmp/golden_wt \
         python tests/data/record_golden.py > tests/data/golden_evaluate.json
+One robot's cases only, in place (e.g. after an intended change of Digit's controller):
+    python tests/data/record_golden.py --only digit_ --update tests/data/golden_evaluate.json
 """
 
 import json
@@ -30,10 +32,21 @@ CASES = [
 ]
 
 
-def main():
+def main(argv=None):
+    """python tests/data/record_golden.py [--only PREFIX] [--update FILE]: --only records
+    the cases of the policies whose name starts with PREFIX; --update FILE replaces those
+    cases in FILE (the golden file) in place, keeping the others, instead of printing."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="record_golden.py")
+    ap.add_argument("--only", default="", help="record only policies named PREFIX...")
+    ap.add_argument("--update", default=None, help="replace the recorded cases in FILE")
+    args = ap.parse_args(argv)
     out = []
     for backend in ("mujoco", "mjx"):
         for name, track, secs, pushes, seed in CASES:
+            if not name.startswith(args.only):
+                continue
             cmd = [
                 sys.executable,
                 "-m",
@@ -66,7 +79,20 @@ def main():
                 }
             )
             print(backend, name, track, res, file=sys.stderr, flush=True)
-    print(json.dumps(out, indent=1))
+    if args.update is None:
+        print(json.dumps(out, indent=1))
+        return
+    with open(args.update) as f:
+        cases = json.load(f)
+
+    def key(c):
+        return (c["policy"], c["track"], c["seconds"], c["pushes"], c["seed"])
+
+    new = {(key(c), c["result"]["backend"]): c for c in out}
+    merged = [new.pop((key(c), c["result"]["backend"]), c) for c in cases]
+    merged += list(new.values())  # cases not in the file yet
+    with open(args.update, "w") as f:
+        f.write(json.dumps(merged, indent=1) + "\n")
 
 
 if __name__ == "__main__":
