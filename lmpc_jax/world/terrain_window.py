@@ -49,11 +49,10 @@ PARK_SIZE_M = 0.01
 #: collision bits: robot geoms that touch the terrain, and Digit's two legs
 TERRAIN_BIT, LEFT_LEG_BIT, RIGHT_LEG_BIT = 8, 16, 32
 SLOT_BODY = "terrain_box_{}"
-#: MJX only: of each kind of geom pair (e.g. sphere-box) only this many, the closest by
-#: bounding sphere, are collided each substep (MJX's `max_geom_pairs`; MuJoCo C's
-#: broadphase ignores it): the window's far boxes would otherwise cost contacts and
-#: constraint rows for every robot geom
-MJX_MAX_GEOM_PAIRS = 8
+#: MJX's `max_geom_pairs` (collide only the closest pairs of each kind, by bounding
+#: sphere) is not set: with the long boxes of flats the closest-by-sphere ranking drops
+#: real contacts (stairs: 2.2 % distance error at 8 and 16 pairs), so every robot geom
+#: is collided with every box (correct, but slow on CPU)
 #: half-sizes (m) the slots are compiled with: the largest box (a flat before or after)
 MAX_BOX_HALF_SIZE = (FLAT_M / 2 + 1.0, BOX_WIDTH_M / 2, BOX_THICKNESS_M / 2)
 
@@ -194,7 +193,6 @@ def geometry_model(robot, k: int = WINDOW_BOXES):
 
     spec = mujoco.MjSpec.from_file(robot.model_path())
     _collide_everything(spec, robot)
-    spec.add_numeric(name="max_geom_pairs", data=[float(MJX_MAX_GEOM_PAIRS)])
     for j in range(k):
         body = spec.worldbody.add_body(name=SLOT_BODY.format(j), mocap=True, pos=[0, 0, PARK_Z_M])
         # compiled at the largest size a piece can have: the body's bounding volume
