@@ -239,14 +239,18 @@ def test_stance_target_blends_the_feet_actual_position():
 
 def test_velocity_moves_only_the_swing_foot():
     """The estimated forward velocity moves the swing foot's target ahead of the hip by
-    velocity_placement x velocity; the stance leg's targets do not change."""
+    velocity_placement x velocity; of the stance leg's targets only the hip pitch moves
+    (stance_hip_lead)."""
     action = np.asarray(ROBOT.nominal_action)
     phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing
     q = np.zeros(12)
     q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
     t0 = ROBOT.joint_targets(action, phase, _standing_sensors(q, vx=0.0))
     t1 = ROBOT.joint_targets(action, phase, _standing_sensors(q, vx=0.5))
-    np.testing.assert_allclose(t1[:6], t0[:6], atol=1e-12)
+    # the stance leg: only its hip pitch, which leads by stance_hip_lead x v / leg length
+    np.testing.assert_allclose(np.delete(t1[:6], 2), np.delete(t0[:6], 2), atol=1e-12)
+    leg = digit.GAIT.hip_height - digit.ANKLE_HEIGHT
+    assert t1[2] - t0[2] == pytest.approx(C.stance_hip_lead * 0.5 / leg, abs=1e-12)
     x0 = digit.leg_fk(t0[6], t0[8], t0[9], t0[7])[0]
     x1 = digit.leg_fk(t1[6], t1[8], t1[9], t1[7])[0]
     assert x1 - x0 == pytest.approx(0.5 * C.velocity_placement, abs=1e-9)

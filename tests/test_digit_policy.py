@@ -32,6 +32,23 @@ def test_torso_within_3_deg_on_15_deg(params, track):
     assert w["max_abs_pitch_deg_after_1s"] < 3.0
 
 
+def test_walks_at_a_useful_pace(params):
+    """Issue 14: walking pace (the mean speed from x = 1 m, past the start, to the end of
+    the stretch, from the C runtime's trace) at least 0.5 m/s on flat ground (to x = 6 m)
+    and 0.35 m/s over 15 deg slopes (over the slope itself)."""
+    import numpy as np
+
+    for slope in (0.0, 15.0, -15.0):
+        track = "0:30" if slope == 0.0 else f"0:1,{slope:g}:6,0:5"
+        r = Runner(ROBOT, params).run(track, 20.0, record=True)
+        assert not r.fell
+        x, t = np.asarray(r.trace["x"]), np.asarray(r.trace["t"])
+        end = 1.0 + (5.0 if slope == 0.0 else 6.0 * np.cos(np.radians(slope)))
+        i0, i1 = np.argmax(x >= 1.0), np.argmax(x >= end)
+        assert i1 > i0, f"did not get past the {slope:g} deg slope in 20 s"
+        assert (x[i1] - x[i0]) / (t[i1] - t[i0]) > (0.5 if slope == 0.0 else 0.35)
+
+
 @pytest.mark.slow  # compiles Digit's MJX episode (about 30 s quiet): .ci/run runs it
 def test_recovers_the_issues_pushes_in_both_backends(params):
     runner = Runner(ROBOT, params)

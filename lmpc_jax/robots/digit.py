@@ -152,9 +152,13 @@ _LEG_GAINS = np.array(
         [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.3285],  # z' = K_z alpha
     ]
 )
-#: nominal action per leg: step length 0.74 cm, x-shift -4.18 cm, feet 4.52 cm outside the hips
-_LEFT_NOMINAL = np.array([0.0074, 0.0, -0.0418, 0.0452, 0.0])
-_RIGHT_NOMINAL = np.array([0.0074, 0.0, -0.0418, -0.0452, 0.0])
+#: nominal action per leg: step length 10 cm, x-shift -9 cm, feet 4.52 cm outside the
+#: hips: about 0.53 m/s (the speed follows the x-shift, about -0.05 m/s per cm; a grid over
+#: step length and x-shift on flat and +-14 deg tracks, the seed in MuJoCo C, with
+#: DigitController.stance_hip_lead and ellipse_shear; until issue 14 step 0.74 cm, x-shift
+#: -4.18 cm: 0.2 m/s)
+_LEFT_NOMINAL = np.array([0.10, 0.0, -0.09, 0.0452, 0.0])
+_RIGHT_NOMINAL = np.array([0.10, 0.0, -0.09, -0.0452, 0.0])
 _LEG_SCALE = np.array([0.04, 0.05, 0.02, 0.02, 0.02])
 _LEG_LOW = np.array([-0.5, -0.35, -0.2, -0.15, -0.12])
 _LEG_HIGH = np.array([0.6, 0.35, 0.2, 0.15, 0.12])
@@ -223,12 +227,12 @@ DIGIT = RobotSpec(
     obs_std_floor=np.array([0.005, 0.005, 0.01, 0.05, 0.05, 0.05, 0.02, 0.02]),
     reward=RewardWeights(
         roll=45.0,
-        pitch=45.0,
+        pitch=100.0,  # the paper's 45 let ARS lean the torso 3-7 deg at 0.55 m/s
         yaw=35.0,
         height=200.0,
         velocity=5.0,
         progress=100.0,
-        nominal_velocity=0.25,
+        nominal_velocity=0.55,
         lateral=20.0,
     ),
     termination=Termination(

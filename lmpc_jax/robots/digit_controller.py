@@ -68,8 +68,9 @@ class DigitController(Controller):
     support_filter: float = 0.0984
     #: fraction of the support pitch by which the ellipse is tilted along the slope
     ellipse_tilt: float = 0.0
-    #: fraction of the support slope the ellipse's stance line follows (z += x tan(alpha))
-    ellipse_shear: float = 0.0
+    #: fraction of the support slope the ellipse's stance line follows (z += x tan(alpha)):
+    #: at 0.5 m/s the swing foot otherwise stubs its toe on 14 deg inclines (issue 14)
+    ellipse_shear: float = 1.0
     #: hip yaw per rad of steering angle at touchdown (0: hip yaw held, as in the paper's IK)
     yaw_steering: float = 0.3823
     #: ankle PD gains around touchdown: 7.5 % of nominal (the paper's ankle regulation)
@@ -78,33 +79,50 @@ class DigitController(Controller):
     passive_before: float = 0.04
     passive_after: float = 0.08
 
+    #: stance hip-pitch lead (s): the stance hip's target leads by this x its rate, taken
+    #: as the estimated forward velocity over the leg length (hip height - ankle height);
+    #: it offsets the hip PD's damping torque kd q_dot (kd / kp = 0.053 s for the hip
+    #: pitch), which otherwise leans the torso forward by about kd v / (L k_torso): 3 deg at
+    #: 0.55 m/s (issue 14). 0.053 and 0.04 leaned trained policies back by 1.5 and 1.2
+    #: deg; 0.03 was picked on flat and +-14 deg tracks (not the 15 deg acceptance walks)
+    stance_hip_lead: float = 0.03
     #: share of the way the base velocity estimate moves to the stance legs' kinematic
     #: velocity per control step (100 Hz): a first-order filter, time constant about
     #: 0.04 s (`estimate_velocity`)
     velocity_filter: float = 0.2
     #: the kinematic velocity is clipped to +-this (m/s) before the filter
     max_velocity: float = 2.0
-    #: 1: the support plane is estimated from foot contacts (the chord through both
-    #: ankles when a foot lands, forward kinematics from the encoders and the IMU, as
-    #: Rabbit does); 0: read from perceived terrain (`support_update`)
+    #: where the support plane comes from (`support_update`): 0, perceived terrain; 1, the
+    #: chord through both ankles when a foot lands (`contact_slope`, as Rabbit does); 2,
+    #: the loaded soles (`sole_slope`); 1 and 2 are forward kinematics of the encoders and
+    #: the IMU, no perception
     terrain_from_contacts: float = 0.0
     #: the ankles must be this far apart along x for a contact slope estimate (m)
     min_contact_spacing: float = 0.08
     #: largest slope accepted from foot contacts (rad, about 25 deg)
     max_contact_slope: float = 0.44
 
+    def stance_weight(self, phase):
+        """Per leg (..., 2): 1 through the stance (leg phase < 0.5), ramping to 0 over
+        `ramp` of leg phase after touchdown and before lift-off, 0 in the swing."""
+        xp = namespace(phase)
+        ph = gait.leg_phases(phase, 2)
+        return xp.clip(xp.minimum(ph, 0.5 - ph) / self.ramp, 0.0, 1.0) * (ph < 0.5)
+
     def estimate_velocity(self, velocity, s):
         """The base velocity estimate (m/s, heading frame), (..., 2), after one control
         step: from the stance legs' kinematics (`digit_kinematics.stance_velocity`: joint
         encoders and rates, gyro, IMU roll and pitch), averaged over the legs whose contact
         switch is closed, clipped to +-max_velocity and low-pass filtered (velocity_filter
-        of the way per step). Held while no foot is in contact."""
+        of the way per step). Held while no foot is in contact. (Weighting the legs by
+        their stance phase as well made it worse: 0.47 instead of 0.49 m/s at a true 0.55
+        m/s; the ankle of a loaded foot is not quite at rest.)"""
         xp = namespace(s["q"], velocity)
         gyro = (s["roll_rate"], s["pitch_rate"], s["yaw_rate"])
         vx, vy, _ = stance_velocity(s["q"], s["qd"], gyro, s["roll"], s["pitch"])
         w = xp.asarray(s["contact"], dtype=vx.dtype)
         n = xp.sum(w, axis=-1)
-        safe = xp.where(n > 0.0, n, 1.0)
+        safe = xp.where(n > 0.0, n, 1.0)  # weights sum to n: a weighted mean
         meas = xp.stack([xp.sum(w * vx, axis=-1) / safe, xp.sum(w * vy, axis=-1) / safe], -1)
         meas = xp.clip(meas, -self.max_velocity, self.max_velocity)
         gain = self.velocity_filter * (n > 0.0)[..., None]
@@ -127,23 +145,42 @@ class DigitController(Controller):
         slope = xp.clip(slope, -self.max_contact_slope, self.max_contact_slope)
         return xp.where(landing & ok, slope, ctrl_state["support_pitch"])
 
+    def sole_slope(self, ctrl_state, s):
+        """Support-plane pitch (rad) from the soles of the feet in contact: a loaded sole
+        lies flat on the ground, so its pitch in the level frame, -(hip pitch + knee +
+        ankle pitch) - torso pitch (encoders and IMU; hip roll neglected), is the ground's;
+        the mean over the feet in contact, low-pass filtered (support_filter of the way per
+        step); held while no foot is down."""
+        xp = namespace(s["q"], ctrl_state["support_pitch"])
+        q = s["q"]
+        sole = -(q[..., [2, 8]] + q[..., [3, 9]] + q[..., [4, 10]]) - s["pitch"][..., None]
+        w = xp.asarray(s["contact"], dtype=sole.dtype)
+        n = xp.sum(w, axis=-1)
+        mean = xp.sum(w * sole, axis=-1) / xp.where(n > 0.0, n, 1.0)
+        mean = xp.clip(mean, -self.max_contact_slope, self.max_contact_slope)
+        old = ctrl_state["support_pitch"]
+        return old + self.support_filter * (n > 0.0) * (mean - old)
+
     def support_update(self, ctrl_state, s, touchdown):
         """The controller's estimates after one control step: the base velocity
         (`estimate_velocity`) and the support plane. The plane is read from the terrain
         under the torso (perception) and low-pass filtered: each control step moves the
         estimate support_filter of the way to the reading (1: the raw reading, which jumps
         where the torso crosses a slope change); or, with terrain_from_contacts = 1, the
-        support pitch is the last contact chord (`contact_slope`) and the roll 0 (the
-        chord cannot tell roll from pitch)."""
+        support pitch is the last contact chord (`contact_slope`), with 2 the filtered
+        pitch of the loaded soles (`sole_slope`), and the roll 0 (tracks run along x; the
+        estimates do not tell roll)."""
         k = self.support_filter
-        w = self.terrain_from_contacts
+        # 1: the contact chord; 2: the loaded soles (a constant, not an array value)
+        w = min(self.terrain_from_contacts, 1.0)
+        fk = self.sole_slope if self.terrain_from_contacts > 1.5 else self.contact_slope
         pitch = ctrl_state["support_pitch"]
         roll = ctrl_state["support_roll"]
         read_pitch = pitch + k * (s["terrain_pitch"] - pitch)
         read_roll = roll + k * (s["terrain_roll"] - roll)
         return {
             **ctrl_state,
-            "support_pitch": (1.0 - w) * read_pitch + w * self.contact_slope(ctrl_state, s),
+            "support_pitch": (1.0 - w) * read_pitch + w * fk(ctrl_state, s),
             "support_roll": (1.0 - w) * read_roll + w * 0.0 * roll,
             "contact": s["contact"],
             "velocity": self.estimate_velocity(ctrl_state["velocity"], s),
@@ -154,7 +191,7 @@ class DigitController(Controller):
         perceived ones (s["foot_pitch"], s["foot_roll"]) or, with terrain_from_contacts,
         the support-plane estimate (s["ctrl"]) under both feet."""
         xp = namespace(s["foot_pitch"])
-        w = self.terrain_from_contacts
+        w = min(self.terrain_from_contacts, 1.0)
         ctrl = s["ctrl"]
         est_pitch = xp.asarray(ctrl["support_pitch"])[..., None] + 0.0 * s["foot_pitch"]
         est_roll = xp.asarray(ctrl["support_roll"])[..., None] + 0.0 * s["foot_roll"]
@@ -192,9 +229,7 @@ class DigitController(Controller):
         xp = namespace(action, phase, s["pitch"])
         ctrl = s["ctrl"]
         x, y, z = self.foot_targets(action, phase, ctrl["support_pitch"])
-        ph = gait.leg_phases(phase, 2)
-        # stance weight: 1 through the stance (leg phase < 0.5), ramping at both ends
-        w_st = xp.clip(xp.minimum(ph, 0.5 - ph) / self.ramp, 0.0, 1.0) * (ph < 0.5)
+        w_st = self.stance_weight(phase)
         f = self.swing_level + (self.stance_level - self.swing_level) * w_st
         # the feet's actual positions (joint encoders, FK) in the level frame
         q = s["q"]
@@ -228,6 +263,8 @@ class DigitController(Controller):
             *self.foot_planes(s),
         )
         hip_roll = hip_roll + self.stance_hip_roll * w_st * xp.asarray([1.0, -1.0])
+        leg = GAIT.hip_height - ANKLE_HEIGHT
+        q_hip = q_hip + w_st * self.stance_hip_lead * v[..., 0:1] / leg
         cols = []
         for leg in (0, 1):
             cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]

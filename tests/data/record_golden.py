@@ -86,7 +86,7 @@ def main(argv=None):
         cases = json.load(f)
 
     def key(c):
-        return (c["policy"], c["track"], c["seconds"], c["pushes"], c["seed"])
+        return (c["policy"], c["track"], c["seconds"], tuple(c["pushes"]), c["seed"])
 
     new = {(key(c), c["result"]["backend"]): c for c in out}
     merged = [new.pop((key(c), c["result"]["backend"]), c) for c in cases]
