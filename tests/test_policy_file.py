@@ -154,15 +154,26 @@ def test_missing_controller_constants_take_the_defaults(saved):
     assert c.min_contact_spacing == 1.0 and isinstance(c.min_contact_spacing, float)
 
 
-def test_shipped_policies_load_with_the_description_defaults():
+def test_shipped_policies_load_with_their_recorded_constants():
     import glob
     import os
 
     files = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "policies", "*.json")))
     assert len(files) >= 7
+    #: shipped before Digit's controller changed (issue 14: estimator, faster gait): they
+    #: record the constants they were made with, and load with those
+    earlier_digit = {"digit_slopes_v1", "digit_randomised_v1", "digit_backward", "digit_in_place"}
     for path in files:
         pol = load_policy(path)
-        assert robot_of(pol) is get_robot(pol.robot), path
+        name = os.path.basename(path)[: -len(".json")]
+        with open(path) as f:
+            recorded = json.load(f)["controller"]
+        for key, value in recorded.items():  # every recorded constant is the one used
+            assert getattr(robot_of(pol).controller, key) == value, (path, key)
+        if name in earlier_digit:
+            assert robot_of(pol) is not get_robot(pol.robot), path
+        else:  # the current recipes' policies are the description itself
+            assert robot_of(pol) is get_robot(pol.robot), path
 
 
 # ---- issue 16: validation gaps, bounded reads, names that are not paths ------------------
