@@ -164,6 +164,7 @@ def _two_processes_train_as_one_and_resume(tmp_path, backend):
     assert os.listdir(p1) == []
 
 
+@pytest.mark.slow  # about 1 min on 2 cores; .ci/run runs the slow set after the default
 def test_two_processes_train_as_one_and_resume_mujoco(tmp_path):
     _two_processes_train_as_one_and_resume(tmp_path, "mujoco")
     # process 0 refuses a run folder with checkpoints (no --resume): both stop, one line
