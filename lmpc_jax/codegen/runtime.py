@@ -164,14 +164,7 @@ class CController:
         if abs(float(dt) - self.dt) > 1e-12:
             raise ValueError(f"the C controller was generated for dt={self.dt} s, got {dt}")
         batch = np.shape(ctrl_state["phase"])
-        n = int(np.prod(batch))
-        pol, stride = self._policy(params, n)
-        ins = self._pack(self.dtypes["inputs"], self.layout.inputs, s, batch)
-        st = self._pack(self.dtypes["state"], self.layout.state, ctrl_state, batch)
-        out = np.empty(n, self.dtypes["outputs"])
-        self.lib.lmpc_step_batch(
-            n, pol.ctypes.data, stride, ins.ctypes.data, st.ctypes.data, out.ctypes.data
-        )
+        out, st = self.step_outputs(params, ctrl_state, s)
         new = dict(ctrl_state)
         for f in self.layout.state:
             v = st[f.name].reshape(batch + f.shape)
