@@ -18,6 +18,7 @@ configurations in one compiled call.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -72,14 +73,17 @@ class ARSConfig:
 
 @struct.dataclass
 class ARSHyper:
-    """Hyperparameters as data (vmappable): learning rate, exploration noise, top-b share."""
+    """Hyperparameters as data (vmappable): learning rate, exploration noise, top-b share,
+    and the slope limit of a slope curriculum (rad: tracks whose steepest segment is
+    steeper are not drawn; inf: every track of the pool, `lmpc_jax.curriculum`)."""
 
     lr: jax.Array
     noise: jax.Array
     top_frac: jax.Array
+    slope_limit: jax.Array = math.inf
 
     @classmethod
-    def create(cls, lr=0.03, noise=0.04, top_frac=0.5):
+    def create(cls, lr=0.03, noise=0.04, top_frac=0.5, slope_limit=math.inf):
         for name, v, lo, hi in (
             ("lr", lr, 0.0, 10.0),
             ("noise", noise, 0.0, 10.0),
@@ -97,6 +101,7 @@ class ARSHyper:
             jnp.asarray(lr, jnp.float32),
             jnp.asarray(noise, jnp.float32),
             jnp.asarray(top_frac, jnp.float32),
+            jnp.asarray(slope_limit, jnp.float32),
         )
 
 
@@ -295,7 +300,8 @@ def tell(cfg: ARSConfig, std_floor, state: ARSState, hyper: ARSHyper, asked, out
 
 def iteration(env, cfg: ARSConfig, sample_worlds, std_floor, state: ARSState, hyper: ARSHyper):
     """One ARS iteration on MJX (jit it whole): ask, the worlds, the episodes (vmapped and
-    scanned, `lmpc_jax.episode.mjx`), tell. sample_worlds(world_keys, shape) -> worlds.
+    scanned, `lmpc_jax.episode.mjx`), tell. sample_worlds(world_keys, shape, slope_limit)
+    -> worlds.
 
     Returns (new_state, metrics dict of scalars).
     """
@@ -303,9 +309,8 @@ def iteration(env, cfg: ARSConfig, sample_worlds, std_floor, state: ARSState, hy
 
     mirror = getattr(getattr(env, "robot", None), "mirror", None)
     asked, pb, world_keys = ask(cfg, state, hyper, mirror)
-    worlds = rollout_worlds(
-        cfg, sample_worlds(world_keys, (cfg.n_directions + 1, cfg.tracks_per_direction))
-    )
+    shape = (cfg.n_directions + 1, cfg.tracks_per_direction)
+    worlds = rollout_worlds(cfg, sample_worlds(world_keys, shape, hyper.slope_limit))
     out = episode.batched(env, pb, worlds, n_episode_steps(env, cfg))
     return tell(cfg, std_floor, state, hyper, asked, out)
 

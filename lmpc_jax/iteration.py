@@ -45,7 +45,8 @@ def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str, cl
     @jax.jit
     def ask(state, hyper):
         asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
-        return asked, pb, ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
+        worlds = sample_worlds(keys, shape, hyper.slope_limit)
+        return asked, pb, ars.rollout_worlds(cfg.ars, worlds)
 
     tell = jax.jit(functools.partial(ars.tell, cfg.ars, floor))
     n_steps = ars.n_episode_steps(env, cfg.ars)
@@ -81,7 +82,7 @@ def _distributed_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend,
     @jax.jit
     def ask(state, hyper):
         asked, pb, keys = ars.ask(cfg.ars, state, hyper, env.robot.mirror)
-        worlds = ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape))
+        worlds = ars.rollout_worlds(cfg.ars, sample_worlds(keys, shape, hyper.slope_limit))
         mine = jax.tree_util.tree_map(lambda a: a[rows], (pb, worlds))
         return asked, *mine
 

@@ -74,6 +74,7 @@ def sweep(
         lr=jnp.asarray([c["lr"] for c in configs], jnp.float32),
         noise=jnp.asarray([c["noise"] for c in configs], jnp.float32),
         top_frac=jnp.asarray([c["top_frac"] for c in configs], jnp.float32),
+        slope_limit=jnp.full((len(configs),), jnp.inf, jnp.float32),  # no curriculum
     )
     worlds = sample.sampler(pool, tracks.start_range_m, None, env.nu)
     step = jax.jit(jax.vmap(functools.partial(ars_mod.iteration, env, ars, worlds, floor)))

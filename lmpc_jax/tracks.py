@@ -111,18 +111,32 @@ def track_pool(cfg: TrackConfig) -> dict[str, np.ndarray]:
     return terrain.stack_tracks(tracks, max(N_SEGMENTS, *(len(t.segments) for t in tracks)))
 
 
-def sample_tracks(key, pool, shape, start_range):
+def steepest(pool) -> np.ndarray:
+    """The steepest |slope| (rad) of each pool track, (P,) (risers excluded: pi/2)."""
+    a = np.abs(np.asarray(pool["slope"], np.float64))
+    return np.max(np.where(a < 0.5 * np.pi - 1e-9, a, 0.0), axis=-1)
+
+
+def sample_tracks(key, pool, shape, start_range, slope_limit=None):
     """Sample tracks from the pool with random start positions: breakpoints of `shape`.
 
     The robot always starts at x = 0: a start position u along the track is the track
-    shifted by -u.
+    shifted by -u. slope_limit (rad, may be traced): draw only tracks whose steepest
+    segment is within it, uniformly (the gentlest tracks when none is); None: every
+    track, the draws of a run without a curriculum.
     """
     import jax
     import jax.numpy as jnp
 
     k1, k2 = jax.random.split(key)
     n_pool = pool["x"].shape[0]
-    idx = jax.random.randint(k1, shape, 0, n_pool)
+    if slope_limit is None:
+        idx = jax.random.randint(k1, shape, 0, n_pool)
+    else:
+        steep = jnp.asarray(steepest(pool), jnp.float32)
+        allowed = steep <= jnp.maximum(jnp.asarray(slope_limit, jnp.float32), jnp.min(steep))
+        logits = jnp.where(allowed, 0.0, -jnp.inf)
+        idx = jax.random.categorical(k1, logits, shape=tuple(shape))
     start = jax.random.uniform(k2, shape, minval=start_range[0], maxval=start_range[1])
     x = jnp.asarray(pool["x"])[idx] - start[..., None]
     # every array of the pool (z, slope; roll where the pool has cross-slopes)

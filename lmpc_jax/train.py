@@ -15,7 +15,9 @@ import time
 
 import numpy as np
 
+from lmpc_jax import curriculum
 from lmpc_jax.ars import ARSConfig
+from lmpc_jax.curriculum import CurriculumConfig
 from lmpc_jax.episode import resolve_backend
 from lmpc_jax.iteration import (  # noqa: F401  (re-exported: the training's parts)
     make_iteration,
@@ -45,6 +47,7 @@ class TrainConfig:
     ars: ARSConfig = ARSConfig()
     tracks: TrackConfig = TrackConfig()
     world: WorldConfig = WorldConfig()
+    curriculum: CurriculumConfig = CurriculumConfig()
     init: str | None = None
     """start from this exported policy (.json of the same robot: its gains, nominal action
     and normalisation) instead of the behaviour's seed: fine-tuning"""
@@ -316,7 +319,12 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         env = LmpcEnv.create_geometry(robot)
     pool = tracks.track_pool(cfg.tracks)
     sample_worlds = world_sample.sampler(
-        pool, cfg.tracks.start_range_m, cfg.world.pushes, env.nu, randomize_of(cfg, env)
+        pool,
+        cfg.tracks.start_range_m,
+        cfg.world.pushes,
+        env.nu,
+        randomize_of(cfg, env),
+        curriculum=cfg.curriculum.on,
     )
     hyper = ars.ARSHyper.create(cfg.lr, cfg.noise, cfg.top_frac)
     ckpt_dir = os.path.join(cfg.run_dir, "checkpoints")
@@ -382,8 +390,16 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     )
     if backend == "mjx" and start < cfg.iterations:
         say("compiling the MJX iteration (about 30-60 s on a CPU, less on a GPU)...")
+    # the slope curriculum's limit (deg; inf without one), from the log when resuming
+    limit = curriculum.first_limit(cfg.curriculum, metrics_log.rows if main else ())
+    if many and cfg.curriculum.on:  # the others take process 0's (they have no log)
+        from lmpc_jax import distributed
+
+        limit = float(distributed.broadcast(np.array([limit], np.float64))[0])
     for it in range(start, cfg.iterations):
         t = time.time()
+        if cfg.curriculum.on:
+            hyper = hyper.replace(slope_limit=jnp.asarray(math.radians(limit), jnp.float32))
         state, m = step_fn(state, hyper)
         m = {k: float(v) for k, v in jax.device_get(m).items()}
         dt = time.time() - t
@@ -396,6 +412,9 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
             "env_steps_per_s": round(m["env_steps"] / dt, 1),
             "physics_steps_per_s": round(m["env_steps"] * robot.n_substeps / dt, 1),
         }
+        if cfg.curriculum.on:
+            row["slope_limit_deg"] = round(limit, 6)
+            limit = curriculum.next_limit(cfg.curriculum, limit, row)
         if not main:
             continue
         metrics_log.append(row)
@@ -440,6 +459,11 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         "tracks_per_direction": cfg.ars.tracks_per_direction,
         "episode_seconds": cfg.ars.episode_seconds,
         "training_slopes_deg": list(cfg.tracks.slopes_deg),
+        **(
+            {"curriculum": dataclasses.asdict(cfg.curriculum), "final_slope_limit_deg": limit}
+            if cfg.curriculum.on
+            else {}
+        ),
         "train_wall_s": round(wall, 1),
         "setup_s": round(t_setup, 1),
         "run_dir": cfg.run_dir,

@@ -102,7 +102,10 @@ def test_hyperparameters_vmap():
     )
     pool = tracks.track_pool(tracks.TrackConfig())
     hyper = ars.ARSHyper(
-        lr=jnp.array([0.01, 0.1]), noise=jnp.array([0.05, 0.05]), top_frac=jnp.array([0.5, 1.0])
+        lr=jnp.array([0.01, 0.1]),
+        noise=jnp.array([0.05, 0.05]),
+        top_frac=jnp.array([0.5, 1.0]),
+        slope_limit=jnp.array([jnp.inf, jnp.inf]),
     )
     st = jax.vmap(lambda lr: ars.init_state(_params(), jax.random.PRNGKey(0), lr))(hyper.lr)
     it = jax.jit(

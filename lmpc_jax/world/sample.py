@@ -21,7 +21,15 @@ class WorldConfig:
 
 
 def training_worlds(
-    pool, start_range, pushes: PushConfig | None, nu: int, keys, shape, randomize=None
+    pool,
+    start_range,
+    pushes: PushConfig | None,
+    nu: int,
+    keys,
+    shape,
+    slope_limit=None,
+    randomize=None,
+    curriculum: bool = False,
 ):
     """Worlds of `shape` episodes: {"track": breakpoints (*shape, K+1), "joint_noise"
     (*shape, nu), "pushes" (*shape, 1, 4) when pushes.probability > 0, and "rand" (the
@@ -29,14 +37,20 @@ def training_worlds(
 
     keys = (k_tracks, k_starts): tracks and start positions from the first, joint offsets
     from the second, pushes from fold_in(k_starts, 1), randomisation from fold_in(k_starts,
-    2) (so worlds without pushes or randomisation are the same whether they are on or off)."""
+    2) (so worlds without pushes or randomisation are the same whether they are on or off).
+
+    With `curriculum`, only pool tracks whose steepest segment is within slope_limit (rad,
+    a traced scalar: `ARSHyper.slope_limit`) are drawn (`tracks.sample_tracks`); without
+    it slope_limit is ignored and the draws are those of a run without a curriculum."""
     import jax
 
     from lmpc_jax.tracks import sample_tracks
 
     k_trk, k_rst = keys
     worlds = {
-        "track": sample_tracks(k_trk, pool, shape, start_range),
+        "track": sample_tracks(
+            k_trk, pool, shape, start_range, slope_limit if curriculum else None
+        ),
         "joint_noise": sample_joint_noise(k_rst, tuple(shape) + (nu,)),
     }
     if pushes is not None and pushes.probability > 0:
@@ -49,9 +63,23 @@ def training_worlds(
     return worlds
 
 
-def sampler(pool, start_range, pushes: PushConfig | None, nu: int, randomize=None):
-    """`training_worlds` with its settings bound: (keys, shape) -> worlds. randomize:
-    (spec, control dt s, number of bodies) or None."""
+def sampler(
+    pool,
+    start_range,
+    pushes: PushConfig | None,
+    nu: int,
+    randomize=None,
+    curriculum: bool = False,
+):
+    """`training_worlds` with its settings bound: (keys, shape[, slope_limit]) -> worlds.
+    randomize: (spec, control dt s, number of bodies) or None; curriculum: honour the
+    slope limit (a slope curriculum, `lmpc_jax.curriculum`)."""
     return functools.partial(
-        training_worlds, pool, tuple(start_range), pushes, nu, randomize=randomize
+        training_worlds,
+        pool,
+        tuple(start_range),
+        pushes,
+        nu,
+        randomize=randomize,
+        curriculum=curriculum,
     )
