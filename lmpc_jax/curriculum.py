@@ -42,23 +42,25 @@ class CurriculumConfig:
         return self.start_deg is not None
 
 
-def first_limit(cfg: CurriculumConfig, rows=()) -> float:
+def first_limit(cfg: CurriculumConfig, rows=(), cap_deg: float = 90.0) -> float:
     """The slope limit (deg) of the next iteration of a run whose metric rows so far are
-    `rows` (a resumed run: the last row's limit, widened by its outcome); inf when off."""
+    `rows` (a resumed run: the last row's limit, widened by its outcome); inf when off.
+    cap_deg: the steepest track of the pool (the limit never goes past it)."""
     if not cfg.on:
         return math.inf
-    limit = float(cfg.start_deg)
+    limit = min(float(cfg.start_deg), cap_deg)
     if rows and "slope_limit_deg" in rows[-1]:
         last = rows[-1]
-        limit = next_limit(cfg, float(last["slope_limit_deg"]), last)
+        limit = next_limit(cfg, float(last["slope_limit_deg"]), last, cap_deg)
     return limit
 
 
-def next_limit(cfg: CurriculumConfig, limit_deg: float, metrics: dict) -> float:
+def next_limit(cfg: CurriculumConfig, limit_deg: float, metrics: dict, cap_deg=90.0) -> float:
     """The limit (deg) after an iteration at `limit_deg` with these metrics (the
     iteration's logged row: `falls_perturbed`, the share of perturbed rollouts that fell,
-    rounded as logged, so that a resumed run decides as the uninterrupted one did)."""
+    rounded as logged, so that a resumed run decides as the uninterrupted one did), at
+    most cap_deg."""
     if not cfg.on:
         return math.inf
     ok = 1.0 - float(metrics["falls_perturbed"]) >= cfg.success - 1e-6
-    return min(limit_deg + cfg.step_deg, 90.0) if ok else limit_deg
+    return min(limit_deg + cfg.step_deg, cap_deg) if ok else limit_deg

@@ -391,7 +391,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     if backend == "mjx" and start < cfg.iterations:
         say("compiling the MJX iteration (about 30-60 s on a CPU, less on a GPU)...")
     # the slope curriculum's limit (deg; inf without one), from the log when resuming
-    limit = curriculum.first_limit(cfg.curriculum, metrics_log.rows if main else ())
+    cap = float(np.degrees(np.max(tracks.steepest(pool))))  # the pool's steepest track
+    limit = curriculum.first_limit(cfg.curriculum, metrics_log.rows if main else (), cap)
     if many and cfg.curriculum.on:  # the others take process 0's (they have no log)
         from lmpc_jax import distributed
 
@@ -414,7 +415,7 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         }
         if cfg.curriculum.on:
             row["slope_limit_deg"] = round(limit, 6)
-            limit = curriculum.next_limit(cfg.curriculum, limit, row)
+            limit = curriculum.next_limit(cfg.curriculum, limit, row, cap)
         if not main:
             continue
         metrics_log.append(row)

@@ -43,6 +43,7 @@ def test_limit_widens_only_after_a_successful_iteration():
     assert curriculum.next_limit(cfg, 6.0, {"falls_perturbed": 0.2}) == 9.0  # 0.8 succeed
     assert curriculum.next_limit(cfg, 6.0, {"falls_perturbed": 0.25}) == 6.0
     assert curriculum.next_limit(cfg, 89.0, {"falls_perturbed": 0.0}) == 90.0
+    assert curriculum.next_limit(cfg, 19.0, {"falls_perturbed": 0.0}, cap_deg=20.0) == 20.0
     # a resumed run: the last logged level, widened or not by its outcome
     rows = [{"slope_limit_deg": 6.0, "falls_perturbed": 0.0}]
     held = rows + [{"slope_limit_deg": 9.0, "falls_perturbed": 0.5}]
@@ -102,7 +103,9 @@ def test_training_logs_the_levels_and_resumes_exactly(tmp_path):
     # 0.2 s episodes never fall: every iteration succeeds and the limit widens
     assert [r["slope_limit_deg"] for r in ref] == [7.0, 9.5, 12.0]
     meta = load_policy(str(tmp_path / "ref" / "policy.json")).meta
-    assert meta["final_slope_limit_deg"] == 14.5 and meta["curriculum"]["start_deg"] == 7.0
+    # never past the pool's steepest track (13 deg)
+    assert meta["final_slope_limit_deg"] == pytest.approx(13.0)
+    assert meta["curriculum"]["start_deg"] == 7.0
 
     train(_cfg(tmp_path / "run", 2), log=quiet)
     train(_cfg(tmp_path / "run", 3, resume=True), log=quiet)
