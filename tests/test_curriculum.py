@@ -93,6 +93,7 @@ def _rows(run_dir):
         return [json.loads(line) for line in f]
 
 
+@pytest.mark.slow  # three short trainings (about 25 s); .ci/run runs the slow set too
 def test_training_logs_the_levels_and_resumes_exactly(tmp_path):
     from lmpc_jax.policy_file import load_policy
     from lmpc_jax.train import train
