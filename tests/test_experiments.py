@@ -576,3 +576,25 @@ def test_shim_runs_as_a_module():
         cwd=ROOT,
     )
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
+    import shutil
+
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler on this machine")
+    base = acceptance.Acceptance(
+        policy=os.path.join(ROOT, "policies", "rabbit_slopes.json"),
+        slopes=(11.0,),
+        seconds=4.0,
+        compare_seconds=1.0,
+    )
+    base = dataclasses.replace(base, mjx=False)
+    rows = {c: acceptance.run(dataclasses.replace(base, controller=c)) for c in ("numpy", "c")}
+    assert [r["controller"] for r in rows["c"]] == ["c", "c"]
+    for a, b in zip(rows["numpy"], rows["c"], strict=True):
+        assert a["mujoco"]["fell"] == b["mujoco"]["fell"]
+        assert abs(a["mujoco"]["distance_m"] - b["mujoco"]["distance_m"]) < 1e-6
+    assert "MuJoCo C, C controller: 4 s" in acceptance.markdown(rows["c"], 4.0)
+    with pytest.raises(ValueError, match="--controller 'fortran' is not allowed"):
+        dataclasses.replace(base, controller="fortran").validate()

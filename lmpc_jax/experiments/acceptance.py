@@ -43,6 +43,9 @@ class Acceptance:
     """also walk the new terrain types (NEW_TERRAIN)"""
     mjx: bool = True
     """also walk in MJX (and compare it with MuJoCo C)"""
+    controller: str = "numpy"
+    """controller of the MuJoCo C walks: numpy (the Python one) or c (the generated C
+    controller, compiled with the system cc, in the loop as on a robot)"""
 
     def validate(self):
         from lmpc_jax.evaluate import check_seconds
@@ -54,6 +57,8 @@ class Acceptance:
                 raise ValueError(f"slope {s!r} deg is out of range; allowed 0..35")
         if self.terrain not in ("patches", "geometry"):
             raise ValueError(f"--terrain {self.terrain!r} is not allowed; use patches or geometry")
+        if self.controller not in ("numpy", "c"):
+            raise ValueError(f"--controller {self.controller!r} is not allowed; use numpy or c")
 
     def resolved(self) -> Acceptance:
         """This config with min_distance set (None: the policy's robot's default)."""
@@ -87,11 +92,13 @@ NEW_TERRAIN = (
 )
 
 
-def _walks_c(robot, params, tracks, seconds, terrain_mode):
-    """One walk per track in MuJoCo C (no joint offsets), batched: `evaluate` rows."""
+def _walks_c(robot, params, tracks, seconds, terrain_mode, controller="numpy"):
+    """One walk per track in MuJoCo C (no joint offsets), batched: `evaluate` rows.
+    controller: "numpy" or "c" (the generated C controller in the loop)."""
     import numpy as np
 
     from lmpc_jax import terrain
+    from lmpc_jax.codegen.runtime import NoCompilerError
     from lmpc_jax.episode.cpu import Episodes
     from lmpc_jax.evaluate import EVAL_METRICS, summary
 
@@ -101,7 +108,11 @@ def _walks_c(robot, params, tracks, seconds, terrain_mode):
     p = {
         k: np.broadcast_to(np.asarray(v, np.float64), (R,) + np.shape(v)) for k, v in params.items()
     }
-    out = eps.run(p, worlds, max(1, int(round(seconds / eps.dt))), EVAL_METRICS)
+    n_steps = max(1, int(round(seconds / eps.dt)))
+    try:
+        out = eps.run(p, worlds, n_steps, EVAL_METRICS, controller=controller)
+    except NoCompilerError as e:
+        raise ValueError(f"--controller c: {e}") from None
     keys = ("fell", "steps")
     return [
         summary(
@@ -164,8 +175,8 @@ def run(cfg: Acceptance) -> list[dict]:
     robot = robot_of(pol)
     specs = tracks_for(cfg.slopes) + (list(NEW_TERRAIN) if cfg.new_terrain else [])
     tracks = [parse_track(s) for s in specs]
-    c_all = _walks_c(robot, pol.params, tracks, cfg.seconds, cfg.terrain)
-    c10_all = _walks_c(robot, pol.params, tracks, cfg.compare_seconds, cfg.terrain)
+    c_all = _walks_c(robot, pol.params, tracks, cfg.seconds, cfg.terrain, cfg.controller)
+    c10_all = _walks_c(robot, pol.params, tracks, cfg.compare_seconds, cfg.terrain, cfg.controller)
     none = [None] * len(specs)
     mjx = _walks_mjx(robot, pol.params, tracks, cfg.seconds, cfg.terrain) if cfg.mjx else none
     mjx10 = (
@@ -181,6 +192,7 @@ def run(cfg: Acceptance) -> list[dict]:
             {
                 "track": spec,
                 "terrain": cfg.terrain,
+                "controller": cfg.controller,
                 "mujoco": c,
                 "mjx": j,
                 "pass_mujoco": (not c["fell"]) and c["distance_m"] >= cfg.min_distance,
@@ -194,8 +206,9 @@ def run(cfg: Acceptance) -> list[dict]:
 
 
 def markdown(rows, seconds) -> str:
+    c = ", C controller" if rows and rows[0].get("controller") == "c" else ""
     head = (
-        f"| track | MuJoCo C: {seconds:g} s | MJX: {seconds:g} s | MJX vs C distance, 10 s |\n"
+        f"| track | MuJoCo C{c}: {seconds:g} s | MJX: {seconds:g} s | MJX vs C distance, 10 s |\n"
         "|---|---|---|---|"
     )
     lines = [head]
