@@ -162,7 +162,8 @@ class LmpcEnv:
         (uniform +-world.start.JOINT_NOISE rad) unless `joint_noise` (nu,) gives the
         offsets. `pushes`: (MAX_PUSHES, 4) rows of (t, fx, fy, dur), unused rows with t = inf.
         `rand`: the episode's draw of a randomised world (`world.randomize.sample`), or
-        None for the nominal world.
+        None for the nominal world. The state's physics holds the positions (the bodies',
+        geoms' and sites' poses: MJX kinematics); the first step computes the dynamics.
         """
         robot = self.robot
         track = jax.tree_util.tree_map(jnp.asarray, track)
@@ -172,12 +173,16 @@ class LmpcEnv:
         qpos = start.initial_qpos(robot, track, jnp.asarray(joint_noise), self.model.nq, nu)
         d = mjx.make_data(self.mjx_model)
         d = d.replace(qpos=qpos)
-        d = mjx.forward(self.mjx_model, d)
+        # poses only (kinematics, twice: before and after placing the patches / window):
+        # the placement and the sensors read nothing else, and the first step's forward
+        # computes everything from qpos and qvel (a whole forward here costs seconds of
+        # tracing in every episode program and changes no result)
+        d = mjx.kinematics(self.mjx_model, d)
         d = self._place_patches(d, track)
         m = self.mjx_model
         if self.box_mocap is not None:
             m, d = self._place_window(m, d, track)
-        d = mjx.forward(m, d)
+        d = mjx.kinematics(m, d)
         if pushes is None:
             pushes = jnp.zeros((MAX_PUSHES, 4)).at[:, 0].set(jnp.inf)
         ctrl = control.initial_state(robot.n_legs, xp=jnp)

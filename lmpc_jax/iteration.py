@@ -90,7 +90,7 @@ def _distributed_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend,
     if backend == "mjx":
         from lmpc_jax.episode import mjx as episode
 
-        rollout = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))
+        rollout = episode.jitted(env, n_steps)  # the warm-up's function: traced once
 
         def roll(pb, worlds):
             return jax.device_get(rollout(pb, worlds))
@@ -140,7 +140,7 @@ def seed_state(env, robot, cfg: TrainConfig, pool, key, backend: str = "mjx"):
     if backend == "mjx":
         from lmpc_jax.episode import mjx as episode
 
-        out = jax.jit(functools.partial(episode.batched, env, n_steps=n_steps))(pb, worlds)
+        out = episode.jitted(env, n_steps)(pb, worlds)
     else:
         from lmpc_jax.episode.cpu import Episodes
         from lmpc_jax.episode.metrics import TRAINING

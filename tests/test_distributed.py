@@ -5,6 +5,7 @@ Each process runs in its own working folder with the same relative --run-dir, as
 hosts without a shared file system: process 1's folder must stay empty.
 """
 
+import concurrent.futures
 import json
 import os
 import socket
@@ -17,7 +18,7 @@ import pytest
 from lmpc_jax import distributed
 
 # N = 2 directions x T = 2 tracks: R = (2N + 1) T = 10 rollouts, 5 a process (the
-# warm-up's batch size, so MJX compiles one episode program for both)
+# warm-up's batch size, so each MJX process traces and compiles one episode program)
 ARGS = [
     "--checkpoint-every",
     "1",
@@ -67,13 +68,14 @@ def _env(**extra):
     return env
 
 
-def _one(folder, backend, iterations):
-    """A one-process run in folder/run; returns its exported policy arrays."""
+def _one(folder, backend, iterations, env=None):
+    """A one-process run in folder/run (environment variables `env` added); returns its
+    exported policy arrays."""
     folder.mkdir(parents=True, exist_ok=True)
     done = subprocess.run(
         _cmd(backend, iterations),
         cwd=folder,
-        env=_env(),
+        env=_env(**(env or {})),
         capture_output=True,
         text=True,
         timeout=600,
@@ -142,10 +144,13 @@ def _steps(folder):
     return sorted(int(d) for d in os.listdir(ckpt) if d.isdigit())
 
 
-def _two_processes_train_as_one_and_resume(tmp_path, backend):
-    ref = _one(tmp_path / "ref", backend, 3)  # checkpoints 1, 2, 3 and the final policy
-
-    outs = _two(tmp_path / "dist", backend, 2)
+def _two_processes_train_as_one_and_resume(tmp_path, backend, ref_env=None):
+    # the one-process reference (checkpoints 1, 2, 3 and the final policy) runs beside the
+    # two-process run: the two processes wait for each other, and their cores would idle
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        reference = pool.submit(_one, tmp_path / "ref", backend, 3, ref_env)
+        outs = _two(tmp_path / "dist", backend, 2)
+        ref = reference.result()
     assert "process 0 of 2" in outs[0][1] and "process 1 of 2" in outs[1][1]
     p0, p1 = tmp_path / "dist" / "p0", tmp_path / "dist" / "p1"
     np.testing.assert_allclose(
@@ -173,14 +178,20 @@ def test_two_processes_train_as_one_and_resume_mujoco(tmp_path):
     assert "process 0 stopped the run: FileExistsError: run_dir 'run'" in outs[1][1]
 
 
-@pytest.mark.slow  # three MJX compiles: minutes on 2 CPU cores
+@pytest.mark.slow  # MJX compiles: about 2 min on 2 CPU cores
 def test_two_processes_train_as_one_and_resume_mjx(tmp_path, monkeypatch):
-    # one compile cache for the runs: the processes' share is the size of the warm-up
-    # batch, so the resumed and distributed runs reuse the reference's episode program
+    # one compile cache for the two-process runs: process 0 of the resumed run reuses the
+    # programs of the first (process 1 cannot: its device is another, and JAX writes the
+    # cache from process 0 only). The reference, running beside them, keeps its own.
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax_cache"))
     monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "-1")
-    _two_processes_train_as_one_and_resume(tmp_path, "mjx")
+    # every run compiles with LLVM's optimisations off (about 40 % less compile time); the
+    # runs still compare like with like: all of them use the same flags
+    flags = os.environ.get("XLA_FLAGS", "")
+    monkeypatch.setenv("XLA_FLAGS", f"{flags} --xla_backend_optimization_level=0".strip())
+    ref_env = {"JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax_cache_ref")}
+    _two_processes_train_as_one_and_resume(tmp_path, "mjx", ref_env)
 
 
 def test_cluster_from_env():

@@ -15,6 +15,9 @@ pose dict) and finite (bool: the physics state is finite).
 
 from __future__ import annotations
 
+import functools
+import weakref
+
 import jax
 import jax.numpy as jnp
 
@@ -30,10 +33,20 @@ def run(env, params, world, n_steps: int, metrics=em.TRAINING, settle_steps: int
     """One episode of the linear policy `params`: dict of the requested `metrics` (see
     `lmpc_jax.episode.metrics`) and `fell`. Torso roll / pitch peaks count from control
     step `settle_steps` on (1-based: from the end of that step)."""
+    return _steps(env, params, _start(env, world, metrics), n_steps, settle_steps)
+
+
+def _start(env, world, metrics):
+    """(initial scan carry, torso x at the start) of an episode in `world`."""
     kw = {k: world[k] for k in ("pushes", "rand") if k in world}
     state = env.reset(jax.random.PRNGKey(0), world["track"], joint_noise=world["joint_noise"], **kw)
-    x_start = env.pose(state)["x"]
     acc0 = em.init(metrics, (), state.obs.shape[-1], jnp)
+    return (state, jnp.ones((), bool), acc0), env.pose(state)["x"]
+
+
+def _steps(env, params, start, n_steps: int, settle_steps: int):
+    """The episode's scan from `_start`'s carry: the metrics dict."""
+    init, x_start = start
 
     def body(carry, k):
         st, alive, acc = carry
@@ -52,7 +65,6 @@ def run(env, params, world, n_steps: int, metrics=em.TRAINING, settle_steps: int
         st = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, b, a), st, new)
         return (st, alive & ~(new.done > 0), acc), None
 
-    init = (state, jnp.ones((), bool), acc0)
     (_, alive, acc), _ = jax.lax.scan(body, init, jnp.arange(n_steps))
     return em.finish(acc, alive)
 
@@ -76,10 +88,16 @@ def batched(
     n_dev = jax.local_device_count()
     R = worlds["joint_noise"].shape[0]
 
-    def one(p, w):
-        return run(env, p, w, n_steps, metrics, settle_steps)
+    p_axis = None if shared_params else 0
 
-    fn = jax.vmap(one, in_axes=(None if shared_params else 0, 0))
+    def fn(p, w):
+        # the starts first, in a vmap of their own: its outputs are all batched, so the
+        # episode scan's carry is batched from the start and the scan's batching rule
+        # batches the (large) step once instead of iterating towards a fixed point
+        start = jax.vmap(lambda w: _start(env, w, metrics))(w)
+        steps = functools.partial(_steps, env, n_steps=n_steps, settle_steps=settle_steps)
+        return jax.vmap(steps, in_axes=(p_axis, 0))(p, start)
+
     if n_dev == 1:
         return fn(params, worlds)
     from jax.sharding import PartitionSpec
@@ -105,3 +123,30 @@ def batched(
         params, worlds
     )
     return jax.tree_util.tree_map(lambda x: x[:R], out)
+
+
+#: env -> {settings: jitted `batched`}; the functions hold the env weakly, so an entry
+#: goes with its env
+_JITTED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def jitted(
+    env,
+    n_steps: int,
+    metrics=em.TRAINING,
+    settle_steps: int = 0,
+    shared_params: bool = False,
+):
+    """`batched` with these settings, jitted: one function per (env, settings), so
+    callers with the same settings (the warm-up and a multi-process run's rollouts) trace
+    and compile one program, not one each. (params, worlds) -> metrics."""
+    fns = _JITTED.setdefault(env, {})
+    key = (n_steps, tuple(metrics), settle_steps, shared_params)
+    if key not in fns:
+        ref = weakref.ref(env)
+
+        def fn(params, worlds):
+            return batched(ref(), params, worlds, n_steps, metrics, settle_steps, shared_params)
+
+        fns[key] = jax.jit(fn)
+    return fns[key]
