@@ -6,7 +6,6 @@ random push. ARS asks for them with its keys; the +/- rollouts of a direction sh
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 from lmpc_jax.world.pushes import PushConfig, sample_pushes
 from lmpc_jax.world.start import sample_joint_noise
@@ -27,8 +26,9 @@ def training_worlds(
     nu: int,
     keys,
     shape,
-    slope_limit=None,
     randomize=None,
+    *,
+    slope_limit=None,
     curriculum: bool = False,
 ):
     """Worlds of `shape` episodes: {"track": breakpoints (*shape, K+1), "joint_noise"
@@ -74,12 +74,19 @@ def sampler(
     """`training_worlds` with its settings bound: (keys, shape[, slope_limit]) -> worlds.
     randomize: (spec, control dt s, number of bodies) or None; curriculum: honour the
     slope limit (a slope curriculum, `lmpc_jax.curriculum`)."""
-    return functools.partial(
-        training_worlds,
-        pool,
-        tuple(start_range),
-        pushes,
-        nu,
-        randomize=randomize,
-        curriculum=curriculum,
-    )
+    start_range = tuple(start_range)
+
+    def sample(keys, shape, slope_limit=None):
+        return training_worlds(
+            pool,
+            start_range,
+            pushes,
+            nu,
+            keys,
+            shape,
+            randomize,
+            slope_limit=slope_limit,
+            curriculum=curriculum,
+        )
+
+    return sample
