@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from lmpc_jax import behaviours, policy
+from lmpc_jax import behaviours, codegen_c, policy
 from lmpc_jax.experiments import acceptance, defaults, present, push_recovery, report, slope_sweep
 from lmpc_jax.experiments import behaviours as beh_exp
 from lmpc_jax.experiments.present import push_recovery as present_push
@@ -578,11 +578,8 @@ def test_shim_runs_as_a_module():
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.skipif(codegen_c.find_compiler() is None, reason="no C compiler")
 def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
-    import shutil
-
-    if shutil.which("cc") is None and shutil.which("gcc") is None:
-        pytest.skip("no C compiler on this machine")
     base = acceptance.Acceptance(
         policy=os.path.join(ROOT, "policies", "rabbit_slopes.json"),
         slopes=(11.0,),
