@@ -18,7 +18,9 @@ falls and every backend does the same work):
                            colliding) instead of the support patches
   mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
   mjx_geometry             MJX with the real-geometry terrain
-steps are physics steps (a control step is robot.n_substeps of them).
+steps are physics steps (a control step is robot.n_substeps of them). The MuJoCo C rows
+of a batch size are timed --repeats times, interleaved, and each keeps its best: on a
+shared machine the ratios between rows are then taken at like load.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ def bench_loop(robot, seconds, n_episodes=2):
 
 
 def bench_batch_controller(robot, n, seconds, controller=None, terrain="patches"):
+    """A function timing one closed-loop batch rollout (steps/s), warmed up (compiled)."""
     from lmpc_jax.episode.cpu import Episodes
     from lmpc_jax.episode.metrics import TRAINING
 
@@ -65,12 +68,21 @@ def bench_batch_controller(robot, n, seconds, controller=None, terrain="patches"
     pb, worlds = _batch_inputs(robot, n)
     n_steps = int(round(seconds / cpu.dt))
     cpu.run(pb, worlds, 2, metrics=TRAINING, controller=controller)  # warm up (and compile)
-    t = time.perf_counter()
-    out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
-    return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
+
+    def timed():
+        t = time.perf_counter()
+        out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
+        return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
+
+    return timed
 
 
 def bench_batch_physics(robot, n, seconds):
+    """A function timing the physics alone (steps/s)."""
+    return lambda: _batch_physics(robot, n, seconds)
+
+
+def _batch_physics(robot, n, seconds):
     from mujoco import batch as mjbatch
 
     from lmpc_jax import terrain
@@ -115,6 +127,9 @@ def main(argv=None):
     p.add_argument(
         "--skip-mjx-geometry", action="store_true", help="leave out the MJX geometry row"
     )
+    p.add_argument(
+        "--repeats", type=int, default=3, help="timings of each MuJoCo C row (best kept)"
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     from lmpc_jax.codegen.runtime import find_compiler
@@ -126,7 +141,7 @@ def main(argv=None):
     has_cc = find_compiler() is not None
     per_batch = {}
     for n in a.batch:
-        row = {
+        timers = {
             "mujoco_batch_controller": bench_batch_controller(robot, n, a.seconds),
             "mujoco_batch_physics": bench_batch_physics(robot, n, a.seconds),
             "mujoco_batch_controller_geometry": bench_batch_controller(
@@ -134,7 +149,11 @@ def main(argv=None):
             ),
         }
         if has_cc:
-            row["mujoco_batch_c_controller"] = bench_batch_controller(robot, n, a.seconds, "c")
+            timers["mujoco_batch_c_controller"] = bench_batch_controller(robot, n, a.seconds, "c")
+        row = dict.fromkeys(timers, 0.0)
+        for _ in range(max(1, a.repeats)):  # interleaved: each row sees the same load
+            for key, timed in timers.items():
+                row[key] = max(row[key], timed())
         if not a.skip_mjx or default == "mjx":
             row["mjx"] = bench_mjx(robot, n, a.seconds)
             if not a.skip_mjx_geometry:

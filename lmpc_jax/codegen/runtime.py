@@ -3,13 +3,15 @@ and call it with the signature of `control.control_step`, batched (`CController`
 
 The structs cross as numpy structured arrays whose layout is checked against the
 library's own `sizeof`s. `CController` is what `Episodes.run(..., controller=...)`,
-`lmpc evaluate --controller c` and the tests put in the loop.
+`lmpc evaluate --controller c` and the tests put in the loop; `CEpisode` is its step loop
+over a batch of episodes (Episodes.run), the state kept in the library's struct.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -139,10 +141,12 @@ class CController:
     @staticmethod
     def _pack(dtype, fields, values: dict, batch: tuple) -> np.ndarray:
         """The dict's arrays (batch + field shape, or broadcastable) as a struct array."""
-        n = int(np.prod(batch))
+        n = math.prod(batch)
         a = np.empty(n, dtype)
         for f in fields:
-            v = np.broadcast_to(np.asarray(values[f.key]), batch + f.shape)
+            v = np.asarray(values[f.key])
+            if v.shape != batch + f.shape:  # (broadcast_to is slow: only where needed)
+                v = np.broadcast_to(v, batch + f.shape)
             a[f.name] = v.reshape((n,) + f.shape)
         return a
 
@@ -175,11 +179,18 @@ class CController:
     def __call__(self, robot, params, ctrl_state, s, dt):
         return self.step_with_gains(robot, params, ctrl_state, s, dt)[:4]
 
+    def episode_stepper(self, params, ctrl_state, dt) -> CEpisode:
+        """The controller of a batch of episodes (`CEpisode`): step_with_gains, step after
+        step, with the policy packed once and the state kept in the library's struct."""
+        if abs(float(dt) - self.dt) > 1e-12:
+            raise ValueError(f"the C controller was generated for dt={self.dt} s, got {dt}")
+        return CEpisode(self, params, ctrl_state)
+
     def step_outputs(self, params, ctrl_state, s):
         """The raw lmpc_outputs struct array (inputs_ok included) of one step, and the
         new state struct array (batch flattened)."""
         batch = np.shape(ctrl_state["phase"])
-        n = int(np.prod(batch))
+        n = math.prod(batch)
         pol, stride = self._policy(params, n)
         ins = self._pack(self.dtypes["inputs"], self.layout.inputs, s, batch)
         st = self._pack(self.dtypes["state"], self.layout.state, ctrl_state, batch)
@@ -209,6 +220,52 @@ class CController:
         tau = np.zeros(nu)
         self.lib.lmpc_pd_torque(out.ctypes.data, qa.ctypes.data, qd.ctypes.data, tau.ctypes.data)
         return tau
+
+
+class CEpisode:
+    """`CController.step_with_gains` over the steps of a batch of episodes, bit for bit,
+    without the dicts: the policy (fixed for the episodes) is packed once and the state
+    stays a struct array from step to step; a simulation that is not alive keeps its
+    state, as Episodes.run does with the dicts."""
+
+    def __init__(self, c: CController, params, ctrl_state):
+        self.c = c
+        self.batch = np.shape(ctrl_state["phase"])
+        self.n = math.prod(self.batch)
+        self.policy, self.stride = c._policy(params, self.n)
+        self.template = dict(ctrl_state)  # the keys (and any the library does not hold)
+        self.state = c._pack(c.dtypes["state"], c.layout.state, ctrl_state, self.batch)
+        self.next = None
+
+    def step(self, s):
+        """(q_target, obs, action, gain_scale), batch-shaped, of one step on the sensors s
+        from the current state; the new state waits for `advance`."""
+        c, n, batch = self.c, self.n, self.batch
+        ins = c._pack(c.dtypes["inputs"], c.layout.inputs, s, batch)
+        st = self.state.copy()  # the library writes the new state over its input
+        out = np.empty(n, c.dtypes["outputs"])
+        pol = self.policy.ctypes.data
+        c.lib.lmpc_step_batch(n, pol, self.stride, ins.ctypes.data, st.ctypes.data, out.ctypes.data)
+        self.next = st
+        o = {f.key: out[f.name].reshape(batch + f.shape) for f in c.layout.outputs}
+        return o["q_target"], o["obs"], o["action"], o["gain_scale"]
+
+    def ctrl_state(self) -> dict:
+        """The new state of the last step as step_with_gains' dict."""
+        new = dict(self.template)
+        for f in self.c.layout.state:
+            v = self.next[f.name].reshape(self.batch + f.shape)
+            new[f.key] = v.astype(bool) if f.dtype == "b" else v
+        return new
+
+    def advance(self, alive=None):
+        """Take the last step's state, except where `alive` (bool, batch) is False."""
+        new = self.next
+        if alive is not None and not alive.all():
+            new = new.copy()  # (ctrl_state's arrays are views of the last step's state)
+            keep = ~alive.reshape(-1)
+            new[keep] = self.state[keep]
+        self.state, self.next = new, None
 
 
 def build_for_robot(robot, model=None):

@@ -16,11 +16,11 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from lmpc_jax import control, faults, terrain
+from lmpc_jax import control, faults
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
-from lmpc_jax.world.contact import PatchTable
+from lmpc_jax.world.contact import HeightTable, PatchTable
 from lmpc_jax.world.pushes import push_rows_force
 from lmpc_jax.world.terrain_window import WindowTable, check_terrain, has_window
 
@@ -57,6 +57,7 @@ class Episodes:
         self.patch_mocap = np.array([m.body_mocapid[body_id(m, n)] for n in robot.patch_bodies])
         self.torso = body_id(m, robot.torso_body)
         self._batch = None
+        self._views = {}  # live arrays of the batch's fields (`batch`)
         self._c = None  # the compiled C controller (controller="c"), built on first use
         self._expanded = {}  # model fields made per-simulation: their nominal values
         self.nominal = randomize.nominal_arrays(self.model, robot)
@@ -73,8 +74,12 @@ class Episodes:
     def batch(self, n: int):
         """The mujoco.batch.Batch of n simulations (kept between calls of the same size)."""
         if self._batch is None or self._batch.nsim != n:
-            self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
+            b = self._batch = mjbatch.Batch(self.model, nsim=n, nthread=self.nthread)
             self._expanded = {}
+            # the fields read or written every step: live arrays of the batch, kept (each
+            # attribute access would bind them again)
+            names = ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat", "site_xpos")
+            self._views = {name: getattr(b, name) for name in names}
         return self._batch
 
     def _expand(self, b, name):
@@ -89,26 +94,30 @@ class Episodes:
             b.expand(name)[:] = value
 
     # -- the world, every physics substep -------------------------------------------
-    def _place_patches(self, b, table, ids):
+    def _place_patches(self, b, table, ids, foot_x=None):
         """Each foot's support patch on the track's plane under it (sims `ids`, or all);
-        with terrain="geometry" the window of terrain boxes around each torso instead."""
+        with terrain="geometry" the window of terrain boxes around each torso instead.
+        foot_x: the feet's x of those simulations (n, legs), if already read."""
         if self.terrain != "patches":
             if self.terrain == "geometry":
                 self._place_window(b, table, ids)
             return
-        foot_x = (
-            b.site_xpos[:, self.foot_sites, 0]
-            if ids is None
-            else b.site_xpos[ids][:, self.foot_sites, 0]
-        )
+        v = self._views
+        if foot_x is None:
+            site = v["site_xpos"]
+            foot_x = (
+                site[:, self.foot_sites, 0]
+                if ids is None
+                else site[ids[:, None], self.foot_sites[None, :], 0]
+            )
         pos, quat = table.poses(foot_x, ids)
         if ids is None and self._patch_slice is not None:
-            b.mocap_pos[:, self._patch_slice] = pos
-            b.mocap_quat[:, self._patch_slice] = quat
+            v["mocap_pos"][:, self._patch_slice] = pos
+            v["mocap_quat"][:, self._patch_slice] = quat
         else:
             rows = table.rows if ids is None else ids[:, None]
-            b.mocap_pos[rows, self.patch_mocap[None, :]] = pos
-            b.mocap_quat[rows, self.patch_mocap[None, :]] = quat
+            v["mocap_pos"][rows, self.patch_mocap[None, :]] = pos
+            v["mocap_quat"][rows, self.patch_mocap[None, :]] = quat
 
     def _place_window(self, b, table, ids):
         """The terrain boxes around each torso (sims `ids`, or all): poses and sizes."""
@@ -123,7 +132,7 @@ class Episodes:
         self._expand(b, "geom_rbound")[rows, g] = rbound
         self._expand(b, "geom_aabb")[rows, g] = aabb
 
-    def _substeps(self, b, table, ids, R, pushes, t0, watch):
+    def _substeps(self, b, table, ids, R, pushes, t0, watch, foot_x=None):
         """The physics substeps of one control step for the simulations `ids`.
 
         A foot's patch changes only while its sole is over a kink of the track. Simulations
@@ -131,9 +140,12 @@ class Episodes:
         placed once); the others, and those a push acts on (the force changes within the
         step), go substep by substep. The physics is the same either way. Push forces
         are taken at each simulation's own time. `watch(b)`, if given, is called before
-        every substep (all simulations then go substep by substep).
+        every substep (all simulations then go substep by substep). foot_x: every
+        simulation's feet's x (R, legs) now, if already read.
         """
         n_sub = self.robot.n_substeps
+        if foot_x is None:
+            foot_x = self._views["site_xpos"][:, self.foot_sites, 0]
         step_ids = [] if watch is None else [ids]
         if watch is None and pushes is not None:
             t1 = t0 + n_sub * self.model.opt.timestep
@@ -143,12 +155,14 @@ class Episodes:
             ids = ids[~hit]
             b.xfrc_applied[ids, self.torso, :2] = 0.0
         if watch is None and ids.size:
-            near = table.near_kink(b.site_xpos[ids][:, self.foot_sites, 0], ids)
+            every = ids.size == R  # (ids are sorted and unique)
+            which = None if every and self.terrain == "patches" else ids  # None: all R
+            near = table.near_kink(foot_x if every else foot_x[ids], which)
             step_ids.append(ids[near])
             far = ids[~near]
             if far.size:
                 far_ids = None if far.size == R else far
-                self._place_patches(b, table, far_ids)
+                self._place_patches(b, table, far_ids, foot_x if far_ids is None else None)
                 b.step(far_ids, nstep=n_sub)
         for sub in step_ids:
             if sub.size == 0:
@@ -164,10 +178,24 @@ class Episodes:
                     watch(b)
                 b.step(sub_ids)
 
-    def _sense(self, b, track):
-        return sensors.read_sensors(
-            self.robot, track, b.qpos.copy(), b.qvel.copy(), b.site_xpos[:, self.foot_sites]
-        )
+    def _sense(self, b, track, heights=None):
+        """(qpos, qvel, foot positions (R, legs, 3), sensors): a copy of the state and what
+        the robot reads from it.
+        heights: a `HeightTable` of the track for point feet on tracks without
+        cross-slopes (the contact switches' ground, bit for bit `terrain.height`)."""
+        robot, v = self.robot, self._views
+        qpos, qvel = v["qpos"].copy(), v["qvel"].copy()
+        foot = v["site_xpos"][:, self.foot_sites]
+        if heights is None:
+            return qpos, qvel, foot, sensors.read_sensors(robot, track, qpos, qvel, foot)
+        contact = sensors.foot_contacts(robot, track, foot, heights.height(foot[..., 0]))
+        return qpos, qvel, foot, robot.sensors(qpos, qvel, contact)
+
+    def _contact_heights(self, track) -> bool:
+        """Whether read_sensors' ground is terrain.height (point feet, no terrain sensing,
+        no cross-slopes): `_sense` then takes it from a `HeightTable`."""
+        r = self.robot
+        return not r.terrain_sensing and not r.foot_half_length > 0 and "roll" not in track
 
     # -- the episode ------------------------------------------------------------------
     def controller_fn(self, controller):
@@ -249,19 +277,26 @@ class Episodes:
             n_lat, n_con = rand["latency"].shape[-1] - 1, rand["contact_delay"].shape[-1] - 1
             line_c = sensors.delay_line(np.ones((R, robot.n_legs)), n_con, np)
             line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
-        s = self._sense(b, tr)
+        heights = HeightTable(tr)  # terrain.height, bit for bit
+        contact_heights = heights if self._contact_heights(tr) else None
+        qpos, qvel, foot, s = self._sense(b, tr, contact_heights)
         if rand is not None:
             line_c, s = sensors.measure(s, rand, 0, line_c)
-        pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+        pose = robot.torso_pose(qpos, qvel)
         x_start = pose["x"].copy()
         n_obs = robot.n_obs
         acc = em.init(metrics, (R,), n_obs, np)
         alive = np.ones(R, bool)
+        # the C controller's own episode loop (its state kept in the library's struct)
+        stepper = getattr(step_fn, "episode_stepper", None)
+        c_ep = None if stepper is None else stepper(p, ctrl, self.dt)
         for k in range(n_steps):
             ids = np.flatnonzero(alive)
             if ids.size == 0:
                 break
-            if with_gains is not None:  # the C controller: targets and gains in one call
+            if c_ep is not None:
+                targets, obs, action, scale = c_ep.step(s)
+            elif with_gains is not None:  # the C controller: targets and gains in one call
                 targets, ctrl_next, obs, action, scale = with_gains(robot, p, ctrl, s, self.dt)
             else:
                 scale = control.gain_scale(robot, ctrl, s) if scaled else None
@@ -275,14 +310,17 @@ class Episodes:
             pose0 = pose
             if rand is not None:  # control latency: the targets of `latency` steps ago act
                 line_t, targets = sensors.delayed(line_t, targets, rand["latency"])
-            b.ctrl[ids] = targets[ids]
-            self._substeps(b, table, ids, R, pushes, k * self.dt, watch)
-            s = self._sense(b, tr)
+            if ids.size == R:
+                self._views["ctrl"][:] = targets
+            else:
+                self._views["ctrl"][ids] = targets[ids]
+            self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0])
+            qpos, qvel, foot, s = self._sense(b, tr, contact_heights)
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)
-            pose = robot.torso_pose(b.qpos.copy(), b.qvel.copy())
+            pose = robot.torso_pose(qpos, qvel)
             reward, done = reward_and_done(robot, pose0, pose, tr)
-            finite = np.all(np.isfinite(b.qpos), axis=1) & np.all(np.isfinite(b.qvel), axis=1)
+            finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
             record = {
                 "alive": alive,
                 "live": alive & finite,
@@ -295,7 +333,9 @@ class Episodes:
             }
             acc = em.update(acc, record)
             if on_step is not None:
-                ground = terrain.height(tr, pose["x"])
+                if c_ep is not None:
+                    ctrl_next = c_ep.ctrl_state()
+                ground = heights.height(pose["x"][:, None])[:, 0]
                 on_step(
                     k,
                     {
@@ -306,9 +346,23 @@ class Episodes:
                         "t": (k + 1) * self.dt,
                     },
                 )
-            ctrl = {
-                key: np.where(alive.reshape((R,) + (1,) * (v.ndim - 1)), v, ctrl[key])
-                for key, v in ctrl_next.items()
-            }
+            if c_ep is not None:
+                c_ep.advance(None if ids.size == R else alive)
+            else:
+                ctrl = _keep_fallen(ctrl, ctrl_next, alive, ids.size == R)
             alive = alive & ~(done | ~finite)
         return em.finish(acc, alive)
+
+
+def _keep_fallen(ctrl, ctrl_next, alive, all_alive: bool):
+    """The controller state after a step: ctrl_next's, the old one where not alive (a
+    fallen simulation's state stays). With every simulation alive that is ctrl_next's own
+    arrays (np.where would copy them unchanged; its dtype is theirs when they match)."""
+    out = {}
+    for key, v in ctrl_next.items():
+        old = ctrl[key]
+        if all_alive and v.shape == old.shape and v.dtype == old.dtype:
+            out[key] = v
+        else:
+            out[key] = np.where(alive.reshape(alive.shape + (1,) * (v.ndim - 1)), v, old)
+    return out

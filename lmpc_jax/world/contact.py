@@ -6,7 +6,8 @@ tracks); for flat soles spanning a kink it is the plane the sole rests on
 (`terrain.support_plane`). One compiled model serves any number of different tracks.
 
 `patch_poses` is the definition (array API, used as is by MJX); `PatchTable` computes the
-same planes from per-batch tables for MuJoCo C, where it runs every substep in numpy.
+same planes from per-batch tables for MuJoCo C, where it runs every substep in numpy;
+`HeightTable` is `terrain.height` from such tables (the contact switches of point feet).
 """
 
 from __future__ import annotations
@@ -39,18 +40,21 @@ class PatchTable:
         self.half_length = float(robot.foot_half_length)
         self.track = track_bp
         self.planes = terrain.segment_planes(track_bp)
-        R = track_bp["x"].shape[0]
+        R, k2 = self.planes[0].shape[:2]
         self.rows = np.arange(R)[:, None]
+        # the plane tables flat, (R (K+2), 3) and (R (K+2), 4): one lookup per call
+        self.flat_pos = self.planes[0].reshape(R * k2, 3)
+        self.flat_quat = self.planes[1].reshape(R * k2, 4)
+        self.first = self.rows * k2  # each track's entry 0
         self.xb = track_bp["x"][:, None, :]  # (R, 1, K+1) breakpoints
         self.xk = terrain.kinks(track_bp)[:, None, :]  # the same, inf where no kink
 
     def poses(self, foot_x, ids=None):
         """pos (n, legs, 3), quat (n, legs, 4) for feet at foot_x (n, legs) of the
         simulations `ids` (None: all R)."""
-        xb = self.xb if ids is None else self.xb[ids]
-        idx = np.count_nonzero(foot_x[..., None] >= xb, axis=-1)  # (n, legs)
-        rows = self.rows if ids is None else ids[:, None]
-        pos, quat = self.planes[0][rows, idx], self.planes[1][rows, idx]
+        xb, first = (self.xb, self.first) if ids is None else (self.xb[ids], self.first[ids])
+        j = first + np.add.reduce(foot_x[..., None] >= xb, axis=-1)  # (n, legs)
+        pos, quat = self.flat_pos.take(j, axis=0), self.flat_quat.take(j, axis=0)
         h = self.half_length
         if h > 0:  # soles spanning a kink rest on the plane of terrain.support_plane
             xk = self.xk if ids is None else self.xk[ids]
@@ -63,9 +67,41 @@ class PatchTable:
                 pos[r, leg], quat[r, leg] = p_k, q_k
         return pos, quat
 
-    def near_kink(self, foot_x, ids):
-        """Which of the simulations `ids` (feet at foot_x (n, legs)) may reach a kink within
-        a control step: their patches must be re-placed before every substep. The others'
-        patches cannot change during the step."""
-        gap = np.min(np.abs(foot_x[..., None] - self.xk[ids]), axis=(-1, -2))
+    def near_kink(self, foot_x, ids=None):
+        """Which of the simulations `ids` (None: all R) (feet at foot_x (n, legs)) may reach
+        a kink within a control step: their patches must be re-placed before every
+        substep. The others' patches cannot change during the step."""
+        xk = self.xk if ids is None else self.xk[ids]
+        gap = np.min(np.abs(foot_x[..., None] - xk), axis=(-1, -2))
         return gap < KINK_MARGIN + self.half_length
+
+
+class HeightTable:
+    """`terrain.height` for a batch of R tracks in numpy, bit for bit, from a table
+    prepared once per batch: the same operations on the same operands, with the gathers
+    of `terrain.height` done as one lookup (it runs every control step)."""
+
+    def __init__(self, track_bp):
+        xb, zb = track_bp["x"], track_bp["z"]
+        R, k = track_bp["slope"].shape
+        self.xb = xb[:, None, :]  # (R, 1, K+1)
+        x0, z0 = xb[:, :-1], zb[:, :-1]  # each segment's first point
+        span = xb[:, 1:] - x0
+        inner = (x0, z0, zb[:, 1:] - z0, np.where(span > 0, span, 1.0), np.zeros_like(x0))
+        # entry count(breakpoints <= x) of a track's K+2: 0 before it (height z[0]), 1..K
+        # its segments (interpolated), K+1 after it (z[-1])
+        before = (x0[:, :1], z0[:, :1], 0.0 * x0[:, :1], 1.0 + 0.0 * x0[:, :1], zb[:, :1])
+        after = (x0[:, :1], z0[:, :1], 0.0 * x0[:, :1], 1.0 + 0.0 * x0[:, :1], zb[:, -1:])
+        cols = [np.concatenate(c, axis=1) for c in zip(before, inner, after, strict=True)]
+        #: (5, R (K+2)): x0, z0, z1 - z0, the interpolation's divisor, the height outside
+        self.cols = np.stack(cols).reshape(5, R * (k + 2))
+        flat = np.zeros((R, k + 2), bool)
+        flat[:, 0] = flat[:, -1] = True
+        self.outside = flat.reshape(-1)
+        self.first = (np.arange(R) * (k + 2))[:, None]
+
+    def height(self, x):
+        """Terrain height z (m) under x (R, n) (m): `terrain.height(track_bp, x)`."""
+        j = self.first + np.add.reduce(x[..., None] >= self.xb, axis=-1)
+        x0, z0, dz, den, z_out = self.cols.take(j, axis=1)
+        return np.where(self.outside.take(j), z_out, z0 + (x - x0) * dz / den)

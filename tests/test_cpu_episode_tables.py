@@ -1,0 +1,88 @@
+"""The MuJoCo C episode's per-batch shortcuts give the numbers of what they replace, bit for
+bit: `HeightTable` is `terrain.height`, and the C controller's own episode loop
+(`CEpisode`: policy packed once, state kept in the library's struct) is step_with_gains
+on the state dicts."""
+
+import numpy as np
+import pytest
+
+from lmpc_jax import policy, terrain
+from lmpc_jax.codegen import runtime
+from lmpc_jax.episode import metrics as em
+from lmpc_jax.episode.cpu import Episodes
+from lmpc_jax.robots.rabbit import RABBIT
+from lmpc_jax.world.contact import HeightTable
+
+
+def _tracks(rng, R):
+    tracks = []
+    for _ in range(R):
+        n = int(rng.integers(1, 5))
+        segs = [f"{rng.choice([0, 5, -7, 13, 20])}:{rng.uniform(0.05, 2):.3f}" for _ in range(n)]
+        if rng.random() < 0.3:
+            segs.append("stairs:2:0.05:0.3")
+        t = terrain.parse_track(",".join(segs))
+        tracks.append(t.starting_at(rng.uniform(-1.0, 0.05)) if rng.random() < 0.5 else t)
+    return terrain.stack_tracks(tracks, 12)
+
+
+def test_height_table_is_terrain_height_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        tr = _tracks(rng, 12)
+        x = rng.uniform(-3.0, 8.0, (12, 3))
+        x[:, 2] = tr["x"][np.arange(12), rng.integers(0, 13, 12)]  # on the breakpoints
+        x[0, 0], x[1, 1], x[2, 1] = np.nan, np.inf, -np.inf
+        with np.errstate(invalid="ignore"):
+            want, got = terrain.height(tr, x), HeightTable(tr).height(x)
+        assert got.shape == want.shape and got.dtype == want.dtype
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def _append_to(records):
+    return lambda k, r: records.append(r)
+
+
+class _DictsOnly:
+    """The C controller without its episode loop: Episodes.run takes the dict path."""
+
+    def __init__(self, c):
+        self.step_with_gains = c.step_with_gains
+
+    def __call__(self, *args):
+        return self.step_with_gains(*args)[:4]
+
+
+@pytest.mark.skipif(runtime.find_compiler() is None, reason="no C compiler")
+def test_c_episode_loop_is_the_dict_loop_bit_for_bit():
+    """Per-simulation policies on slopes, some of which fall (their state must stay), with
+    every step's record (its "ctrl" dict included) compared."""
+    R = 8
+    eps = Episodes(RABBIT)
+    c = eps.controller_fn("c")
+    rng = np.random.default_rng(3)
+    p = {
+        k: np.broadcast_to(v, (R,) + v.shape).copy() for k, v in policy.seed_params(RABBIT).items()
+    }
+    p["M"] = p["M"] + rng.normal(0.0, 0.6, p["M"].shape)
+    tracks = [terrain.parse_track(f"0:1,{s}:4") for s in (-15, -8, 0, 8, 12, 15, 10, -12)]
+    worlds = {
+        "track": terrain.stack_tracks(tracks, 2),
+        "joint_noise": rng.normal(0.0, 0.02, (R, eps.nu)),
+    }
+    runs = []
+    for ctrl in (c, _DictsOnly(c)):
+        steps = []
+        out = eps.run(p, worlds, 150, metrics=em.ALL, controller=ctrl, on_step=_append_to(steps))
+        runs.append((out, steps))
+    (out_c, steps_c), (out_d, steps_d) = runs
+    assert 0 < out_c["fell"].sum() < R  # both paths exercised: alive and fallen
+    for k in out_d:
+        np.testing.assert_array_equal(out_c[k], out_d[k])
+    assert len(steps_c) == len(steps_d)
+    for rc, rd in zip(steps_c, steps_d, strict=True):
+        assert rc["ctrl"].keys() == rd["ctrl"].keys()
+        for k in rd["ctrl"]:
+            np.testing.assert_array_equal(rc["ctrl"][k], rd["ctrl"][k])
+        for k in ("obs", "action", "reward", "ground"):
+            np.testing.assert_array_equal(rc[k], rd[k])
