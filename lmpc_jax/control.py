@@ -5,9 +5,11 @@ inverse kinematics -> joint targets q*. The joint PD law tau = kp (q* - q) - kd 
 applied by the actuators at every physics substep (see `pd_torque`).
 
 Controller state (dict): phase (gait clock in [0, 1)), support_pitch / support_roll
-(rad), the support-plane estimate, and velocity (2,) (m/s), the base velocity estimate
-of robots that need one. The controller's input is the sensor dict of the world layer's
-sensor model (`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
+(rad), the support-plane estimate, velocity (2,) (m/s), the base velocity estimate
+of robots that need one, and the online IMU calibration of robots that use one
+(`Controller.calibrate`): pitch_offset (rad), feet_x (n_legs,) (m), clock
+(s). The controller's input is the sensor dict of the world layer's sensor model
+(`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ def initial_state(n_legs: int, xp=None):
         # the state estimator's horizontal base velocity (m/s, heading frame: x forward,
         # y left), for robots whose controller estimates it (Digit); unused by the others
         "velocity": xp.zeros((2,)),
+        # the online IMU pitch calibration (`Controller.calibrate`; Rabbit, when enabled):
+        # the estimated pitch offset (rad), the feet's x in the gravity frame at the last
+        # step (m, for the kinematic speed) and the time since the start, capped (s)
+        "pitch_offset": zero,
+        "feet_x": xp.zeros((n_legs,)),
+        "clock": zero,
     }
 
 
@@ -71,6 +79,7 @@ def control_step(robot, params, ctrl_state, s, dt: float):
 
 def _step(robot, params, ctrl_state, s, dt: float):
     """The control step on good sensor readings (see `control_step`)."""
+    ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
     ctrl_state, obs = perceive(robot, ctrl_state, s, dt)
     action = policy.act(params, obs)
     targets, ctrl_state = actuate(robot, action, ctrl_state, s, dt)

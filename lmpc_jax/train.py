@@ -50,7 +50,8 @@ class TrainConfig:
     curriculum: CurriculumConfig = CurriculumConfig()
     init: str | None = None
     """start from this exported policy (.json of the same robot: its gains, nominal action
-    and normalisation) instead of the behaviour's seed: fine-tuning"""
+    and normalisation) instead of the behaviour's seed: fine-tuning; the run keeps that
+    file's controller constants (its `controller` section)"""
     randomize: str | None = None
     """randomised worlds in training: a preset (none, moderate, hard) or a JSON file of
     ranges (lmpc_jax.world.randomize); None: the nominal world"""
@@ -308,6 +309,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         check_run(cfg, locked=True)  # again, under the lock: nothing changes the run now
     t_start = time.time()
     robot = behaviours.apply(get_robot(cfg.robot), cfg.behaviour)
+    if cfg.init is not None:  # a fine-tune keeps its policy file's controller constants
+        robot = dataclasses.replace(robot, controller=policy_file.load_policy(cfg.init).controller)
     backend = resolve_backend(cfg.backend)
     impl = "jax"
     if backend == "mjx":

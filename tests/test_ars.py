@@ -3,6 +3,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from brax.envs.base import State
 
 from lmpc_jax import ars, policy, tracks
@@ -153,6 +154,7 @@ def test_diverged_rollouts_never_reach_m():
             assert np.all(np.isfinite(arr))
 
 
+@pytest.mark.slow  # compiles a whole MJX iteration (about a minute): in .ci/run's slow set
 def test_diverging_physics_counts_as_a_fall_and_keeps_m_finite():
     # Rabbit with absurd joint gains: the simulation blows up within a few steps
     import mujoco

@@ -43,10 +43,12 @@ def test_numpy_and_jax_controllers_agree():
     rng = np.random.default_rng(0)
     p = _params(rng)
     with jax.enable_x64(True):
+        step_jax = jax.jit(lambda *a: _step(jnp, p, *a))  # one compile for all 200 cases
+        inputs = _random_inputs(rng, 200)
         for i in range(200):
-            args = [a[i] for a in _random_inputs(rng, 200)]
+            args = [a[i] for a in inputs]
             tn, csn, on, an = _step(np, p, *args)
-            tj, csj, oj, aj = jax.jit(lambda *a: _step(jnp, p, *a))(*args)
+            tj, csj, oj, aj = step_jax(*args)
             np.testing.assert_allclose(np.asarray(tj), tn, atol=1e-6, rtol=0)
             np.testing.assert_allclose(np.asarray(aj), an, atol=1e-6, rtol=0)
             np.testing.assert_allclose(np.asarray(oj), on, atol=1e-6, rtol=0)

@@ -174,6 +174,7 @@ def test_numpy_and_jax_controllers_agree():
     assert tn.shape == (12,) and on.shape == (8,) and an.shape == (10,)
 
 
+@pytest.mark.slow  # compiles Digit's MJX episode (about 40 s): in .ci/run's slow set
 def test_batched_mjx_rollout_has_no_nan():
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.episode import mjx as mjx_episode

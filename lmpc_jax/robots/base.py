@@ -30,9 +30,17 @@ class Controller:
     - actuator_gain_scale(phase, sensors) -> (..., nu) factor on the actuators' kp and kd
       for the coming control step (e.g. nearly passive ankles at touchdown); None (this
       class attribute) for fixed gains.
+    - calibrate(ctrl_state, sensors, dt) -> (ctrl_state, sensors): online correction of
+      the sensor readings (e.g. an IMU bias estimate) before the rest of the step sees
+      them; the default changes nothing.
     """
 
     actuator_gain_scale = None
+
+    def calibrate(self, ctrl_state, s, dt: float):
+        """(ctrl_state, s) with the sensors corrected by the controller's own estimates;
+        the base class corrects nothing. dt: control period (s)."""
+        return ctrl_state, s
 
     def joint_targets(self, action, phase, s):
         raise NotImplementedError

@@ -76,6 +76,29 @@ class RabbitController(Controller):
     max_support_pitch: float = math.radians(30.0)
     #: the two contacts must be this far apart along x for a slope estimate (m)
     min_contact_spacing: float = 0.04
+    #: online IMU pitch calibration (`calibrate`): rate of the pitch-offset estimate per
+    #: m/s by which the kinematic speed falls short of speed_reference ((rad/s)/(m/s)).
+    #: 0 = no speed integrator
+    pitch_bias_gain: float = 0.0
+    #: the speed the policy walks at on level ground with a true IMU (m/s)
+    speed_reference: float = 0.65
+    #: share of the way the speed estimate moves to the stance foot's kinematic speed per
+    #: control step: a first-order filter (0.01 at 100 Hz: time constant about 1 s)
+    speed_filter: float = 0.01
+    #: 1 = read the offset at the first control step from the start pose, both feet on the
+    #: level ground the robot starts on (the support-plane estimate assumes it too); 0 =
+    #: no such reading. With pitch_bias_gain also 0 the calibration is off and the IMU's
+    #: pitch is taken as it is (the paper's controller)
+    level_start: float = 0.0
+    #: the speed integrator starts after the gait has sped up from standing (s)
+    pitch_bias_delay: float = 2.0
+    #: the speed integrator runs only while the support-plane estimate is within +-this
+    #: (rad): a gait slows down on an incline without any bias
+    pitch_bias_max_slope: float = math.radians(90.0)
+    #: largest pitch offset estimated (rad)
+    max_pitch_bias: float = math.radians(4.0)
+    #: the kinematic speed is clipped to +-this before the filter (m/s)
+    max_speed: float = 2.0
 
     def joint_targets(self, action, phase, s):
         """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
@@ -94,6 +117,67 @@ class RabbitController(Controller):
         xt, zt = kinematics.rotate_pitch(xb, zb, -self.level_fraction * pitch)
         q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
         return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
+
+    def calibrate(self, ctrl_state, s, dt: float):
+        """The IMU pitch with the estimated offset removed, and the estimates updated.
+
+        A constant IMU pitch bias acts like a lean: the gait walks faster or slower than
+        on a true IMU (about 0.17 m/s per degree), and falls on inclines. The estimate:
+
+        - level start (level_start = 1): the robot starts on level ground, both feet
+          down, so at the first step the line joining the feet is level, and its apparent
+          slope in the IMU's gravity frame is the bias. (Later touchdowns are not used: a
+          lifting foot that the contact switch still reports spoils them, measured.)
+        - walking (after pitch_bias_delay s): an integrator on the speed error. Speed from the
+          kinematics of the feet in contact now and at the last step (encoders and the
+          corrected pitch; no velocity sensor), low-pass filtered; the offset moves by
+          pitch_bias_gain x (speed_reference - speed) per second.
+
+        The offset stays within +-max_pitch_bias. Off (no change) when level_start and
+        pitch_bias_gain are both 0. dt: control period (s).
+        """
+        if self.pitch_bias_gain == 0.0 and self.level_start == 0.0:
+            return ctrl_state, s
+        xp = namespace(s["pitch"], ctrl_state["pitch_offset"], s["q"])
+        clock = ctrl_state["clock"]
+        offset = ctrl_state["pitch_offset"]
+        # level start: in the start pose (the first step, both feet down) the apparent
+        # slope of the line through both feet is the bias
+        x, z = feet_in_gravity_frame({**s, "pitch": s["pitch"] - offset})
+        dx = x[..., 0] - x[..., 1]
+        level = (
+            (self.level_start > 0.0)
+            & (clock == 0.0)
+            & xp.all(s["contact"], axis=-1)
+            & (xp.abs(dx) > self.min_contact_spacing)
+        )
+        slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
+        offset = offset - xp.where(level, slope, 0.0)
+        s = {**s, "pitch": s["pitch"] - offset}
+        x, _ = feet_in_gravity_frame(s)
+        # walking: a foot counts when it was in contact at the last step and still is
+        planted = xp.where(s["contact"] & ctrl_state["contact"], 1.0, 0.0)
+        n_planted = xp.sum(planted, axis=-1)
+        started = clock > 0.0
+        speed = -xp.sum((x - ctrl_state["feet_x"]) * planted, axis=-1) / xp.maximum(n_planted, 1.0)
+        speed = xp.clip(speed / dt, -self.max_speed, self.max_speed)
+        v = ctrl_state["velocity"][..., 0]
+        v = v + self.speed_filter * xp.where(started & (n_planted > 0.0), 1.0, 0.0) * (speed - v)
+        walking = xp.where(
+            (clock < self.pitch_bias_delay)
+            | (xp.abs(ctrl_state["support_pitch"]) > self.pitch_bias_max_slope),
+            0.0,
+            1.0,
+        )
+        offset = offset + walking * (dt * self.pitch_bias_gain) * (self.speed_reference - v)
+        state = {
+            **ctrl_state,
+            "velocity": xp.stack([v, xp.zeros_like(v)], axis=-1),
+            "pitch_offset": xp.clip(offset, -self.max_pitch_bias, self.max_pitch_bias),
+            "feet_x": x,
+            "clock": xp.minimum(clock + dt, self.pitch_bias_delay + dt),
+        }
+        return state, s
 
     def support_update(self, ctrl_state, s, touchdown):
         """Support-plane pitch from forward kinematics of the last two foot contacts.

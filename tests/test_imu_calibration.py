@@ -1,0 +1,134 @@
+"""Rabbit's online IMU pitch calibration (`RabbitController.calibrate`): a reading of the
+bias from the level start pose, then an integrator on the kinematic speed error. Off by
+default (the shipped files' constants); the same in numpy, JAX and the generated C."""
+
+import dataclasses
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lmpc_jax import codegen_c, control, stats
+from lmpc_jax.episode.cpu import Episodes
+from lmpc_jax.policy_file import load_policy, robot_of
+from lmpc_jax.robots import get_robot
+from lmpc_jax.world import randomize
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RABBIT = get_robot("rabbit")
+
+
+def _calibrating(robot, **kw):
+    kw = {"level_start": 1.0, "pitch_bias_gain": 0.03, **kw}
+    return dataclasses.replace(robot, controller=dataclasses.replace(robot.controller, **kw))
+
+
+def _biased_episodes(robot, params, biases_deg, track, seconds, controller=None):
+    """One episode per IMU pitch bias (deg) on `track`; returns (out, final ctrl state)."""
+    eps = Episodes(robot)
+    ws = [
+        stats.episode_worlds(
+            eps.nu,
+            1,
+            [0],
+            seconds,
+            track=track,
+            randomize=randomize.load({"imu_pitch_bias_deg": [b, b]}),
+            dt=eps.dt,
+            n_body=int(eps.model.nbody),
+        )
+        for b in biases_deg
+    ]
+    worlds = {
+        "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
+        "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
+        "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
+    }
+    n = len(biases_deg)
+    p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in params.items()}
+    last = {}
+    out = eps.run(
+        p,
+        worlds,
+        int(round(seconds / eps.dt)),
+        controller=controller,
+        on_step=lambda k, rec: last.update(rec["ctrl"]),
+    )
+    return out, last
+
+
+def test_off_by_default_and_the_step_is_unchanged():
+    assert RABBIT.controller.pitch_bias_gain == 0.0 and RABBIT.controller.level_start == 0.0
+    s = RABBIT.sensors(np.zeros(7), np.zeros(7), np.ones(2, bool))
+    st = control.initial_state(2, xp=np)
+    st2, s2 = RABBIT.controller.calibrate(st, s, 0.01)
+    assert st2 is st and s2 is s
+
+
+def test_a_constant_imu_pitch_bias_is_estimated_and_cancelled_on_flat_ground():
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    biases = [-2.0, 2.0]
+    plain, _ = _biased_episodes(robot_of(pol), pol.params, biases, "0:30", 20.0)
+    cal, last = _biased_episodes(_calibrating(robot_of(pol)), pol.params, biases, "0:30", 20.0)
+    assert not plain["fell"].any() and not cal["fell"].any()
+    d_plain, d_cal = plain["distance"], cal["distance"]
+    # uncalibrated, 4 deg of bias difference is about 16 m of distance in 20 s
+    assert d_plain[0] - d_plain[1] > 10.0
+    # calibrated, the spread shrinks to a fifth, and both walk near the reference pace
+    assert abs(d_cal[0] - d_cal[1]) < 0.25 * (d_plain[0] - d_plain[1])
+    assert np.all(np.abs(d_cal / 20.0 - 0.65) < 0.15)
+    # the estimate has the sign of the bias and most of its size
+    est = np.degrees(last["pitch_offset"])
+    assert est[0] < -1.0 and est[1] > 1.0 and np.all(np.abs(est) <= 4.0 + 1e-9)
+
+
+def test_numpy_and_jax_calibration_agree():
+    robot = _calibrating(RABBIT, pitch_bias_delay=0.5)
+    rng = np.random.default_rng(0)
+    step_np = robot.controller.calibrate
+
+    def draw():
+        s = robot.sensors(
+            np.r_[0.0, 0.7, rng.normal(0, 0.1), rng.normal(0, 0.4, 4)],
+            np.r_[0.0, 0.0, rng.normal(0, 0.5), rng.normal(0, 1.0, 4)],
+            rng.uniform(size=2) < 0.7,
+        )
+        st = {
+            **control.initial_state(2, xp=np),
+            "contact": rng.uniform(size=2) < 0.7,
+            "pitch_offset": np.asarray(rng.uniform(-0.08, 0.08)),
+            "feet_x": rng.normal(0, 0.2, 2),
+            "velocity": np.r_[rng.normal(0.6, 0.3), 0.0],
+            "clock": np.asarray(rng.choice([0.0, rng.uniform(0.0, 1.0)])),
+        }
+        return st, s
+
+    with jax.enable_x64(True):
+        step_jax = jax.jit(lambda st, s: step_np(st, s, 0.01))
+        for _ in range(50):
+            st, s = draw()
+            st_n, s_n = step_np(st, s, 0.01)
+            st_j, s_j = step_jax(
+                jax.tree_util.tree_map(jnp.asarray, st), jax.tree_util.tree_map(jnp.asarray, s)
+            )
+            for k in ("pitch_offset", "feet_x", "velocity", "clock"):
+                np.testing.assert_allclose(np.asarray(st_j[k]), st_n[k], atol=1e-12, rtol=0)
+            np.testing.assert_allclose(float(s_j["pitch"]), s_n["pitch"], atol=1e-15)
+            assert math.isclose(float(st_j["clock"]), min(float(st["clock"]) + 0.01, 0.51))
+
+
+@pytest.mark.skipif(codegen_c.find_compiler() is None, reason="no C compiler (cc)")
+def test_the_generated_c_calibrates_as_numpy_does():
+    """A biased 10 s walk with the C controller in the loop: numpy's distance to 1e-6 m and
+    its offset estimate to 1e-9 rad."""
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    robot = _calibrating(robot_of(pol), pitch_bias_delay=1.0)
+    ref, last_ref = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0)
+    got, last_got = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0, "c")
+    assert not ref["fell"].any() and not got["fell"].any()
+    assert abs(float(got["distance"][0] - ref["distance"][0])) < 1e-6
+    assert abs(float(last_got["pitch_offset"][0] - last_ref["pitch_offset"][0])) < 1e-9
+    assert abs(float(last_ref["pitch_offset"][0])) > 0.002  # it did adapt
