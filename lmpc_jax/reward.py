@@ -16,11 +16,18 @@ def gaussian(w, e):
     return xp.exp(-w * e * e)
 
 
-def reward_and_done(robot, pose_before, pose, track):
-    """Reward of one control step and whether the episode ends (bool)."""
+def reward_and_done(robot, pose_before, pose, track, ground=None):
+    """Reward of one control step and whether the episode ends (bool).
+
+    ground: the terrain height under the torso, `terrain.height(track, pose["x"])`, if the
+    caller already has it (the MuJoCo C episode's `world.contact.HeightTable`, bit for bit
+    the same); None: computed here (as the MJX / JAX path always does).
+    """
     xp = namespace(pose["x"])
     w, term = robot.reward, robot.termination
-    h = pose["z"] - terrain.height(track, pose["x"])
+    if ground is None:
+        ground = terrain.height(track, pose["x"])
+    h = pose["z"] - ground
     r = (
         gaussian(w.roll, pose["roll"])
         + gaussian(w.pitch, pose["pitch"])

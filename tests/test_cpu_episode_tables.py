@@ -1,7 +1,7 @@
 """The MuJoCo C episode's per-batch shortcuts give the numbers of what they replace, bit for
-bit: `HeightTable` is `terrain.height`, and the C controller's own episode loop
-(`CEpisode`: policy packed once, state kept in the library's struct) is step_with_gains
-on the state dicts."""
+bit: `HeightTable` is `terrain.height` (also as the reward's ground), and the C
+controller's own episode loop (`CEpisode`: policy packed once, state kept in the
+library's struct) is step_with_gains on the state dicts."""
 
 import numpy as np
 import pytest
@@ -10,6 +10,8 @@ from lmpc_jax import policy, terrain
 from lmpc_jax.codegen import runtime
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.episode.cpu import Episodes
+from lmpc_jax.reward import reward_and_done
+from lmpc_jax.robots.digit import DIGIT
 from lmpc_jax.robots.rabbit import RABBIT
 from lmpc_jax.world.contact import HeightTable
 
@@ -37,6 +39,49 @@ def test_height_table_is_terrain_height_bit_for_bit():
             want, got = terrain.height(tr, x), HeightTable(tr).height(x)
         assert got.shape == want.shape and got.dtype == want.dtype
         np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def _mixed_tracks(rng, R):
+    """Slopes (some with cross-slopes), stairs up and down, rough ground, shifted starts."""
+    items = ["0:1", "13:2", "-7:1.5", "20:0.4:5", "stairs:3:0.05:0.3", "stairs:2:-0.04:0.25"]
+    tracks = []
+    for _ in range(R):
+        parts = list(rng.choice(items, int(rng.integers(1, 4))))
+        if rng.random() < 0.4:
+            parts.append(f"rough:{rng.uniform(0.5, 3):.2f}:0.05:{int(rng.integers(100))}")
+        t = terrain.parse_track(",".join(parts))
+        tracks.append(t.starting_at(rng.uniform(-1.0, 0.05)) if rng.random() < 0.5 else t)
+    return terrain.stack_tracks(tracks)
+
+
+@pytest.mark.parametrize("robot", [RABBIT, DIGIT], ids=lambda r: r.name)
+def test_reward_with_the_height_tables_ground_is_bit_for_bit(robot):
+    """reward_and_done(..., ground=HeightTable(track).height(x)) == reward_and_done computing
+    terrain.height itself: reward and done, bit for bit, with NaN / inf poses."""
+    rng = np.random.default_rng(7)
+    R = 64
+    keys = ("x", "y", "z", "roll", "pitch", "yaw", "vx")
+    for _ in range(10):
+        tr = _mixed_tracks(rng, R)
+        table = HeightTable(tr)
+        pose0 = {k: rng.normal(0.0, 0.2, R) for k in keys}
+        pose = {k: rng.normal(0.0, 0.2, R) for k in keys}
+        pose["x"] = rng.uniform(-2.0, 12.0, R)
+        pose["x"][:8] = tr["x"][np.arange(8), rng.integers(0, tr["x"].shape[1], 8)]
+        pose["z"] = robot.gait.hip_height + rng.normal(0.0, 0.3, R)
+        pose["x"][10], pose["x"][11], pose["x"][12] = np.nan, np.inf, -np.inf
+        pose["z"][13], pose["pitch"][14], pose0["x"][15] = np.nan, np.nan, np.nan
+        for k in keys:  # a simulation whose state is all NaN
+            pose[k][16] = np.nan
+        with np.errstate(invalid="ignore"):
+            ground, height = table.height(pose["x"]), terrain.height(tr, pose["x"])
+            want = reward_and_done(robot, pose0, pose, tr)
+            got = reward_and_done(robot, pose0, pose, tr, ground)
+        np.testing.assert_array_equal(ground.view(np.int64), height.view(np.int64))
+        assert got[0].dtype == want[0].dtype and got[1].dtype == want[1].dtype
+        np.testing.assert_array_equal(got[0].view(np.int64), want[0].view(np.int64))
+        np.testing.assert_array_equal(got[1], want[1])
+        assert np.isnan(want[0]).any() and want[1].any() and not want[1].all()
 
 
 def _append_to(records):

@@ -319,7 +319,8 @@ class Episodes:
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)
             pose = robot.torso_pose(qpos, qvel)
-            reward, done = reward_and_done(robot, pose0, pose, tr)
+            ground = heights.height(pose["x"])  # under the torso: terrain.height, bit for bit
+            reward, done = reward_and_done(robot, pose0, pose, tr, ground)
             finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
             record = {
                 "alive": alive,
@@ -335,7 +336,6 @@ class Episodes:
             if on_step is not None:
                 if c_ep is not None:
                     ctrl_next = c_ep.ctrl_state()
-                ground = heights.height(pose["x"][:, None])[:, 0]
                 on_step(
                     k,
                     {

@@ -99,9 +99,12 @@ class HeightTable:
         flat[:, 0] = flat[:, -1] = True
         self.outside = flat.reshape(-1)
         self.first = (np.arange(R) * (k + 2))[:, None]
+        # the same for one point per track, x (R,): the torso (the reward's ground)
+        self.xb1, self.first1 = xb, self.first[:, 0]
 
     def height(self, x):
-        """Terrain height z (m) under x (R, n) (m): `terrain.height(track_bp, x)`."""
-        j = self.first + np.add.reduce(x[..., None] >= self.xb, axis=-1)
+        """Terrain height z (m) under x (R, n) or (R,) (m): `terrain.height(track_bp, x)`."""
+        xb, first = (self.xb1, self.first1) if x.ndim == 1 else (self.xb, self.first)
+        j = first + np.add.reduce(x[..., None] >= xb, axis=-1)
         x0, z0, dz, den, z_out = self.cols.take(j, axis=1)
         return np.where(self.outside.take(j), z_out, z0 + (x - x0) * dz / den)
