@@ -132,3 +132,17 @@ def test_the_generated_c_calibrates_as_numpy_does():
     assert abs(float(got["distance"][0] - ref["distance"][0])) < 1e-6
     assert abs(float(last_got["pitch_offset"][0] - last_ref["pitch_offset"][0])) < 1e-9
     assert abs(float(last_ref["pitch_offset"][0])) > 0.002  # it did adapt
+
+
+def test_the_shipped_calibrated_policy_walks_an_incline_with_either_bias():
+    """policies/rabbit_calibrated.json (in-sample scenario): 20 s up 10 deg with a -2, 0 and
+    +2 deg IMU pitch bias; rabbit_steep, uncalibrated, falls with -2 and walks backwards
+    with +2."""
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_calibrated.json"))
+    assert pol.controller.level_start == 1.0 and pol.controller.pitch_bias_gain > 0.0
+    out, _ = _biased_episodes(robot_of(pol), pol.params, [-2.0, 0.0, 2.0], "0:1,10:20", 20.0)
+    assert not out["fell"].any()
+    assert np.all(out["distance"] > 10.0)
+    steep = load_policy(os.path.join(ROOT, "policies", "rabbit_steep.json"))
+    ref, _ = _biased_episodes(robot_of(steep), steep.params, [-2.0, 2.0], "0:1,10:20", 20.0)
+    assert ref["fell"][0] and ref["distance"][1] < 0.0
