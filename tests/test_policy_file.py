@@ -161,8 +161,15 @@ def test_shipped_policies_load_with_their_recorded_constants():
     files = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "policies", "*.json")))
     assert len(files) >= 7
     #: shipped before Digit's controller changed (issue 14: estimator, faster gait): they
-    #: record the constants they were made with, and load with those
-    earlier_digit = {"digit_slopes_v1", "digit_randomised_v1", "digit_backward", "digit_in_place"}
+    #: record the constants they were made with, and load with those; rabbit_calibrated
+    #: turns Rabbit's IMU calibration on (its own constants)
+    own_constants = {
+        "digit_slopes_v1",
+        "digit_randomised_v1",
+        "digit_backward",
+        "digit_in_place",
+        "rabbit_calibrated",
+    }
     for path in files:
         pol = load_policy(path)
         name = os.path.basename(path)[: -len(".json")]
@@ -170,7 +177,7 @@ def test_shipped_policies_load_with_their_recorded_constants():
             recorded = json.load(f)["controller"]
         for key, value in recorded.items():  # every recorded constant is the one used
             assert getattr(robot_of(pol).controller, key) == value, (path, key)
-        if name in earlier_digit:
+        if name in own_constants:
             assert robot_of(pol) is not get_robot(pol.robot), path
         else:  # the current recipes' policies are the description itself
             assert robot_of(pol) is get_robot(pol.robot), path
