@@ -320,7 +320,12 @@ def _controller(doc, robot, version, source):
                 f"{source}: controller constant {key!r} must be a finite number, got {val!r}"
             )
         values[key] = float(val)
-    return dataclasses.replace(default, **values)
+    controller = dataclasses.replace(default, **values)
+    try:
+        controller.check()
+    except ValueError as e:
+        raise PolicyFileError(f"{source}: {e}") from None
+    return controller
 
 
 def load_policy(path: str) -> PolicyFile:

@@ -135,6 +135,13 @@ def test_version_1_file_loads_with_the_default_controller(saved):
         (lambda d: d.update(controller=[0.9, 0.5]), "'controller' must be an object"),
         (lambda d: d.pop("controller"), "'controller' must be an object"),
         (lambda d: d.update(format_version=1), "needs format_version 2"),
+        (
+            lambda d: d["controller"].update(pitch_bias_gain=-0.01),
+            r"pitch_bias_gain=-0.01 is out of range: in \[0, 1\]",
+        ),
+        (lambda d: d["controller"].update(level_start=0.5), "level_start=0.5 is out of range"),
+        (lambda d: d["controller"].update(speed_filter=1.5), "speed_filter=1.5 is out of range"),
+        (lambda d: d["controller"].update(max_pitch_bias=1.0), "max_pitch_bias=1.0 is out of"),
     ],
 )
 def test_bad_controller_sections_are_refused(saved, mutation, message):

@@ -42,6 +42,10 @@ class Controller:
         the base class corrects nothing. dt: control period (s)."""
         return ctrl_state, s
 
+    def check(self) -> None:
+        """Raise ValueError (one line naming the constant, its value and what is allowed)
+        for constants outside their meaningful range; the base class checks nothing."""
+
     def joint_targets(self, action, phase, s):
         raise NotImplementedError
 

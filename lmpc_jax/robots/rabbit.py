@@ -118,6 +118,22 @@ class RabbitController(Controller):
         q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
         return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
 
+    def check(self) -> None:
+        """The calibration's constants in range (ValueError, one line, otherwise)."""
+        ranges = {
+            "level_start": (0.0, 1.0, "0 (off) or 1 (on)"),
+            "pitch_bias_gain": (0.0, 1.0, "in [0, 1] (rad/s)/(m/s)"),
+            "speed_filter": (0.0, 1.0, "in [0, 1]"),
+            "pitch_bias_delay": (0.0, 60.0, "in [0, 60] s"),
+            "pitch_bias_max_slope": (0.0, 0.5 * math.pi, "in [0, pi/2] rad"),
+            "max_pitch_bias": (0.0, math.radians(20.0), "in [0, 0.349] rad (20 deg)"),
+            "max_speed": (0.0, 20.0, "in [0, 20] m/s"),
+        }
+        for name, (lo, hi, allowed) in ranges.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi or (name == "level_start" and v not in (0.0, 1.0)):
+                raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
+
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU pitch with the estimated offset removed, and the estimates updated.
 
