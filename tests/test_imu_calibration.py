@@ -85,10 +85,13 @@ def test_a_constant_imu_pitch_bias_is_estimated_and_cancelled_on_flat_ground():
     assert est[0] < -1.0 and est[1] > 1.0 and np.all(np.abs(est) <= 4.0 + 1e-9)
 
 
-def test_numpy_and_jax_calibration_agree():
-    robot = _calibrating(RABBIT, pitch_bias_delay=0.5)
+@pytest.mark.parametrize("stand", [{}, {"stand_time": 0.5, "stand_shift": 0.034}])
+def test_numpy_and_jax_calibration_agree(stand):
+    robot = _calibrating(RABBIT, pitch_bias_delay=0.5, **stand)
     rng = np.random.default_rng(0)
     step_np = robot.controller.calibrate
+    targets_np = robot.controller.joint_targets
+    cap = robot.controller.stand_time + 0.5 + 0.01
 
     def draw():
         s = robot.sensors(
@@ -102,30 +105,45 @@ def test_numpy_and_jax_calibration_agree():
             "pitch_offset": np.asarray(rng.uniform(-0.08, 0.08)),
             "feet_x": rng.normal(0, 0.2, 2),
             "velocity": np.r_[rng.normal(0.6, 0.3), 0.0],
-            "clock": np.asarray(rng.choice([0.0, rng.uniform(0.0, 1.0)])),
+            "clock": np.asarray(rng.choice([0.0, rng.uniform(0.0, 1.2)])),
+            "phase": np.asarray(rng.uniform(0.0, 1.0)),
         }
         return st, s
 
+    def targets(st, s):
+        return targets_np(np.array([0.1, 0.02, 0.01]), st["phase"], {**s, "ctrl": st})
+
     with jax.enable_x64(True):
         step_jax = jax.jit(lambda st, s: step_np(st, s, 0.01))
-        for _ in range(50):
+        targets_jax = jax.jit(targets)
+        n_standing = 0
+        for _ in range(60):
             st, s = draw()
             st_n, s_n = step_np(st, s, 0.01)
             st_j, s_j = step_jax(
                 jax.tree_util.tree_map(jnp.asarray, st), jax.tree_util.tree_map(jnp.asarray, s)
             )
-            for k in ("pitch_offset", "feet_x", "velocity", "clock"):
+            for k in ("pitch_offset", "feet_x", "velocity", "clock", "phase"):
                 np.testing.assert_allclose(np.asarray(st_j[k]), st_n[k], atol=1e-12, rtol=0)
             np.testing.assert_allclose(float(s_j["pitch"]), s_n["pitch"], atol=1e-15)
-            assert math.isclose(float(st_j["clock"]), min(float(st["clock"]) + 0.01, 0.51))
+            assert math.isclose(float(st_j["clock"]), min(float(st["clock"]) + 0.01, cap))
+            np.testing.assert_allclose(
+                np.asarray(targets_jax(st_j, s_j)), targets(st_n, s_n), atol=1e-12, rtol=0
+            )
+            standing = float(st["clock"]) < robot.controller.stand_time
+            n_standing += standing
+            # standing, the gait's phase is held at 0
+            assert (float(st_n["phase"]) == 0.0) == standing or float(st["phase"]) == 0.0
+        assert n_standing > 0 or robot.controller.stand_time == 0.0
 
 
 @pytest.mark.skipif(codegen_c.find_compiler() is None, reason="no C compiler (cc)")
-def test_the_generated_c_calibrates_as_numpy_does():
+@pytest.mark.parametrize("stand", [{}, {"stand_time": 0.6, "stand_shift": 0.034}])
+def test_the_generated_c_calibrates_as_numpy_does(stand):
     """A biased 10 s walk with the C controller in the loop: numpy's distance to 1e-6 m and
-    its offset estimate to 1e-9 rad."""
+    its offset estimate to 1e-9 rad; with and without the stand before the walk."""
     pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
-    robot = _calibrating(robot_of(pol), pitch_bias_delay=1.0)
+    robot = _calibrating(robot_of(pol), pitch_bias_delay=1.0, **stand)
     ref, last_ref = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0)
     got, last_got = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0, "c")
     assert not ref["fell"].any() and not got["fell"].any()
@@ -146,3 +164,62 @@ def test_the_shipped_calibrated_policy_walks_an_incline_with_either_bias():
     steep = load_policy(os.path.join(ROOT, "policies", "rabbit_steep.json"))
     ref, _ = _biased_episodes(robot_of(steep), steep.params, [-2.0, 2.0], "0:1,10:20", 20.0)
     assert ref["fell"][0] and ref["distance"][1] < 0.0
+
+
+def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
+    """stand_time: the robot stands 1 s (phase held at 0) and reads the bias as the mean
+    apparent slope of the feet's line over the stand's second half. With the feet 3.4 cm
+    ahead of the start pose (stand_shift) it stands, whatever the start's joint offsets, and
+    the reading is the bias to 0.25 deg (the single first-step reading is off by up to
+    about 1 deg: the start's joint offsets); with the feet under the hip it tips forward."""
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    biases = [-2.0, -1.0, 0.0, 1.0, 2.0]
+
+    def stand(**kw):
+        robot = _calibrating(robot_of(pol), pitch_bias_gain=0.0, stand_time=1.0, **kw)
+        eps = Episodes(robot)
+        ws = [
+            stats.episode_worlds(
+                eps.nu,
+                1001,
+                [i],
+                1.2,
+                track="0:10",
+                randomize=randomize.load({"imu_pitch_bias_deg": [b, b]}),
+                dt=eps.dt,
+                n_body=int(eps.model.nbody),
+            )
+            for i, b in enumerate(biases)
+        ]
+        worlds = {
+            "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
+            "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
+            "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
+        }
+        n = len(biases)
+        p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
+        rec = {}
+
+        def on_step(k, r):
+            if k == 0:
+                rec["first"] = np.degrees(r["ctrl"]["pitch_offset"]).copy()
+            if k == 98:  # the last standing step (clock 0.99 s)
+                rec["offset"] = np.degrees(r["ctrl"]["pitch_offset"]).copy()
+                rec["phase"] = np.asarray(r["ctrl"]["phase"]).copy()
+                rec["x"] = np.asarray(r["pose"]["x"]).copy()
+                rec["pitch"] = np.degrees(r["pose"]["pitch"]).copy()
+
+        out = eps.run(p, worlds, 120, on_step=on_step)
+        return out, rec
+
+    out, rec = stand(stand_shift=0.034)
+    assert not out["fell"].any()
+    # the offset estimate is the bias
+    np.testing.assert_allclose(rec["offset"], biases, atol=0.25)
+    assert np.max(np.abs(rec["first"] - biases)) > np.max(np.abs(rec["offset"] - biases))
+    # standing: the phase advanced one control step at most, the hip within 5 cm
+    assert np.all(rec["phase"] <= 2.0 * 0.01 * 2.0) and np.all(np.abs(rec["x"]) < 0.05)
+    assert np.all(np.abs(rec["pitch"]) < 3.0)
+    # the feet under the hip: every stand is tipping forward over the front foot by then
+    _, tipping = stand(stand_shift=0.0)
+    assert np.all(tipping["pitch"] > 5.0) and np.all(tipping["x"] > 0.08)

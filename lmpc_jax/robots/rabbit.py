@@ -24,6 +24,8 @@ from lmpc_jax.robots.base import (
 THIGH = 0.40  # m
 SHIN = 0.40  # m
 GAIT = Gait(frequency=2.0, hip_height=0.72, swing_height=0.08)
+#: the start pose's distance between the feet along x (m): left foot ahead, at phase 0
+START_STEP = 0.1
 
 
 def sensors(qpos, qvel, contact):
@@ -99,6 +101,17 @@ class RabbitController(Controller):
     max_pitch_bias: float = math.radians(4.0)
     #: the kinematic speed is clipped to +-this before the filter (m/s)
     max_speed: float = 2.0
+    #: with level_start = 1: stand this long (s) in the start pose (the gait's phase held
+    #: at 0, both feet down) before walking, and read the offset as the mean apparent
+    #: slope of the feet's line over the second half of it, when the start's joint offsets
+    #: have settled (a robot zeroing its IMU before it walks). 0 = no standing: one reading
+    #: at the first step
+    stand_time: float = 0.0
+    #: while standing, the feet are held this far ahead of the start pose's (m): the whole
+    #: robot's centre of mass is 3.4 cm ahead of the hip in the start pose, near the
+    #: front foot (5 cm), and a stand with the feet under the hip tips forward over it
+    #: within a second; with the feet 3.4 cm ahead it stands (measured)
+    stand_shift: float = 0.0
 
     def joint_targets(self, action, phase, s):
         """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
@@ -113,8 +126,17 @@ class RabbitController(Controller):
         xb, zb = foot_targets(action, phase)
         if "ctrl" in s:
             zb = zb + self.slope_follow * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
-        pitch = s["pitch"][..., None]
-        xt, zt = kinematics.rotate_pitch(xb, zb, -self.level_fraction * pitch)
+        lean = self.level_fraction * s["pitch"][..., None]
+        if "standing" in s:
+            # standing before the walk (`calibrate`): the start pose, held in the torso
+            # frame whatever the policy says, so that the hips keep the torso upright on
+            # the two planted legs
+            stand = s["standing"][..., None]
+            half = 0.5 * START_STEP
+            xb = xp.where(stand, xp.asarray([half, -half]) + self.stand_shift + 0.0 * xb, xb)
+            zb = xp.where(stand, -GAIT.hip_height + 0.0 * zb, zb)
+            lean = xp.where(stand, 0.0 * lean, lean)
+        xt, zt = kinematics.rotate_pitch(xb, zb, -lean)
         q_hip, q_knee = kinematics.ik_2r(xt, zt, THIGH, SHIN)
         return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
 
@@ -128,6 +150,8 @@ class RabbitController(Controller):
             "pitch_bias_max_slope": (0.0, 0.5 * math.pi, "in [0, pi/2] rad"),
             "max_pitch_bias": (0.0, math.radians(20.0), "in [0, 0.349] rad (20 deg)"),
             "max_speed": (0.0, 20.0, "in [0, 20] m/s"),
+            "stand_time": (0.0, 10.0, "in [0, 10] s"),
+            "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
         }
         for name, (lo, hi, allowed) in ranges.items():
             v = getattr(self, name)
@@ -141,13 +165,15 @@ class RabbitController(Controller):
         on a true IMU (about 0.17 m/s per degree), and falls on inclines. The estimate:
 
         - level start (level_start = 1): the robot starts on level ground, both feet
-          down, so at the first step the line joining the feet is level, and its apparent
-          slope in the IMU's gravity frame is the bias. (Later touchdowns are not used: a
-          lifting foot that the contact switch still reports spoils them, measured.)
-        - walking (after pitch_bias_delay s): an integrator on the speed error. Speed from the
-          kinematics of the feet in contact now and at the last step (encoders and the
-          corrected pitch; no velocity sensor), low-pass filtered; the offset moves by
-          pitch_bias_gain x (speed_reference - speed) per second.
+          down, so the line joining the feet is level, and its apparent slope in the IMU's
+          gravity frame is the bias. Read at the first step; with stand_time > 0 the robot
+          first stands (phase held at 0) and the reading is the mean over the second half
+          of the stand, after the start pose has settled. (Later touchdowns are not used:
+          a lifting foot that the contact switch still reports spoils them, measured.)
+        - walking (pitch_bias_delay s after the stand): an integrator on the speed error.
+          Speed from the kinematics of the feet in contact now and at the last step
+          (encoders and the corrected pitch; no velocity sensor), low-pass filtered; the
+          offset moves by pitch_bias_gain x (speed_reference - speed) per second.
 
         The offset stays within +-max_pitch_bias. Off (no change) when level_start and
         pitch_bias_gain are both 0. dt: control period (s).
@@ -157,30 +183,38 @@ class RabbitController(Controller):
         xp = namespace(s["pitch"], ctrl_state["pitch_offset"], s["q"])
         clock = ctrl_state["clock"]
         offset = ctrl_state["pitch_offset"]
-        # level start: in the start pose (the first step, both feet down) the apparent
-        # slope of the line through both feet is the bias
-        x, z = feet_in_gravity_frame({**s, "pitch": s["pitch"] - offset})
+        # level start: in the start pose (both feet down) the apparent slope of the line
+        # through both feet, with the raw IMU pitch, is the bias
+        q = s["q"]
+        fx, fz = kinematics.fk_2r(q[..., 0::2], q[..., 1::2], THIGH, SHIN)  # torso frame
+        x, z = kinematics.rotate_pitch(fx, fz, s["pitch"][..., None])
         dx = x[..., 0] - x[..., 1]
         level = (
             (self.level_start > 0.0)
-            & (clock == 0.0)
             & xp.all(s["contact"], axis=-1)
             & (xp.abs(dx) > self.min_contact_spacing)
         )
         slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
-        offset = offset - xp.where(level, slope, 0.0)
-        s = {**s, "pitch": s["pitch"] - offset}
-        x, _ = feet_in_gravity_frame(s)
+        first = level & (clock == 0.0)
+        offset = xp.where(first, -slope, offset)
+        standing = clock < self.stand_time
+        # the stand's second half: the running mean of the readings (weight 1 at the first)
+        t_mean = clock - 0.5 * self.stand_time
+        in_mean = level & standing & (t_mean >= 0.0)
+        weight = xp.where(t_mean < dt, 1.0, dt / xp.maximum(t_mean + dt, dt))
+        offset = offset + xp.where(in_mean, weight * (-slope - offset), 0.0)
+        s = {**s, "pitch": s["pitch"] - offset, "standing": standing}
+        x, _ = kinematics.rotate_pitch(fx, fz, s["pitch"][..., None])
         # walking: a foot counts when it was in contact at the last step and still is
         planted = xp.where(s["contact"] & ctrl_state["contact"], 1.0, 0.0)
         n_planted = xp.sum(planted, axis=-1)
-        started = clock > 0.0
+        started = clock > self.stand_time
         speed = -xp.sum((x - ctrl_state["feet_x"]) * planted, axis=-1) / xp.maximum(n_planted, 1.0)
         speed = xp.clip(speed / dt, -self.max_speed, self.max_speed)
         v = ctrl_state["velocity"][..., 0]
         v = v + self.speed_filter * xp.where(started & (n_planted > 0.0), 1.0, 0.0) * (speed - v)
         walking = xp.where(
-            (clock < self.pitch_bias_delay)
+            (clock < self.stand_time + self.pitch_bias_delay)
             | (xp.abs(ctrl_state["support_pitch"]) > self.pitch_bias_max_slope),
             0.0,
             1.0,
@@ -188,10 +222,12 @@ class RabbitController(Controller):
         offset = offset + walking * (dt * self.pitch_bias_gain) * (self.speed_reference - v)
         state = {
             **ctrl_state,
+            # standing: the gait's phase is held at 0 (both feet down) until stand_time
+            "phase": xp.where(standing, 0.0 * ctrl_state["phase"], ctrl_state["phase"]),
             "velocity": xp.stack([v, xp.zeros_like(v)], axis=-1),
             "pitch_offset": xp.clip(offset, -self.max_pitch_bias, self.max_pitch_bias),
             "feet_x": x,
-            "clock": xp.minimum(clock + dt, self.pitch_bias_delay + dt),
+            "clock": xp.minimum(clock + dt, self.stand_time + self.pitch_bias_delay + dt),
         }
         return state, s
 
@@ -233,7 +269,7 @@ def torso_pose(qpos, qvel):
     }
 
 
-def initial_qpos(x, z_ground, slope, step_length=0.1):
+def initial_qpos(x, z_ground, slope, step_length=START_STEP):
     """Standing at phase 0 (left foot ahead) with both feet on a plane of the given slope."""
     xp = namespace(x, z_ground, slope)
     h = GAIT.hip_height
