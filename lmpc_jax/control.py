@@ -7,8 +7,8 @@ applied by the actuators at every physics substep (see `pd_torque`).
 Controller state (dict): phase (gait clock in [0, 1)), support_pitch / support_roll
 (rad), the support-plane estimate, velocity (2,) (m/s), the base velocity estimate
 of robots that need one, and the online IMU calibration of robots that use one
-(`Controller.calibrate`): pitch_offset (rad), feet_x (n_legs,) (m), clock
-(s). The controller's input is the sensor dict of the world layer's sensor model
+(`Controller.calibrate`): pitch_offset / roll_offset (rad), feet_x (n_legs,) (m),
+clock (s). The controller's input is the sensor dict of the world layer's sensor model
 (`lmpc_jax.world.sensors.read_sensors`): what a robot measures.
 """
 
@@ -30,10 +30,12 @@ def initial_state(n_legs: int, xp=None):
         # the state estimator's horizontal base velocity (m/s, heading frame: x forward,
         # y left), for robots whose controller estimates it (Digit); unused by the others
         "velocity": xp.zeros((2,)),
-        # the online IMU pitch calibration (`Controller.calibrate`; Rabbit, when enabled):
-        # the estimated pitch offset (rad), the feet's x in the gravity frame at the last
-        # step (m, for the kinematic speed) and the time since the start, capped (s)
+        # the online IMU calibration (`Controller.calibrate`, when enabled): the
+        # estimated pitch and roll offsets (rad), the feet's x in the gravity frame at
+        # the last step (m, Rabbit's kinematic speed) and the time since the start,
+        # capped (s)
         "pitch_offset": zero,
+        "roll_offset": zero,
         "feet_x": xp.zeros((n_legs,)),
         "clock": zero,
     }

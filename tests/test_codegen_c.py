@@ -66,10 +66,14 @@ def _random_batch(robot, rng, n):
     return s, st
 
 
-def _compare(robot, ctrl, params, n, seed=1, atol=1e-9):
+def _compare(robot, ctrl, params, n, seed=1, atol=1e-9, clocks=None):
     """C against numpy on n random cases in one batched call; returns the worst target
-    difference and how many support-plane estimates changed."""
-    s, st = _random_batch(robot, np.random.default_rng(seed), n)
+    difference and how many support-plane estimates changed. clocks: the controller
+    state's clock (s) is drawn uniformly in [0, clocks), a quarter of it 0."""
+    rng = np.random.default_rng(seed)
+    s, st = _random_batch(robot, rng, n)
+    if clocks is not None:
+        st["clock"] = np.where(rng.uniform(size=n) < 0.25, 0.0, rng.uniform(0, clocks, n))
     tn, sn, on, an = control.control_step(robot, params, st, s, ctrl.dt)
     gn = control.gain_scale(robot, st, s)
     tc, sc, oc, ac, gc = ctrl.step_with_gains(robot, params, st, s, ctrl.dt)
@@ -98,6 +102,34 @@ def test_digit_control_step_matches_numpy(c_digit):
     worst, updates = _compare(DIGIT, c_digit, p, 2000)
     assert worst < 1e-12
     assert updates > 100
+
+
+@pytest.mark.parametrize(
+    "robot, constants",
+    [
+        (
+            RABBIT,
+            {"level_start": 1.0, "pitch_bias_gain": 0.02, "stand_time": 0.5, "stand_shift": 0.03},
+        ),
+        (DIGIT, {"level_start": 1.0, "stand_time": 0.5, "stand_shift": 0.01}),
+    ],
+    ids=["rabbit", "digit"],
+)
+def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
+    """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
+    integrator) in the generated C: numpy's step on random states standing and walking."""
+    calibrating = dataclasses.replace(
+        robot, controller=dataclasses.replace(robot.controller, **constants)
+    )
+    p = _random_policy(robot)
+    ctrl = codegen_c.build(str(tmp_path / robot.name), calibrating, p)
+    worst, _ = _compare(calibrating, ctrl, p, 1000, clocks=3.0)
+    assert worst < 1e-9
+    s, st = _random_batch(robot, np.random.default_rng(3), 200)
+    moved = (
+        ctrl(calibrating, p, st, s, ctrl.dt)[0] - control.control_step(robot, p, st, s, ctrl.dt)[0]
+    )
+    assert np.max(np.abs(moved)) > 1e-3  # the calibration changes the step
 
 
 def test_one_policy_per_simulation(c_rabbit):

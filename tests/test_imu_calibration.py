@@ -223,3 +223,105 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
     # the feet under the hip: every stand is tipping forward over the front foot by then
     _, tipping = stand(stand_shift=0.0)
     assert np.all(tipping["pitch"] > 5.0) and np.all(tipping["x"] > 0.08)
+
+
+# ---- Digit: the level-start calibration of IMU roll and pitch from the soles ----------
+
+DIGIT = get_robot("digit")
+
+
+def _digit_calibrating(robot, **kw):
+    kw = {"level_start": 1.0, "stand_time": 0.6, **kw}
+    return dataclasses.replace(robot, controller=dataclasses.replace(robot.controller, **kw))
+
+
+def test_digit_calibration_is_off_by_default():
+    assert DIGIT.controller.level_start == 0.0
+    s = DIGIT.sensors(np.r_[0, 0, 1, 1, 0, 0, 0, np.zeros(12)], np.zeros(18), np.ones(2, bool))
+    st = control.initial_state(2, xp=np)
+    st2, s2 = DIGIT.controller.calibrate(st, s, 0.01)
+    assert st2 is st and s2 is s
+
+
+def test_digit_numpy_and_jax_calibration_agree():
+    robot = _digit_calibrating(DIGIT, stand_shift=0.02)
+    rng = np.random.default_rng(1)
+    ctrl = robot.controller
+    model_q = DIGIT.initial_qpos(np.asarray(0.0), np.asarray(0.0), np.asarray(0.0))
+
+    def draw():
+        qpos = model_q + np.r_[np.zeros(7), rng.normal(0, 0.1, 12)]
+        s = robot.sensors(qpos, rng.normal(0, 0.3, 18), rng.uniform(size=2) < 0.7)
+        s = {**s, "roll": np.asarray(rng.normal(0, 0.05)), "pitch": np.asarray(rng.normal(0, 0.05))}
+        st = {
+            **control.initial_state(2, xp=np),
+            "pitch_offset": np.asarray(rng.uniform(-0.05, 0.05)),
+            "roll_offset": np.asarray(rng.uniform(-0.05, 0.05)),
+            "clock": np.asarray(rng.choice([0.0, rng.uniform(0.0, 1.0)])),
+            "phase": np.asarray(rng.uniform(0.0, 1.0)),
+        }
+        return st, s
+
+    def targets(st, s):
+        a = np.asarray(DIGIT.nominal_action)
+        return ctrl.joint_targets(a, st["phase"], {**s, "ctrl": st})
+
+    with jax.enable_x64(True):
+        step_jax = jax.jit(lambda st, s: ctrl.calibrate(st, s, 0.01))
+        targets_jax = jax.jit(targets)
+        for _ in range(40):
+            st, s = draw()
+            st_n, s_n = ctrl.calibrate(st, s, 0.01)
+            st_j, s_j = step_jax(
+                jax.tree_util.tree_map(jnp.asarray, st), jax.tree_util.tree_map(jnp.asarray, s)
+            )
+            for k in ("pitch_offset", "roll_offset", "clock", "phase"):
+                np.testing.assert_allclose(np.asarray(st_j[k]), st_n[k], atol=1e-12, rtol=0)
+            for k in ("roll", "pitch"):
+                np.testing.assert_allclose(float(s_j[k]), s_n[k], atol=1e-15)
+            np.testing.assert_allclose(
+                np.asarray(targets_jax(st_j, s_j)), targets(st_n, s_n), atol=1e-12, rtol=0
+            )
+            assert bool(s_n["standing"]) == (float(st["clock"]) < 0.6)
+
+
+def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
+    """Digit stands 0.6 s in its start pose (soles flat on level ground) and reads the IMU's
+    roll and pitch bias from its soles to 0.1 deg (the first-step reading is off by more
+    than 0.5 deg: the start's joint offsets); then it walks. The shipped digit_randomised
+    policy, uncalibrated, falls with -2 deg of roll bias on these tracks."""
+    pol = load_policy(os.path.join(ROOT, "policies", "digit_randomised.json"))
+    robot = _digit_calibrating(robot_of(pol))
+    biases = [(-2.0, 0.0), (2.0, 0.0), (0.0, -2.0), (0.0, 2.0), (1.5, -1.5)]  # (pitch, roll)
+    eps = Episodes(robot)
+    ws = [
+        stats.episode_worlds(
+            eps.nu,
+            1001,
+            [i],
+            3.0,
+            track="0:20",
+            randomize=randomize.load({"imu_pitch_bias_deg": [p, p], "imu_roll_bias_deg": [r, r]}),
+            dt=eps.dt,
+            n_body=int(eps.model.nbody),
+        )
+        for i, (p, r) in enumerate(biases)
+    ]
+    worlds = {
+        "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
+        "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
+        "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
+    }
+    n = len(biases)
+    p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
+    rec = {}
+
+    def on_step(k, r):
+        if k in (0, 58):  # the first step; the last standing one (clock 0.58 s)
+            rec[k] = np.degrees(np.stack([r["ctrl"]["pitch_offset"], r["ctrl"]["roll_offset"]], -1))
+
+    out = eps.run(p, worlds, 300, on_step=on_step)
+    assert not out["fell"].any()
+    assert np.all(out["distance"] > 0.5)  # walking after the stand
+    np.testing.assert_allclose(rec[58], biases, atol=0.1)
+    assert np.max(np.abs(rec[0] - biases)) > 0.5

@@ -28,7 +28,12 @@ from lmpc_jax.robots.base import (
     RobotSpec,
     Termination,
 )
-from lmpc_jax.robots.digit_controller import GAIT, N_PER_LEG, DigitController  # noqa: F401
+from lmpc_jax.robots.digit_controller import (  # noqa: F401
+    GAIT,
+    N_PER_LEG,
+    DigitController,
+    stand_joints,
+)
 from lmpc_jax.robots.digit_kinematics import (  # noqa: F401 (re-exported)
     ANKLE_HEIGHT,
     HIP_OFFSET,
@@ -128,15 +133,8 @@ def initial_qpos(x, z_ground, slope, step_length=0.1):
     fx = xp.stack([0.5 * step_length * ones, -0.5 * step_length * ones], -1)
     t = xp.tan(slope)[..., None]
     fz = -(h - ANKLE_HEIGHT / xp.cos(slope)[..., None]) + fx * t + 0.002
-    fy = xp.zeros_like(fx)
-    hip_roll, q_hip, q_knee = leg_ik(fx, fy, fz)
-    zero = xp.zeros_like(hip_roll)
     slope2 = xp.asarray(slope)[..., None] * xp.ones_like(fx)
-    a_pitch, a_roll = ankle_targets(hip_roll, q_hip, q_knee, zero, zero, slope2, zero)
-    joints = []
-    for leg in (0, 1):
-        joints += [hip_roll[..., leg], zero[..., leg], q_hip[..., leg], q_knee[..., leg]]
-        joints += [a_pitch[..., leg], a_roll[..., leg]]
+    joints = stand_joints(fx, fz, slope2)
     base = [x, 0.0 * x, z_ground + h, ones, 0.0 * x, 0.0 * x, 0.0 * x]
     return xp.stack(base + joints, axis=-1)
 

@@ -5,9 +5,11 @@ leg has its own ellipse, the legs half a cycle apart."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from lmpc_jax import gait, kinematics
 from lmpc_jax._xp import namespace
+from lmpc_jax.robots import imu_calibration
 from lmpc_jax.robots.base import Controller, Gait
 from lmpc_jax.robots.digit_kinematics import (
     ANKLE_HEIGHT,
@@ -22,6 +24,26 @@ from lmpc_jax.robots.digit_kinematics import (
 
 GAIT = Gait(frequency=2.4177, hip_height=0.9297, swing_height=0.055)
 N_PER_LEG = 5  #: step length, steering, x-, y-, z-shift
+
+
+#: the start pose (`digit.initial_qpos`): the ankles 10 cm apart along x, left ahead, under
+#: the hips, the soles flat (m)
+START_STEP = 0.1
+
+
+def stand_joints(fx, fz, plane_pitch):
+    """Joint angles, a list of 12 arrays (...,) in joint order: the torso upright, the
+    ankles at (fx, 0, fz) from the hips (pelvis frame, m, (..., 2) each: left, right) and
+    the soles flat on a plane of pitch plane_pitch (rad, (..., 2))."""
+    xp = namespace(fx, fz)
+    hip_roll, q_hip, q_knee = leg_ik(fx, xp.zeros_like(fx), fz)
+    zero = xp.zeros_like(hip_roll)
+    a_pitch, a_roll = ankle_targets(hip_roll, q_hip, q_knee, zero, zero, plane_pitch, zero)
+    joints = []
+    for leg in (0, 1):
+        joints += [hip_roll[..., leg], zero[..., leg], q_hip[..., leg], q_knee[..., leg]]
+        joints += [a_pitch[..., leg], a_roll[..., leg]]
+    return joints
 
 
 def _per_leg(action, i):
@@ -101,6 +123,79 @@ class DigitController(Controller):
     min_contact_spacing: float = 0.08
     #: largest slope accepted from foot contacts (rad, about 25 deg)
     max_contact_slope: float = 0.44
+    #: the level-start IMU calibration (`calibrate`): 1 = the robot starts standing on
+    #: level ground and reads the IMU's roll and pitch bias from its soles; 0 = off (the
+    #: IMU is taken as it is)
+    level_start: float = 0.0
+    #: with level_start = 1: stand this long (s) before walking (the gait's phase held at
+    #: 0), reading the bias as the mean over the stand's second half; 0 = one reading at
+    #: the first step, spoilt by the start's joint offsets
+    stand_time: float = 0.0
+    #: while standing, the ankles are held this far ahead of the start pose's (m)
+    stand_shift: float = 0.0
+    #: largest IMU roll or pitch bias estimated (rad)
+    max_imu_bias: float = math.radians(4.0)
+
+    def check(self) -> None:
+        """The calibration's constants in range (ValueError, one line, otherwise)."""
+        ranges = {
+            "level_start": (0.0, 1.0, "0 (off) or 1 (on)"),
+            "stand_time": (0.0, 10.0, "in [0, 10] s"),
+            "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
+            "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
+        }
+        for name, (lo, hi, allowed) in ranges.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi or (name == "level_start" and v not in (0.0, 1.0)):
+                raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
+
+    def calibrate(self, ctrl_state, s, dt: float):
+        """The IMU roll and pitch with the estimated bias removed, and the estimates
+        updated (level_start = 1; off, no change, otherwise).
+
+        Standing on level ground, a loaded sole lies flat, so gravity in the pelvis frame
+        is the soles' normal, Rx(hip roll) Ry(hip pitch + knee + ankle pitch) Rx(ankle
+        roll) e_z (encoders; hip yaw 0 in the start pose). Its roll and pitch, against
+        the IMU's, are the bias: read at the first step with both feet down and, while
+        the robot stands (stand_time), averaged over the stand's second half
+        (`imu_calibration.stand_mean`); within +-max_imu_bias. The estimates are
+        ctrl_state["roll_offset"] / ["pitch_offset"] (rad). dt: control period (s).
+        """
+        if self.level_start == 0.0:
+            return ctrl_state, s
+        xp = namespace(s["pitch"], s["q"], ctrl_state["pitch_offset"])
+        q = s["q"]
+        hr, ar = q[..., [0, 6]], q[..., [5, 11]]
+        p = q[..., [2, 8]] + q[..., [3, 9]] + q[..., [4, 10]]
+        ca = xp.cos(ar)
+        nx = ca * xp.sin(p)
+        ny = -xp.cos(hr) * xp.sin(ar) - xp.sin(hr) * ca * xp.cos(p)
+        nz = -xp.sin(hr) * xp.sin(ar) + xp.cos(hr) * ca * xp.cos(p)
+        # the torso's roll and pitch that put each sole flat: n = (-sin p, cos p sin r,
+        # cos p cos r); averaged over both feet
+        true_pitch = xp.mean(-xp.arcsin(xp.clip(nx, -1.0, 1.0)), axis=-1)
+        true_roll = xp.mean(xp.arctan2(ny, nz), axis=-1)
+        clock = ctrl_state["clock"]
+        both = xp.all(s["contact"], axis=-1)
+        args = (both, clock, self.stand_time, dt)
+        pitch_off = imu_calibration.stand_mean(
+            ctrl_state["pitch_offset"], s["pitch"] - true_pitch, *args
+        )
+        roll_off = imu_calibration.stand_mean(
+            ctrl_state["roll_offset"], s["roll"] - true_roll, *args
+        )
+        pitch_off = xp.clip(pitch_off, -self.max_imu_bias, self.max_imu_bias)
+        roll_off = xp.clip(roll_off, -self.max_imu_bias, self.max_imu_bias)
+        standing = clock < self.stand_time
+        state = {
+            **ctrl_state,
+            "phase": imu_calibration.hold_phase(ctrl_state["phase"], standing),
+            "pitch_offset": pitch_off,
+            "roll_offset": roll_off,
+            "clock": xp.minimum(clock + dt, self.stand_time + dt),
+        }
+        s = {**s, "pitch": s["pitch"] - pitch_off, "roll": s["roll"] - roll_off}
+        return state, {**s, "standing": standing}
 
     def stance_weight(self, phase):
         """Per leg (..., 2): 1 through the stance (leg phase < 0.5), ramping to 0 over
@@ -269,7 +364,16 @@ class DigitController(Controller):
         for leg in (0, 1):
             cols += [hip_roll[..., leg], yaw[..., leg], q_hip[..., leg], q_knee[..., leg]]
             cols += [a_pitch[..., leg], a_roll[..., leg]]
-        return xp.stack(cols, axis=-1)
+        targets = xp.stack(cols, axis=-1)
+        if "standing" in s:
+            # standing before the walk (`calibrate`): the start pose in the pelvis frame,
+            # whatever the policy says
+            half = 0.5 * START_STEP
+            fx = xp.asarray([half, -half]) + self.stand_shift
+            fz = -(GAIT.hip_height - ANKLE_HEIGHT) + 0.0 * fx
+            stand = xp.stack(stand_joints(fx, fz, 0.0 * fx), axis=-1)
+            targets = xp.where(s["standing"][..., None], stand + 0.0 * targets, targets)
+        return targets
 
     def actuator_gain_scale(self, phase, s):
         """Factor on kp, kd per actuator (..., 12): the ankles of a leg drop to

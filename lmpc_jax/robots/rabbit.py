@@ -11,6 +11,7 @@ import numpy as np
 
 from lmpc_jax import gait, kinematics
 from lmpc_jax._xp import namespace
+from lmpc_jax.robots import imu_calibration
 from lmpc_jax.robots.base import (
     Behaviour,
     Controller,
@@ -195,14 +196,8 @@ class RabbitController(Controller):
             & (xp.abs(dx) > self.min_contact_spacing)
         )
         slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
-        first = level & (clock == 0.0)
-        offset = xp.where(first, -slope, offset)
+        offset = imu_calibration.stand_mean(offset, -slope, level, clock, self.stand_time, dt)
         standing = clock < self.stand_time
-        # the stand's second half: the running mean of the readings (weight 1 at the first)
-        t_mean = clock - 0.5 * self.stand_time
-        in_mean = level & standing & (t_mean >= 0.0)
-        weight = xp.where(t_mean < dt, 1.0, dt / xp.maximum(t_mean + dt, dt))
-        offset = offset + xp.where(in_mean, weight * (-slope - offset), 0.0)
         s = {**s, "pitch": s["pitch"] - offset, "standing": standing}
         x, _ = kinematics.rotate_pitch(fx, fz, s["pitch"][..., None])
         # walking: a foot counts when it was in contact at the last step and still is
@@ -223,7 +218,7 @@ class RabbitController(Controller):
         state = {
             **ctrl_state,
             # standing: the gait's phase is held at 0 (both feet down) until stand_time
-            "phase": xp.where(standing, 0.0 * ctrl_state["phase"], ctrl_state["phase"]),
+            "phase": imu_calibration.hold_phase(ctrl_state["phase"], standing),
             "velocity": xp.stack([v, xp.zeros_like(v)], axis=-1),
             "pitch_offset": xp.clip(offset, -self.max_pitch_bias, self.max_pitch_bias),
             "feet_x": x,
