@@ -325,3 +325,45 @@ def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
     assert np.all(out["distance"] > 0.5)  # walking after the stand
     np.testing.assert_allclose(rec[58], biases, atol=0.1)
     assert np.max(np.abs(rec[0] - biases)) > 0.5
+
+
+def test_the_shipped_digit_calibrated_policy_walks_whatever_the_imu_bias():
+    """policies/digit_calibrated.json (in-sample scenario): 10 s on flat ground with IMU
+    roll or pitch biases of +-2 deg walks the same distance as with a true IMU;
+    digit_randomised, uncalibrated, falls at once with -2 deg of roll bias."""
+    biases = [(0.0, -2.0), (0.0, 2.0), (-2.0, 0.0), (2.0, 0.0), (0.0, 0.0)]  # (pitch, roll)
+
+    def walk(name):
+        pol = load_policy(os.path.join(ROOT, "policies", name + ".json"))
+        eps = Episodes(robot_of(pol))
+        ws = [
+            stats.episode_worlds(
+                eps.nu,
+                1,
+                [0],
+                10.0,
+                track="0:20",
+                randomize=randomize.load(
+                    {"imu_pitch_bias_deg": [p, p], "imu_roll_bias_deg": [r, r]}
+                ),
+                dt=eps.dt,
+                n_body=int(eps.model.nbody),
+            )
+            for p, r in biases
+        ]
+        worlds = {
+            "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
+            "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
+            "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
+        }
+        n = len(biases)
+        p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
+        return pol, eps.run(p, worlds, 1000)
+
+    pol, out = walk("digit_calibrated")
+    assert pol.controller.level_start == 1.0 and pol.controller.stand_time > 0.0
+    assert not out["fell"].any()
+    assert np.all(out["distance"] > 3.0)
+    np.testing.assert_allclose(out["distance"], out["distance"][-1], atol=0.05)
+    _, ref = walk("digit_randomised")
+    assert ref["fell"][0] and ref["distance"][0] < 1.0

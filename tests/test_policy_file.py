@@ -176,6 +176,7 @@ def test_shipped_policies_load_with_their_recorded_constants():
         "digit_backward",
         "digit_in_place",
         "rabbit_calibrated",
+        "digit_calibrated",
     }
     for path in files:
         pol = load_policy(path)

@@ -56,6 +56,9 @@ def test_plan_shares_the_nominal_condition_and_skips_terrain_bias_without_percep
     names = [f["name"] for f in rabbit["factors"]]
     assert "terrain_pitch_bias_deg" not in names and "push_fx_n" in names
     assert "terrain_pitch_bias_deg" in [f["name"] for f in digit["factors"]]
+    # a planar robot measures no roll: no IMU roll bias factor
+    assert "imu_roll_bias_deg" not in names
+    assert "imu_roll_bias_deg" in [f["name"] for f in digit["factors"]]
     ids = [c["id"] for c in rabbit["conditions"]]
     assert len(ids) == len(set(ids)) and ids[0] == "nominal"
     from lmpc_jax.world.randomize import FACTORS as RANDOMIZE
@@ -76,6 +79,8 @@ def test_plan_shares_the_nominal_condition_and_skips_terrain_bias_without_percep
     assert "push_fx_n" not in [f["name"] for f in rob.plan(get_robot("rabbit"), short)["factors"]]
     with pytest.raises(ValueError, match="terrain perception"):
         rob.RobustnessConfig(factors=("terrain_pitch_bias_deg",)).validate()
+    with pytest.raises(ValueError, match="torso roll"):
+        rob.RobustnessConfig(factors=("imu_roll_bias_deg",)).validate()
     with pytest.raises(ValueError, match="--grid"):
         rob.RobustnessConfig(grid=("latency_s=a,b",)).validate()
     with pytest.raises(ValueError):

@@ -29,10 +29,20 @@ class Factor:
     grid: tuple[float, ...]
     nominal: float
     terrain_sensing: bool = False  #: only for robots with terrain perception
+    roll: bool = False  #: only for robots that measure a torso roll (not planar ones)
 
 
 FACTORS = (
     Factor("imu_pitch_bias_deg", "IMU pitch bias", "deg", "randomize", (-4, -2, -1, 0, 1, 2, 4), 0),
+    Factor(
+        "imu_roll_bias_deg",
+        "IMU roll bias",
+        "deg",
+        "randomize",
+        (-4, -2, -1, 0, 1, 2, 4),
+        0,
+        roll=True,
+    ),
     Factor("latency_s", "control latency", "s", "randomize", (0, 0.01, 0.02, 0.03, 0.04), 0),
     Factor("motor_scale", "motor strength", "x", "randomize", (0.6, 0.8, 1.0, 1.2, 1.4), 1),
     Factor("mass_scale", "mass scale", "x", "randomize", (0.7, 0.85, 1.0, 1.15, 1.3), 1),
@@ -59,13 +69,19 @@ FACTORS = (
 FACTOR_NAMES = tuple(f.name for f in FACTORS)
 
 
+def _has_roll(robot) -> bool:
+    return "torso_roll" in robot.obs_names
+
+
 def factors(robot, cfg) -> list[Factor]:
-    """The factors swept for `robot` (the terrain bias only with terrain perception)."""
+    """The factors swept for `robot` (the terrain bias only with terrain perception, the
+    IMU roll bias only for robots that measure a roll)."""
     if cfg.factors is None:  # all that apply (the push only when the episode reaches it)
         return [
             f
             for f in FACTORS
             if (robot.terrain_sensing or not f.terrain_sensing)
+            and (_has_roll(robot) or not f.roll)
             and (f.kind != "push" or cfg.seconds > PUSH_T_S)
         ]
     by_name = {f.name: f for f in FACTORS}
@@ -75,6 +91,8 @@ def factors(robot, cfg) -> list[Factor]:
             raise ValueError(f"factor {name!r} is unknown; choose from: {', '.join(FACTOR_NAMES)}")
         if by_name[name].terrain_sensing and not robot.terrain_sensing:
             raise ValueError(f"factor {name!r} needs a robot with terrain perception")
+        if by_name[name].roll and not _has_roll(robot):
+            raise ValueError(f"factor {name!r} needs a robot that measures a torso roll")
         if by_name[name].kind == "push" and cfg.seconds <= PUSH_T_S:
             raise ValueError(f"factor {name!r} needs --seconds > {PUSH_T_S:g} (the push's time)")
         out.append(by_name[name])

@@ -11,9 +11,10 @@ batched) of `seconds` in every condition:
 
 - nominal: random tracks (`--tracks`, default random:15:0.5:3: slopes within +-15 deg,
   segments of 0.5-3 m), nominal world;
-- each factor swept alone, the others nominal (`FACTORS`): IMU pitch bias, control
-  latency, motor strength, mass scale, friction, terrain-perception pitch bias (robots with
-  terrain perception only, `RobotSpec.terrain_sensing`) as fixed randomisation specs
+- each factor swept alone, the others nominal (`FACTORS`): IMU pitch bias, IMU roll bias
+  (robots that measure a torso roll only), control latency, motor strength, mass scale,
+  friction, terrain-perception pitch bias (robots with terrain perception only,
+  `RobotSpec.terrain_sensing`) as fixed randomisation specs
   `{key: [v, v]}` on the random tracks; a longitudinal push of increasing force (fx, N, for
   PUSH_DUR_S from PUSH_T_S) on the random tracks; single long slopes `0:1,S:20`;
 - the randomisation presets (`--presets`, default moderate and hard) on the random tracks.
