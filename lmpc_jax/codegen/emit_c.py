@@ -56,6 +56,10 @@ DOCS = {
     "support_pitch": ("rad", "support-plane pitch estimate, uphill > 0"),
     "support_roll": ("rad", "support-plane roll estimate"),
     "velocity": ("m/s", "base velocity estimate (x forward, y left), heading frame"),
+    "pitch_offset": ("rad", "IMU pitch bias estimate (online calibration; 0 when off)"),
+    "roll_offset": ("rad", "IMU roll bias estimate (level-start calibration; 0 when off)"),
+    "feet_x": ("m", "feet's x in the gravity frame at the last step (kinematic speed)"),
+    "clock": ("s", "time since the start, capped (calibration: stand, integrator delay)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
     "fault_count": ("1", "consecutive bad input steps (fault fallback)"),
 }
