@@ -171,7 +171,7 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
     apparent slope of the feet's line over the stand's second half. With the feet 3.4 cm
     ahead of the start pose (stand_shift) it stands, whatever the start's joint offsets, and
     the reading is the bias to 0.25 deg (the single first-step reading is off by up to
-    about 1 deg: the start's joint offsets); with the feet under the hip it tips forward."""
+    about 1.5 deg: the start's joint offsets); with the feet under the hip it tips forward."""
     pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
     biases = [-2.0, -1.0, 0.0, 1.0, 2.0]
 

@@ -4,7 +4,7 @@ A robot that starts standing on level ground knows where gravity is from its fee
 apparent tilt of its feet, seen through the IMU, is the IMU's bias. The reading is taken
 at the first control step and, with a stand before the walk (stand_time > 0 s), replaced
 by its mean over the stand's second half, when the start pose has settled (the joint
-offsets of a start spoil the first reading by up to about 1 deg, measured).
+offsets of a start spoil the first reading by up to about 1.5 deg, measured).
 """
 
 from __future__ import annotations
