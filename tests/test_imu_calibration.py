@@ -26,34 +26,53 @@ def _calibrating(robot, **kw):
     return dataclasses.replace(robot, controller=dataclasses.replace(robot.controller, **kw))
 
 
-def _biased_episodes(robot, params, biases_deg, track, seconds, controller=None):
-    """One episode per IMU pitch bias (deg) on `track`; returns (out, final ctrl state)."""
+def _run(robot, params, specs, track, seconds, seed=1, starts=None, controller=None, on_step=None):
+    """One episode per randomisation spec (a dict of ranges) on `track`, with one policy.
+    Episode i starts with the joint offsets of (seed, starts[i]) (default: all index 0)."""
     eps = Episodes(robot)
+    starts = [0] * len(specs) if starts is None else starts
     ws = [
         stats.episode_worlds(
             eps.nu,
-            1,
-            [0],
+            seed,
+            [i],
             seconds,
             track=track,
-            randomize=randomize.load({"imu_pitch_bias_deg": [b, b]}),
+            randomize=randomize.load(spec),
             dt=eps.dt,
             n_body=int(eps.model.nbody),
         )
-        for b in biases_deg
+        for spec, i in zip(specs, starts, strict=True)
     ]
     worlds = {
         "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
         "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
         "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
     }
-    n = len(biases_deg)
+    n = len(specs)
     p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in params.items()}
+    steps = int(round(seconds / eps.dt))
+    return eps.run(p, worlds, steps, controller=controller, on_step=on_step)
+
+
+def _imu_bias(pitch_deg, roll_deg=None):
+    """A randomisation spec of fixed IMU biases (deg)."""
+    spec = {"imu_pitch_bias_deg": [pitch_deg, pitch_deg]}
+    if roll_deg is not None:
+        spec["imu_roll_bias_deg"] = [roll_deg, roll_deg]
+    return spec
+
+
+def _biased_episodes(robot, params, biases_deg, track, seconds, controller=None):
+    """One episode per IMU pitch bias (deg) on `track`; returns (out, final ctrl state)."""
     last = {}
-    out = eps.run(
-        p,
-        worlds,
-        int(round(seconds / eps.dt)),
+    specs = [_imu_bias(b) for b in biases_deg]
+    out = _run(
+        robot,
+        params,
+        specs,
+        track,
+        seconds,
         controller=controller,
         on_step=lambda k, rec: last.update(rec["ctrl"]),
     )
@@ -177,27 +196,6 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
 
     def stand(**kw):
         robot = _calibrating(robot_of(pol), pitch_bias_gain=0.0, stand_time=1.0, **kw)
-        eps = Episodes(robot)
-        ws = [
-            stats.episode_worlds(
-                eps.nu,
-                1001,
-                [i],
-                1.2,
-                track="0:10",
-                randomize=randomize.load({"imu_pitch_bias_deg": [b, b]}),
-                dt=eps.dt,
-                n_body=int(eps.model.nbody),
-            )
-            for i, b in enumerate(biases)
-        ]
-        worlds = {
-            "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
-            "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
-            "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
-        }
-        n = len(biases)
-        p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
         rec = {}
 
         def on_step(k, r):
@@ -209,7 +207,9 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
                 rec["x"] = np.asarray(r["pose"]["x"]).copy()
                 rec["pitch"] = np.degrees(r["pose"]["pitch"]).copy()
 
-        out = eps.run(p, worlds, 120, on_step=on_step)
+        specs = [_imu_bias(b) for b in biases]
+        starts = list(range(len(biases)))
+        out = _run(robot, pol.params, specs, "0:10", 1.2, 1001, starts, on_step=on_step)
         return out, rec
 
     out, rec = stand(stand_shift=0.034)
@@ -293,34 +293,15 @@ def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
     pol = load_policy(os.path.join(ROOT, "policies", "digit_randomised.json"))
     robot = _digit_calibrating(robot_of(pol))
     biases = [(-2.0, 0.0), (2.0, 0.0), (0.0, -2.0), (0.0, 2.0), (1.5, -1.5)]  # (pitch, roll)
-    eps = Episodes(robot)
-    ws = [
-        stats.episode_worlds(
-            eps.nu,
-            1001,
-            [i],
-            3.0,
-            track="0:20",
-            randomize=randomize.load({"imu_pitch_bias_deg": [p, p], "imu_roll_bias_deg": [r, r]}),
-            dt=eps.dt,
-            n_body=int(eps.model.nbody),
-        )
-        for i, (p, r) in enumerate(biases)
-    ]
-    worlds = {
-        "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
-        "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
-        "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
-    }
-    n = len(biases)
-    p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
     rec = {}
 
     def on_step(k, r):
         if k in (0, 58):  # the first step; the last standing one (clock 0.58 s)
             rec[k] = np.degrees(np.stack([r["ctrl"]["pitch_offset"], r["ctrl"]["roll_offset"]], -1))
 
-    out = eps.run(p, worlds, 300, on_step=on_step)
+    specs = [_imu_bias(p, r) for p, r in biases]
+    starts = list(range(len(biases)))
+    out = _run(robot, pol.params, specs, "0:20", 3.0, 1001, starts, on_step=on_step)
     assert not out["fell"].any()
     assert np.all(out["distance"] > 0.5)  # walking after the stand
     np.testing.assert_allclose(rec[58], biases, atol=0.1)
@@ -335,30 +316,8 @@ def test_the_shipped_digit_calibrated_policy_walks_whatever_the_imu_bias():
 
     def walk(name):
         pol = load_policy(os.path.join(ROOT, "policies", name + ".json"))
-        eps = Episodes(robot_of(pol))
-        ws = [
-            stats.episode_worlds(
-                eps.nu,
-                1,
-                [0],
-                10.0,
-                track="0:20",
-                randomize=randomize.load(
-                    {"imu_pitch_bias_deg": [p, p], "imu_roll_bias_deg": [r, r]}
-                ),
-                dt=eps.dt,
-                n_body=int(eps.model.nbody),
-            )
-            for p, r in biases
-        ]
-        worlds = {
-            "track": {k: np.concatenate([w["track"][k] for w in ws]) for k in ws[0]["track"]},
-            "joint_noise": np.concatenate([w["joint_noise"] for w in ws]),
-            "rand": {k: np.concatenate([w["rand"][k] for w in ws]) for k in ws[0]["rand"]},
-        }
-        n = len(biases)
-        p = {k: np.broadcast_to(np.asarray(v), (n,) + np.shape(v)) for k, v in pol.params.items()}
-        return pol, eps.run(p, worlds, 1000)
+        specs = [_imu_bias(p, r) for p, r in biases]
+        return pol, _run(robot_of(pol), pol.params, specs, "0:20", 10.0)
 
     pol, out = walk("digit_calibrated")
     assert pol.controller.level_start == 1.0 and pol.controller.stand_time > 0.0

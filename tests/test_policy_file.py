@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import os
 
 import numpy as np
 import pytest
@@ -147,6 +148,27 @@ def test_version_1_file_loads_with_the_default_controller(saved):
 def test_bad_controller_sections_are_refused(saved, mutation, message):
     _, path, _ = saved
     _mutate(path, mutation)
+    with pytest.raises(PolicyFileError, match=message) as e:
+        load_policy(path)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "constants, message",
+    [
+        ({"level_start": 2.0}, r"level_start=2.0 is out of range: 0 \(off\) or 1 \(on\)"),
+        ({"stand_time": -1.0}, r"stand_time=-1.0 is out of range: in \[0, 10\] s"),
+        ({"max_imu_bias": 1.0}, "max_imu_bias=1.0 is out of range"),
+    ],
+)
+def test_digit_calibration_constants_out_of_range_are_refused(tmp_path, constants, message):
+    src = os.path.join(os.path.dirname(__file__), "..", "policies", "digit_calibrated.json")
+    with open(src) as f:
+        d = json.load(f)
+    d["controller"].update(constants)
+    path = str(tmp_path / "bad.json")
+    with open(path, "w") as f:
+        json.dump(d, f)
     with pytest.raises(PolicyFileError, match=message) as e:
         load_policy(path)
     assert "\n" not in str(e.value)

@@ -46,6 +46,18 @@ class Controller:
         """Raise ValueError (one line naming the constant, its value and what is allowed)
         for constants outside their meaningful range; the base class checks nothing."""
 
+    #: what a 0/1 switch allows (`check_ranges`)
+    SWITCH = "0 (off) or 1 (on)"
+
+    def check_ranges(self, ranges: dict) -> None:
+        """ValueError (one line) for the first constant outside its range: ranges maps a
+        field name to (low, high, what is allowed); a switch (allowed == SWITCH) must be
+        exactly 0 or 1."""
+        for name, (lo, hi, allowed) in ranges.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi or (allowed == self.SWITCH and v not in (0.0, 1.0)):
+                raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
+
     def joint_targets(self, action, phase, s):
         raise NotImplementedError
 

@@ -139,15 +139,12 @@ class DigitController(Controller):
     def check(self) -> None:
         """The calibration's constants in range (ValueError, one line, otherwise)."""
         ranges = {
-            "level_start": (0.0, 1.0, "0 (off) or 1 (on)"),
+            "level_start": (0.0, 1.0, self.SWITCH),
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
         }
-        for name, (lo, hi, allowed) in ranges.items():
-            v = getattr(self, name)
-            if not lo <= v <= hi or (name == "level_start" and v not in (0.0, 1.0)):
-                raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
+        self.check_ranges(ranges)
 
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU roll and pitch with the estimated bias removed, and the estimates

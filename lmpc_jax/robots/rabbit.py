@@ -144,7 +144,7 @@ class RabbitController(Controller):
     def check(self) -> None:
         """The calibration's constants in range (ValueError, one line, otherwise)."""
         ranges = {
-            "level_start": (0.0, 1.0, "0 (off) or 1 (on)"),
+            "level_start": (0.0, 1.0, self.SWITCH),
             "pitch_bias_gain": (0.0, 1.0, "in [0, 1] (rad/s)/(m/s)"),
             "speed_filter": (0.0, 1.0, "in [0, 1]"),
             "pitch_bias_delay": (0.0, 60.0, "in [0, 60] s"),
@@ -154,10 +154,7 @@ class RabbitController(Controller):
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
         }
-        for name, (lo, hi, allowed) in ranges.items():
-            v = getattr(self, name)
-            if not lo <= v <= hi or (name == "level_start" and v not in (0.0, 1.0)):
-                raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
+        self.check_ranges(ranges)
 
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU pitch with the estimated offset removed, and the estimates updated.
