@@ -132,6 +132,15 @@ class LmpcEnv:
         line, s = sensors.measure(s, info["rand"], step, info["lines"]["contact"])
         return {**info, "lines": {**info["lines"], "contact": line}, "s": s}, s
 
+    def _calibrate(self, info, ctrl, s):
+        """The controller's online calibration (`Controller.calibrate`), first in every
+        control step as in `control.control_step`: (info with the corrected reading kept
+        for the step's actuation, ctrl, corrected s); unchanged without one."""
+        if not self.robot.controller.calibrates:
+            return info, ctrl, s
+        ctrl, s = self.robot.controller.calibrate(ctrl, s, self.dt)
+        return {**info, "s": s}, ctrl, s
+
     def _model_of(self, rand, scale):
         """The MJX model of a control step: the episode's model parameters (randomised
         world) and the actuators' kp and kd scaled by `scale` (nu,) and motor strength."""
@@ -203,6 +212,7 @@ class LmpcEnv:
                 "targets": sensors.delay_line(qpos[self.model.nq - nu :], n_lat, jnp),
             }
         info, s = self._sense(d, info, 0)
+        info, ctrl, s = self._calibrate(info, ctrl, s)
         ctrl, obs = control.perceive(robot, ctrl, s, self.dt)
         info["ctrl"] = ctrl
         zero = jnp.zeros(())
@@ -222,8 +232,9 @@ class LmpcEnv:
         track = info["track"]
         rand = info.get("rand")
         # the reading at the end of the last step (a randomised world keeps it: its noise
-        # and delays belong to that instant); the nominal world reads the same state again
-        s = self._sensors(d0, track) if rand is None else info["s"]
+        # and delays belong to that instant, and so does a calibrating controller: its
+        # corrected reading); the nominal world reads the same state again
+        s = info["s"] if "s" in info else self._sensors(d0, track)
         model = self._model_of(rand, control.gain_scale(robot, info["ctrl"], s))
         targets, ctrl = control.actuate(robot, action, info["ctrl"], s, self.dt)
         if rand is not None:  # control latency: the targets of `latency` steps ago act
@@ -240,6 +251,7 @@ class LmpcEnv:
 
         d, _ = jax.lax.scan(substep, d, None, length=robot.n_substeps)
         info, s = self._sense(d, info, info["ctrl_steps"] + 1)
+        info, ctrl, s = self._calibrate(info, ctrl, s)
         ctrl, obs = control.perceive(robot, ctrl, s, self.dt)
         pose0 = robot.torso_pose(d0.qpos, d0.qvel)
         pose = robot.torso_pose(d.qpos, d.qvel)

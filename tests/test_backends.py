@@ -48,6 +48,26 @@ def test_cpu_and_mjx_rollouts_agree(batch):
     np.testing.assert_array_equal(np.asarray(j["steps"]), c["steps"])
 
 
+def test_a_calibrating_controller_runs_alike_in_both_backends(batch):
+    """The controller's online calibration (Rabbit's stand before the walk, the bias
+    reading and the speed integrator) runs in the MJX step as in MuJoCo C's control_step:
+    the same falls, distances within 3 % (a stand of 0.5 s: without the calibration in
+    MJX the robot would walk at once, about 0.3 m further in 3 s)."""
+    import dataclasses
+
+    pb, worlds = batch
+    c = dataclasses.replace(
+        ROBOT.controller, level_start=1.0, pitch_bias_gain=0.01, stand_time=0.5, stand_shift=0.034
+    )
+    robot = dataclasses.replace(ROBOT, controller=c)
+    j = jax.jit(lambda a, b: mjx_episode.batched(LmpcEnv.create(robot), a, b, 300))(pb, worlds)
+    cpu = Episodes(robot).run(*jax.device_get((pb, worlds)), 300)
+    plain = _cpu(pb, worlds, 300)
+    np.testing.assert_array_equal(np.asarray(j["fell"]), cpu["fell"])
+    np.testing.assert_allclose(np.asarray(j["distance"]), cpu["distance"], rtol=0.03, atol=0.02)
+    assert np.all(plain["distance"] - cpu["distance"] > 0.15)  # the stand: it is there
+
+
 def test_cpu_backend_iteration_updates_m():
     from lmpc_jax.train import TrainConfig, make_iteration, seed_state
 

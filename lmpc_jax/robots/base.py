@@ -37,6 +37,11 @@ class Controller:
 
     actuator_gain_scale = None
 
+    @property
+    def calibrates(self) -> bool:
+        """Whether `calibrate` changes anything (an online calibration is on)."""
+        return False
+
     def calibrate(self, ctrl_state, s, dt: float):
         """(ctrl_state, s) with the sensors corrected by the controller's own estimates;
         the base class corrects nothing. dt: control period (s)."""

@@ -146,6 +146,10 @@ class DigitController(Controller):
         }
         self.check_ranges(ranges)
 
+    @property
+    def calibrates(self) -> bool:
+        return self.level_start != 0.0
+
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU roll and pitch with the estimated bias removed, and the estimates
         updated (level_start = 1; off, no change, otherwise).
@@ -158,7 +162,7 @@ class DigitController(Controller):
         (`imu_calibration.stand_mean`); within +-max_imu_bias. The estimates are
         ctrl_state["roll_offset"] / ["pitch_offset"] (rad). dt: control period (s).
         """
-        if self.level_start == 0.0:
+        if not self.calibrates:
             return ctrl_state, s
         xp = namespace(s["pitch"], s["q"], ctrl_state["pitch_offset"])
         q = s["q"]

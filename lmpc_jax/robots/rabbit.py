@@ -156,6 +156,10 @@ class RabbitController(Controller):
         }
         self.check_ranges(ranges)
 
+    @property
+    def calibrates(self) -> bool:
+        return self.pitch_bias_gain != 0.0 or self.level_start != 0.0
+
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU pitch with the estimated offset removed, and the estimates updated.
 
@@ -176,7 +180,7 @@ class RabbitController(Controller):
         The offset stays within +-max_pitch_bias. Off (no change) when level_start and
         pitch_bias_gain are both 0. dt: control period (s).
         """
-        if self.pitch_bias_gain == 0.0 and self.level_start == 0.0:
+        if not self.calibrates:
             return ctrl_state, s
         xp = namespace(s["pitch"], ctrl_state["pitch_offset"], s["q"])
         clock = ctrl_state["clock"]
