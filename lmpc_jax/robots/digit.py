@@ -31,6 +31,7 @@ from lmpc_jax.robots.base import (
 from lmpc_jax.robots.digit_controller import (  # noqa: F401
     GAIT,
     N_PER_LEG,
+    START_STEP,
     DigitController,
     stand_joints,
 )
@@ -123,7 +124,7 @@ def torso_pose(qpos, qvel):
     }
 
 
-def initial_qpos(x, z_ground, slope, step_length=0.1):
+def initial_qpos(x, z_ground, slope, step_length=START_STEP):
     """Standing upright at phase 0 (left foot ahead) with both feet flat on the plane of the
     given slope through the ground under the pelvis."""
     xp = namespace(x, z_ground, slope)
