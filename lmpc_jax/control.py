@@ -41,10 +41,18 @@ def initial_state(n_legs: int, xp=None):
     }
 
 
-def gain_scale(robot, ctrl_state, s):
-    """Factor (nu,) on the actuators' kp and kd for the coming control step, or None."""
+def gain_scale(robot, ctrl_state, s, dt: float | None = None):
+    """Factor (nu,) on the actuators' kp and kd for the coming control step, or None.
+
+    It is taken at the phase the step actuates: after the controller's calibration
+    (`Controller.calibrate`, which holds the phase while the robot stands), as in
+    `control_step`. dt: the control period (s): ctrl_state is the state before the step
+    (the MuJoCo C episode, the C controller) and the calibration is run on it first;
+    None: ctrl_state is already calibrated (the MJX environment keeps it so)."""
     if robot.actuator_gain_scale is None:
         return None
+    if dt is not None and robot.controller.calibrates:
+        ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
     return robot.actuator_gain_scale(ctrl_state["phase"], s)
 
 

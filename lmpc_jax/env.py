@@ -235,6 +235,7 @@ class LmpcEnv:
         # and delays belong to that instant, and so does a calibrating controller: its
         # corrected reading); the nominal world reads the same state again
         s = info["s"] if "s" in info else self._sensors(d0, track)
+        # (info["ctrl"] is already calibrated: the gains of the phase this step actuates)
         model = self._model_of(rand, control.gain_scale(robot, info["ctrl"], s))
         targets, ctrl = control.actuate(robot, action, info["ctrl"], s, self.dt)
         if rand is not None:  # control latency: the targets of `latency` steps ago act

@@ -75,7 +75,7 @@ def _compare(robot, ctrl, params, n, seed=1, atol=1e-9, clocks=None):
     if clocks is not None:
         st["clock"] = np.where(rng.uniform(size=n) < 0.25, 0.0, rng.uniform(0, clocks, n))
     tn, sn, on, an = control.control_step(robot, params, st, s, ctrl.dt)
-    gn = control.gain_scale(robot, st, s)
+    gn = control.gain_scale(robot, st, s, ctrl.dt)
     tc, sc, oc, ac, gc = ctrl.step_with_gains(robot, params, st, s, ctrl.dt)
     np.testing.assert_allclose(oc, on, atol=atol, rtol=0)
     np.testing.assert_allclose(ac, an, atol=atol, rtol=0)

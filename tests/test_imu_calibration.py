@@ -285,6 +285,31 @@ def test_digit_numpy_and_jax_calibration_agree():
             assert bool(s_n["standing"]) == (float(st["clock"]) < 0.6)
 
 
+def test_the_gains_follow_the_phase_the_step_actuates_while_standing():
+    """Digit's ankle gains drop around touchdown (leg phase in [1 - before, 1) or [0,
+    after)). While it stands the calibration holds the phase at 0: the gains of a step
+    are those of phase 0, whatever phase the state carried in (the MJX environment keeps
+    the calibrated state, the MuJoCo C episode and the C controller the one before)."""
+    robot = _digit_calibrating(DIGIT, passive_after=0.01)
+    s = robot.sensors(
+        DIGIT.initial_qpos(np.asarray(0.0), np.asarray(0.0), np.asarray(0.0)),
+        np.zeros(18),
+        np.ones(2, bool),
+    )
+    before = {**control.initial_state(2, xp=np), "clock": np.asarray(0.3)}
+    before["phase"] = np.asarray(0.3)  # mid-stance: stiff ankles, were it walking
+    calibrated, _ = robot.controller.calibrate(before, s, 0.01)
+    assert float(calibrated["phase"]) == 0.0
+    passive = control.gain_scale(robot, calibrated, s)
+    assert passive[4] == robot.controller.passive_ankle_gain  # the left ankle, phase 0
+    np.testing.assert_array_equal(control.gain_scale(robot, before, s, 0.01), passive)
+    assert np.all(control.gain_scale(robot, before, s) == 1.0)  # phase 0.3 itself
+    walking = {**before, "clock": np.asarray(5.0)}  # after the stand: the phase runs
+    np.testing.assert_array_equal(
+        control.gain_scale(robot, walking, s, 0.01), control.gain_scale(robot, walking, s)
+    )
+
+
 def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
     """Digit stands 0.6 s in its start pose (soles flat on level ground) and reads the IMU's
     roll and pitch bias from its soles to 0.1 deg (the first-step reading is off by more

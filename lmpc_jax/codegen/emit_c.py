@@ -386,7 +386,7 @@ def trace(robot, lay: Layout, dt: float):
     st = _sym_dict("st", lay.state)
     p = _sym_dict("p", lay.policy)
     nu = len(robot.joint_names)
-    scale = control.gain_scale(robot, st, s)
+    scale = control.gain_scale(robot, st, s, dt)
     scale = np.ones(nu) if scale is None else np.broadcast_to(sy.as_sym_array(scale), (nu,))
     targets, new, obs, action = control.control_step(robot, p, st, s, dt)
     good, _ = faults.check(s, 0, sy.XP)

@@ -299,7 +299,7 @@ class Episodes:
             elif with_gains is not None:  # the C controller: targets and gains in one call
                 targets, ctrl_next, obs, action, scale = with_gains(robot, p, ctrl, s, self.dt)
             else:
-                scale = control.gain_scale(robot, ctrl, s) if scaled else None
+                scale = control.gain_scale(robot, ctrl, s, self.dt) if scaled else None
                 targets, ctrl_next, obs, action = step_fn(robot, p, ctrl, s, self.dt)
             if scaled:
                 scale = np.ones((R, self.nu)) if scale is None else scale
