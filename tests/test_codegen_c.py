@@ -109,7 +109,13 @@ def test_digit_control_step_matches_numpy(c_digit):
     [
         (
             RABBIT,
-            {"level_start": 1.0, "pitch_bias_gain": 0.02, "stand_time": 0.5, "stand_shift": 0.03},
+            {
+                "level_start": 1.0,
+                "pitch_bias_gain": 0.02,
+                "stand_time": 0.5,
+                "stand_shift": 0.03,
+                "swing_lift": 0.015,
+            },
         ),
         (DIGIT, {"level_start": 1.0, "stand_time": 0.5, "stand_shift": 0.01}),
     ],
@@ -117,7 +123,8 @@ def test_digit_control_step_matches_numpy(c_digit):
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator) in the generated C: numpy's step on random states standing and walking."""
+    integrator; Rabbit with a swing lift) in the generated C: numpy's step on random states
+    standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)
     )

@@ -100,3 +100,27 @@ def test_support_estimate_from_two_contacts():
     # no new double support: the estimate is kept
     cs2 = {**new, "support_pitch": np.asarray(0.05)}
     assert np.isclose(ROBOT.support_update(cs2, s, None)["support_pitch"], 0.05)
+
+
+def test_swing_lift_raises_the_swing_foot_by_that_much_and_only_in_swing():
+    """RabbitController.swing_lift adds to the ellipse's peak swing-foot lift h_sf: at the
+    swing's middle (leg phase 0.75) the foot target, by forward kinematics of the joint
+    targets, is swing_lift higher; in stance (0.25) it does not move."""
+    import dataclasses
+
+    from lmpc_jax import kinematics
+    from lmpc_jax.robots import rabbit
+
+    s = {"pitch": np.asarray(0.0), "pitch_rate": np.asarray(0.0), "q": np.zeros(4)}
+    action = np.asarray([0.2, 0.0, 0.0])
+
+    def foot_z(lift, phase):
+        c = dataclasses.replace(ROBOT.controller, swing_lift=lift)
+        q = c.joint_targets(action, np.asarray(phase), s)
+        _, z = kinematics.fk_2r(q[0::2], q[1::2], rabbit.THIGH, rabbit.SHIN)
+        return z[0]  # the left leg: phase 0.75 is its mid-swing
+
+    base = foot_z(0.0, 0.75)
+    np.testing.assert_allclose(base, -rabbit.GAIT.hip_height + rabbit.GAIT.swing_height, atol=1e-9)
+    np.testing.assert_allclose(foot_z(0.02, 0.75) - base, 0.02, atol=1e-9)
+    np.testing.assert_allclose(foot_z(0.02, 0.25), foot_z(0.0, 0.25), atol=1e-12)

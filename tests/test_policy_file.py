@@ -143,6 +143,10 @@ def test_version_1_file_loads_with_the_default_controller(saved):
         (lambda d: d["controller"].update(level_start=0.5), "level_start=0.5 is out of range"),
         (lambda d: d["controller"].update(speed_filter=1.5), "speed_filter=1.5 is out of range"),
         (lambda d: d["controller"].update(max_pitch_bias=1.0), "max_pitch_bias=1.0 is out of"),
+        (
+            lambda d: d["controller"].update(swing_lift=0.5),
+            r"swing_lift=0.5 is out of range: in \[-0.05, 0.1\] m",
+        ),
     ],
 )
 def test_bad_controller_sections_are_refused(saved, mutation, message):

@@ -46,12 +46,13 @@ def observe(s, ctrl_state):
     return xp.stack([s["pitch"], s["pitch_rate"], ctrl_state["support_pitch"]], axis=-1)
 
 
-def foot_targets(action, phase):
-    """Foot targets (x, z) of both legs in the gravity-aligned hip frame, (..., 2) each."""
+def foot_targets(action, phase, swing_height: float = GAIT.swing_height):
+    """Foot targets (x, z) of both legs in the gravity-aligned hip frame, (..., 2) each.
+    swing_height: the ellipse's peak swing-foot lift h_sf (m)."""
     xp = namespace(action, phase)
     phases = gait.leg_phases(phase, 2)
     step_length = action[..., 0:1]
-    x, z = gait.ellipse(phases, step_length, GAIT.hip_height, GAIT.swing_height)
+    x, z = gait.ellipse(phases, step_length, GAIT.hip_height, swing_height)
     xb, _, zb = gait.transform(x, z, xp.zeros_like(x), action[..., 1:2], 0.0, action[..., 2:3])
     return xb, zb
 
@@ -113,6 +114,11 @@ class RabbitController(Controller):
     #: front foot (5 cm), and a stand with the feet under the hip tips forward over it
     #: within a second; with the feet 3.4 cm ahead it stands (measured)
     stand_shift: float = 0.0
+    #: added to the gait's peak swing-foot lift h_sf (GAIT.swing_height, 0.08 m) (m): more
+    #: clearance where an incline starts after a decline or a flat, where the swing foot
+    #: otherwise strikes the rising ground early (falls cluster there). 0 = the paper's
+    #: ellipse
+    swing_lift: float = 0.0
 
     def joint_targets(self, action, phase, s):
         """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
@@ -124,7 +130,7 @@ class RabbitController(Controller):
         kinematics.
         """
         xp = namespace(action, phase, s["pitch"])
-        xb, zb = foot_targets(action, phase)
+        xb, zb = foot_targets(action, phase, GAIT.swing_height + self.swing_lift)
         if "ctrl" in s:
             zb = zb + self.slope_follow * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
         lean = self.level_fraction * s["pitch"][..., None]
@@ -153,6 +159,7 @@ class RabbitController(Controller):
             "max_speed": (0.0, 20.0, "in [0, 20] m/s"),
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
+            "swing_lift": (-0.05, 0.1, "in [-0.05, 0.1] m"),
         }
         self.check_ranges(ranges)
 
