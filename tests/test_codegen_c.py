@@ -117,13 +117,13 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "swing_lift": 0.015,
             },
         ),
-        (DIGIT, {"level_start": 1.0, "stand_time": 0.5, "stand_shift": 0.01}),
+        (DIGIT, {"level_start": 1.0, "stand_time": 0.5, "stand_shift": 0.01, "swing_lift": 0.01}),
     ],
     ids=["rabbit", "digit"],
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; Rabbit with a swing lift) in the generated C: numpy's step on random states
+    integrator; with a swing lift) in the generated C: numpy's step on random states
     standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)

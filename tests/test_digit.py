@@ -216,6 +216,18 @@ def _standing_sensors(q_legs, vx=0.0, vy=0.0):
     return {**s, "ctrl": ctrl}
 
 
+def test_swing_lift_raises_the_swing_ankle_by_that_much_and_only_in_swing():
+    """DigitController.swing_lift adds to the ellipse's peak lift: the left ankle's target
+    at mid-swing (phase 0.75) is that much higher, its stance target (0.25) unchanged."""
+    action = np.asarray(ROBOT.nominal_action)
+    lifted = dataclasses.replace(C, swing_lift=0.02)
+    for phase, dz in ((0.75, 0.02), (0.25, 0.0)):
+        _, _, z0 = C.foot_targets(action, np.asarray(phase), 0.0)
+        _, _, z1 = lifted.foot_targets(action, np.asarray(phase), 0.0)
+        assert z1[0] - z0[0] == pytest.approx(dz, abs=1e-12)
+        assert z1[1] == pytest.approx(z0[1] + (0.02 - dz), abs=1e-12)  # the other leg
+
+
 def test_stance_target_blends_the_feet_actual_position():
     """At mid-stance of the left leg (phase 0.25) with an upright torso, the left ankle's
     horizontal target is the ellipse's moved stance_servo of the way to where the ankle

@@ -135,6 +135,10 @@ class DigitController(Controller):
     stand_shift: float = 0.0
     #: largest IMU roll or pitch bias estimated (rad)
     max_imu_bias: float = math.radians(4.0)
+    #: added to the gait's peak swing-foot lift h_sf (GAIT.swing_height, 0.055 m) (m):
+    #: clearance for the swing sole where an incline starts. 0 = the tuned gait's
+    #: ellipse
+    swing_lift: float = 0.0
 
     def check(self) -> None:
         """The calibration's constants in range (ValueError, one line, otherwise)."""
@@ -143,6 +147,7 @@ class DigitController(Controller):
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
+            "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
         }
         self.check_ranges(ranges)
 
@@ -303,7 +308,10 @@ class DigitController(Controller):
         xp = namespace(action, phase)
         phases = gait.leg_phases(phase, 2)
         x, z = gait.ellipse(
-            phases, _per_leg(action, 0), GAIT.hip_height - ANKLE_HEIGHT, GAIT.swing_height
+            phases,
+            _per_leg(action, 0),
+            GAIT.hip_height - ANKLE_HEIGHT,
+            GAIT.swing_height + self.swing_lift,
         )
         xb, yb, zb = gait.transform(
             x, z, _per_leg(action, 1), _per_leg(action, 2), _per_leg(action, 3), _per_leg(action, 4)
