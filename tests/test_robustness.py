@@ -135,6 +135,56 @@ def test_compute_tiny_run_writes_the_json_and_skips_a_missing_policy(tmp_path):
     assert os.path.getsize(tmp_path / "rob.png") > 1000
 
 
+def test_seed_at_path_is_the_seed_with_that_files_controller():
+    """`KEY=seed@PATH`: the untrained seed's gains with PATH's controller constants (its
+    calibration, swing lift, ...), so that a learning check compares like with like."""
+    import numpy as np
+
+    from lmpc_jax import policy
+    from lmpc_jax.policy_file import load_policy
+
+    path = os.path.join(ROOT, "policies", "rabbit_calibrated.json")
+    cfg = rob.RobustnessConfig(policies=("seed", f"seedc=seed@{path}", f"cal={path}"))
+    cfg.validate()
+    (seed, seedc, cal), skipped = rob.load_policies(cfg, log=lambda *a: None)
+    assert not skipped and "untrained seed" in seedc["label"]
+    pol = load_policy(path)
+    assert pol.controller.stand_time == 1.0 and pol.controller.swing_lift > 0.0
+    assert seedc["robot"].controller == pol.controller == cal["robot"].controller
+    assert seed["robot"].controller == get_robot("rabbit").controller != pol.controller
+    for k in ("M", "a0", "mu", "sigma"):
+        np.testing.assert_array_equal(seedc["params"][k], policy.seed_params(seedc["robot"])[k])
+        np.testing.assert_array_equal(seedc["params"][k], seed["params"][k])
+    assert not np.array_equal(seedc["params"]["M"], cal["params"]["M"])
+
+
+@pytest.mark.parametrize(
+    "checks, match",
+    [
+        (("seed",), "expected BASELINE:CANDIDATE"),
+        (("seed:seed",), "two different policy keys"),
+        (("seed:other",), "policy key 'other' is not among --policies"),
+    ],
+)
+def test_bad_learning_checks_are_refused(checks, match):
+    cfg = rob.RobustnessConfig(policies=("seed", f"randomised={SHIPPED}"), checks=checks)
+    with pytest.raises(ValueError, match=match):
+        cfg.validate()
+
+
+def test_several_learning_checks():
+    doc = synthetic_doc()
+    conds = doc["conditions"]
+    got = [
+        rob.learning_check(conds, "hard", *rob.parse_check(c))
+        for c in ("seed:randomised", "randomised:seed")
+    ]
+    assert [c["shows"] for c in got] == [True, False]
+    doc["learning_checks"] = got
+    md = present_rob.markdown(doc)
+    assert all(f"**Learning check:** {c['text']}." in md for c in got)
+
+
 def test_a_policy_of_another_robot_is_refused(tmp_path):
     cfg = rob.RobustnessConfig(robot="digit", policies=(f"x={SHIPPED}",), dry_run=True)
     with pytest.raises(ValueError, match="not 'digit'"):

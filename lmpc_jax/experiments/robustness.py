@@ -64,6 +64,8 @@ from lmpc_jax.robots import ROBOTS
 DEFAULT_PRESETS = ("moderate", "hard")
 #: the learning check: under this preset, candidate's interval strictly above baseline's
 CHECK_PRESET, CHECK_BASELINE, CHECK_CANDIDATE = "hard", "seed", "randomised"
+#: a --policies path "seed@PATH": the untrained seed with PATH's controller constants
+SEED_AT = "seed@"
 #: per-episode summary keys kept in the JSON (`stats.summarize`)
 KEEP = ("episodes", "success_rate", "success_ci95", "falls", "mean_distance_m")
 KEEP += ("distance_std_m", "time_s", "max_abs_pitch_deg", "max_abs_roll_deg")
@@ -85,7 +87,9 @@ class RobustnessConfig:
     backend: str = "mujoco"
     """mujoco (MuJoCo C batches) or mjx (vmapped)"""
     policies: tuple[str, ...] | None = None
-    """policies: 'seed', KEY=PATH or PATH; None: seed,
+    """policies: 'seed', KEY=PATH, PATH or KEY=seed@PATH (the untrained seed's gains with
+    PATH's controller constants: the learning check for a policy whose controller differs
+    from the default); None: seed,
     nominal=policies/<robot>_slopes_nominal.json, randomised=policies/<robot>_slopes.json
     (missing files are skipped)"""
     tracks: str = DEFAULT_TRACKS
@@ -96,6 +100,9 @@ class RobustnessConfig:
     """FACTOR=V1,V2,...: replaces a factor's values (repeatable)"""
     presets: tuple[str, ...] = DEFAULT_PRESETS
     """randomisation presets (or spec files) evaluated on the random tracks"""
+    checks: tuple[str, ...] | None = None
+    """learning checks BASELINE:CANDIDATE (keys of --policies): under the hard preset, does
+    the candidate's 95 % interval lie strictly above the baseline's? None: seed:randomised"""
     allow_tuning_seed: bool = False
     """accept a TRAIN/TUNE seed (the results are then in-sample, and say so)"""
     dry_run: bool = False
@@ -120,8 +127,15 @@ class RobustnessConfig:
         stats.parse_random_tracks(self.tracks)
         for p in self.presets:
             load(p)
-        for p in self.policies or ():
-            parse_policy(p)
+        keys = [parse_policy(p)[0] for p in self.policies or ()]
+        for c in self.checks or ():
+            base, cand = parse_check(c)
+            for k in (base, cand):
+                if self.policies is not None and k not in keys:
+                    raise ValueError(
+                        f"--checks {c!r}: policy key {k!r} is not among --policies "
+                        f"({', '.join(keys)})"
+                    )
         factors(robot, self)
         grids(robot, self)
 
@@ -140,6 +154,17 @@ def parse_policy(arg: str) -> tuple[str, str | None]:
     return key.strip(), (None if path.strip() == "seed" else path.strip())
 
 
+def parse_check(arg: str) -> tuple[str, str]:
+    """(baseline, candidate) of a --checks entry BASELINE:CANDIDATE (policy keys)."""
+    base, sep, cand = str(arg).strip().partition(":")
+    if not sep or not base.strip() or not cand.strip() or base.strip() == cand.strip():
+        raise ValueError(
+            f"--checks {arg!r}: expected BASELINE:CANDIDATE, two different policy keys "
+            "(e.g. seed:randomised)"
+        )
+    return base.strip(), cand.strip()
+
+
 def default_policies(robot_name: str) -> list[dict]:
     p = os.path.join("policies", f"{robot_name}_slopes")
     return [
@@ -155,7 +180,10 @@ def policy_entries(cfg: RobustnessConfig) -> list[dict]:
     out = []
     for arg in cfg.policies:
         key, path = parse_policy(arg)
-        out.append({"key": key, "label": "untrained seed" if path is None else key, "path": path})
+        label = "untrained seed" if path is None else key
+        if path is not None and path.startswith(SEED_AT):
+            label = f"untrained seed, {os.path.basename(path[len(SEED_AT) :])}'s controller"
+        out.append({"key": key, "label": label, "path": path})
     keys = [e["key"] for e in out]
     if len(set(keys)) != len(keys):
         raise ValueError(f"--policies: keys must be unique, got {keys}")
@@ -174,13 +202,18 @@ def load_policies(cfg: RobustnessConfig, log=print):
         if e["path"] is None:
             robot = get_robot(cfg.robot)
             loaded.append({**e, "robot": robot, "params": policy.seed_params(robot)})
-        elif not os.path.isfile(e["path"]):
+            continue
+        seed = e["path"].startswith(SEED_AT)
+        path = e["path"][len(SEED_AT) :] if seed else e["path"]
+        if not os.path.isfile(path):
             skipped.append({**e, "reason": "not found"})
-        else:
-            pol = load_policy(e["path"])
-            if pol.robot != get_robot(cfg.robot).name:
-                raise ValueError(f"policy {e['path']!r} is for {pol.robot!r}, not {cfg.robot!r}")
-            loaded.append({**e, "robot": robot_of(pol), "params": pol.params})
+            continue
+        pol = load_policy(path)
+        if pol.robot != get_robot(cfg.robot).name:
+            raise ValueError(f"policy {path!r} is for {pol.robot!r}, not {cfg.robot!r}")
+        robot = robot_of(pol)
+        params = policy.seed_params(robot) if seed else pol.params
+        loaded.append({**e, "robot": robot, "params": params})
     if skipped:
         log(
             "skipped (missing): "
@@ -287,8 +320,10 @@ def run(cfg: RobustnessConfig, log=print) -> dict | None:
             f"  {cond['label']}: {line}  [{done}/{total} episodes, {el:.0f} s, "
             f"about {el / done * (total - done) / 60:.1f} min left]"
         )
-    check = learning_check(pl["conditions"])
-    log(check["text"])
+    pairs = cfg.checks if cfg.checks is not None else (f"{CHECK_BASELINE}:{CHECK_CANDIDATE}",)
+    checks = [learning_check(pl["conditions"], CHECK_PRESET, *parse_check(c)) for c in pairs]
+    for check in checks:
+        log(check["text"])
     out = cfg.out or os.path.join("results", f"robustness_{robot.name}")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     doc = {
@@ -305,7 +340,8 @@ def run(cfg: RobustnessConfig, log=print) -> dict | None:
         "policies": [{k: p[k] for k in ("key", "label", "path")} for p in pols],
         "skipped_policies": skipped,
         **pl,
-        "learning_check": check,
+        "learning_check": checks[0] if checks else learning_check([]),
+        "learning_checks": checks,
         "episodes_run": done,
         "wall_s": round(time.time() - t0, 1),
     }

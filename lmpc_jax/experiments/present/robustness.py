@@ -50,7 +50,9 @@ def markdown(doc: dict) -> str:
             + ", ".join(f"`{s['key']}` (`{s['path']}`)" for s in doc["skipped_policies"])
             + "."
         )
-    lines += ["", f"**Learning check:** {doc['learning_check']['text']}.", ""]
+    lines.append("")
+    for check in doc.get("learning_checks") or [doc["learning_check"]]:
+        lines += [f"**Learning check:** {check['text']}.", ""]
     lines.append("| condition | " + " | ".join(p["label"] for p in pols) + " |")
     lines.append("|---" * (len(pols) + 1) + "|")
     for c in doc["conditions"]:
