@@ -1,6 +1,7 @@
 """Behaviour kept across refactors: `lmpc evaluate --json` of every shipped policy on the
 README's tracks, in both backends, equals what the revision before the world/episode
-restructuring printed (tests/data/golden_evaluate.json, recorded by
+restructuring printed (MJX, float32 compiled per CPU: the same outcomes, metrics to
+float32 rounding) (tests/data/golden_evaluate.json, recorded by
 tests/data/record_golden.py on a clean checkout of that revision)."""
 
 import json
@@ -51,6 +52,17 @@ def _mjx_param(c):
     return pytest.param(c, id=f"{c['policy']}:{c['track']}", marks=() if fast else pytest.mark.slow)
 
 
+#: MJX runs in float32, and XLA compiles it for the CPU it runs on (vector width, fused
+#: multiply-adds): the same code gives the same outcome (fall, time) on every CPU but its
+#: continuous metrics agree only to float32 rounding amplified over a 20 s walk (seen:
+#: revision 0ff4989, which matched every case exactly on the machine of its CI run, gives
+#: 13.6246 m instead of 13.6275 m for rabbit_slopes on 0:2,13:4,0:3,-13:4,0:3 on an
+#: AVX-512 AMD EPYC, 2e-4 of it; every other case stays bit for bit there). Outcomes
+#: stay exact, distances and speeds within MJX_REL, torso peaks within MJX_DEG; the
+#: float64 MuJoCo C cases above stay exact.
+MJX_REL, MJX_DEG = 1e-3, 0.05
+
+
 @pytest.mark.parametrize("case", [_mjx_param(c) for c in _cases("mjx")])
 def test_mjx_evaluations_are_unchanged(case):
     # one scenario per compiled episode, exactly as `lmpc evaluate --backend mjx` runs it
@@ -58,4 +70,11 @@ def test_mjx_evaluations_are_unchanged(case):
     robot, params = _load(case["policy"])
     pushes = tuple(parse_push(p) for p in case["pushes"])
     got = evaluate(robot, params, case["track"], case["seconds"], "mjx", pushes, case["seed"])
-    assert got == case["result"]
+    want = case["result"]
+    assert set(got) == set(want)
+    for key in ("robot", "backend", "fell", "time_s"):
+        assert got[key] == want[key], key
+    for key in ("distance_m", "mean_speed_mps"):
+        assert got[key] == pytest.approx(want[key], rel=MJX_REL, abs=1e-3), key
+    for key in ("max_abs_pitch_deg", "max_abs_roll_deg"):
+        assert got[key] == pytest.approx(want[key], abs=MJX_DEG), key
