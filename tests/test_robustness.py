@@ -172,6 +172,13 @@ def test_bad_learning_checks_are_refused(checks, match):
         cfg.validate()
 
 
+def test_a_learning_check_of_a_default_policy_key_that_does_not_exist_is_refused():
+    cfg = rob.RobustnessConfig(checks=("seed:calibrated",))  # defaults: seed, nominal, randomised
+    with pytest.raises(ValueError, match="policy key 'calibrated' is not among --policies"):
+        cfg.validate()
+    rob.RobustnessConfig(checks=("nominal:randomised",)).validate()
+
+
 def test_several_learning_checks():
     doc = synthetic_doc()
     conds = doc["conditions"]

@@ -127,11 +127,11 @@ class RobustnessConfig:
         stats.parse_random_tracks(self.tracks)
         for p in self.presets:
             load(p)
-        keys = [parse_policy(p)[0] for p in self.policies or ()]
+        keys = [e["key"] for e in policy_entries(self)]
         for c in self.checks or ():
             base, cand = parse_check(c)
             for k in (base, cand):
-                if self.policies is not None and k not in keys:
+                if k not in keys:
                     raise ValueError(
                         f"--checks {c!r}: policy key {k!r} is not among --policies "
                         f"({', '.join(keys)})"
@@ -152,6 +152,14 @@ def parse_policy(arg: str) -> tuple[str, str | None]:
     if not key or not path:
         raise ValueError(f"--policies {arg!r}: expected seed, KEY=PATH or PATH")
     return key.strip(), (None if path.strip() == "seed" else path.strip())
+
+
+def seed_at(path: str) -> tuple[bool, str]:
+    """(seeded, file) of a --policies path: "seed@FILE" is the untrained seed with FILE's
+    controller constants (seeded True), any other path the file itself."""
+    if path.startswith(SEED_AT):
+        return True, path[len(SEED_AT) :]
+    return False, path
 
 
 def parse_check(arg: str) -> tuple[str, str]:
@@ -181,8 +189,10 @@ def policy_entries(cfg: RobustnessConfig) -> list[dict]:
     for arg in cfg.policies:
         key, path = parse_policy(arg)
         label = "untrained seed" if path is None else key
-        if path is not None and path.startswith(SEED_AT):
-            label = f"untrained seed, {os.path.basename(path[len(SEED_AT) :])}'s controller"
+        if path is not None:
+            seeded, file = seed_at(path)
+            if seeded:
+                label = f"untrained seed, {os.path.basename(file)}'s controller"
         out.append({"key": key, "label": label, "path": path})
     keys = [e["key"] for e in out]
     if len(set(keys)) != len(keys):
@@ -203,8 +213,7 @@ def load_policies(cfg: RobustnessConfig, log=print):
             robot = get_robot(cfg.robot)
             loaded.append({**e, "robot": robot, "params": policy.seed_params(robot)})
             continue
-        seed = e["path"].startswith(SEED_AT)
-        path = e["path"][len(SEED_AT) :] if seed else e["path"]
+        seed, path = seed_at(e["path"])
         if not os.path.isfile(path):
             skipped.append({**e, "reason": "not found"})
             continue
