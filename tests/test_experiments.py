@@ -595,3 +595,21 @@ def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
     assert "MuJoCo C, C controller: 4 s" in acceptance.markdown(rows["c"], 4.0)
     with pytest.raises(ValueError, match="--controller 'fortran' is not allowed"):
         dataclasses.replace(base, controller="fortran").validate()
+
+
+def test_push_and_slope_experiments_walk_with_the_files_controller_constants():
+    """The push-recovery and slope-sweep experiments load a policy file's controller
+    section with its gains: a calibrating policy (rabbit_calibrated: a stand before the
+    walk, a higher swing) keeps its constants; the seed (no file) and files with the
+    default constants get the registered robot."""
+    from lmpc_jax.experiments._common import load_policy_or_seed
+
+    path = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_calibrated.json")
+    pol = load_policy(path)
+    robot, params, _ = load_policy_or_seed("rabbit", path)
+    assert robot.controller == pol.controller
+    assert robot.controller.stand_time == 1.0 and robot.controller.swing_lift > 0.0
+    np.testing.assert_array_equal(params["M"], pol.params["M"])
+    slopes = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_slopes.json")
+    robot, _, _ = load_policy_or_seed("rabbit", slopes)
+    assert robot is get_robot("rabbit")

@@ -21,9 +21,10 @@ def is_planar(robot) -> bool:
 
 def load_policy_or_seed(robot_name: str, path: str | None = None):
     """(robot, params, label): the policy file, policies/<robot>_slopes.json by default, or
-    the robot's seed when no path is given and that file does not exist."""
+    the robot's seed when no path is given and that file does not exist. The robot carries
+    the file's controller constants (`policy_file.robot_of`)."""
     from lmpc_jax import policy
-    from lmpc_jax.policy_file import load_policy
+    from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.robots import get_robot
 
     robot = get_robot(robot_name)
@@ -35,4 +36,4 @@ def load_policy_or_seed(robot_name: str, path: str | None = None):
     pol = load_policy(path)
     if pol.robot != robot.name:
         raise ValueError(f"policy {path!r} is for robot {pol.robot!r}, not {robot.name!r}")
-    return robot, pol.params, path
+    return robot_of(pol), pol.params, path
