@@ -117,13 +117,24 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "swing_lift": 0.015,
             },
         ),
-        (DIGIT, {"level_start": 1.0, "stand_time": 0.5, "stand_shift": 0.01, "swing_lift": 0.01}),
+        (
+            DIGIT,
+            {
+                "level_start": 1.0,
+                "stand_time": 0.5,
+                "stand_shift": 0.01,
+                "swing_lift": 0.01,
+                "roll_shear": 0.4,
+                "lateral_placement": 0.1,
+            },
+        ),
     ],
     ids=["rabbit", "digit"],
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; with a swing lift) in the generated C: numpy's step on random states
+    integrator; with a swing lift, and for Digit the cross-slope shear and the lateral
+    foot placement) in the generated C: numpy's step on random states
     standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lmpc_jax import control, policy, terrain, tracks
-from lmpc_jax.robots import digit, get_robot
+from lmpc_jax.robots import digit, digit_kinematics, get_robot
 from lmpc_jax.world import sensors
 
 ROBOT = get_robot("digit")
@@ -226,6 +226,27 @@ def test_swing_lift_raises_the_swing_ankle_by_that_much_and_only_in_swing():
         _, _, z1 = lifted.foot_targets(action, np.asarray(phase), 0.0)
         assert z1[0] - z0[0] == pytest.approx(dz, abs=1e-12)
         assert z1[1] == pytest.approx(z0[1] + (0.02 - dz), abs=1e-12)  # the other leg
+
+
+def test_roll_shear_moves_each_ankle_by_its_lateral_offset_times_tan_roll():
+    """DigitController.roll_shear on a cross-slope of roll beta (+y side higher): each
+    ankle's target height moves by roll_shear x (its y from the torso origin) x tan(beta),
+    the left (+y) one up, the right one down, in stance and in swing; x and y unchanged;
+    no change with beta = 0."""
+    action = np.asarray(ROBOT.nominal_action)
+    sheared = dataclasses.replace(C, roll_shear=0.4)
+    beta = np.radians(10.0)
+    for phase in (0.25, 0.75):
+        x0, y0, z0 = C.foot_targets(action, np.asarray(phase), 0.0, beta)
+        x1, y1, z1 = sheared.foot_targets(action, np.asarray(phase), 0.0, beta)
+        lateral = y0 + np.asarray(digit_kinematics.HIP_Y)
+        assert lateral[0] > 0.05 and lateral[1] < -0.05
+        np.testing.assert_allclose(z1 - z0, 0.4 * lateral * np.tan(beta), atol=1e-12)
+        np.testing.assert_array_equal(x1, x0)
+        np.testing.assert_array_equal(y1, y0)
+        _, _, z_flat = sheared.foot_targets(action, np.asarray(phase), 0.0, 0.0)
+        _, _, z_ref = C.foot_targets(action, np.asarray(phase), 0.0, 0.0)
+        np.testing.assert_array_equal(z_flat, z_ref)
 
 
 def test_stance_target_blends_the_feet_actual_position():

@@ -164,6 +164,7 @@ def test_bad_controller_sections_are_refused(saved, mutation, message):
         ({"stand_time": -1.0}, r"stand_time=-1.0 is out of range: in \[0, 10\] s"),
         ({"max_imu_bias": 1.0}, "max_imu_bias=1.0 is out of range"),
         ({"swing_lift": -0.05}, r"swing_lift=-0.05 is out of range: in \[-0.04, 0.1\] m"),
+        ({"roll_shear": 1.5}, r"roll_shear=1.5 is out of range: in \[0, 1\]"),
     ],
 )
 def test_digit_calibration_constants_out_of_range_are_refused(tmp_path, constants, message):

@@ -13,6 +13,7 @@ from lmpc_jax.robots import imu_calibration
 from lmpc_jax.robots.base import Controller, Gait
 from lmpc_jax.robots.digit_kinematics import (
     ANKLE_HEIGHT,
+    HIP_Y,
     ankle_targets,
     ankles_from_encoders,
     leg_fk,
@@ -139,6 +140,11 @@ class DigitController(Controller):
     #: clearance for the swing sole where an incline starts. 0 = the tuned gait's
     #: ellipse
     swing_lift: float = 0.0
+    #: fraction of the support plane's roll (cross-slope) the ellipses follow: each
+    #: foot's height moves by its lateral distance from the torso origin x tan(roll), so
+    #: the uphill foot is not driven into the ground nor the downhill one left short of it
+    #: (as ellipse_shear does along the slope). 0 = off
+    roll_shear: float = 0.0
 
     def check(self) -> None:
         """The calibration's constants in range (ValueError, one line, otherwise)."""
@@ -148,6 +154,7 @@ class DigitController(Controller):
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
             "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
+            "roll_shear": (0.0, 1.0, "in [0, 1]"),
         }
         self.check_ranges(ranges)
 
@@ -301,10 +308,11 @@ class DigitController(Controller):
             (1.0 - w) * s["foot_roll"] + w * est_roll,
         )
 
-    def foot_targets(self, action, phase, support_pitch=0.0):
+    def foot_targets(self, action, phase, support_pitch=0.0, support_roll=0.0):
         """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame
         (heading of the torso, z up), from the ellipses (tilted by ellipse_tilt * support
-        pitch)."""
+        pitch and sheared along its pitch by ellipse_shear, across its roll by
+        roll_shear)."""
         xp = namespace(action, phase)
         phases = gait.leg_phases(phase, 2)
         x, z = gait.ellipse(
@@ -319,6 +327,8 @@ class DigitController(Controller):
         alpha = xp.asarray(support_pitch)[..., None]
         xb, zb = kinematics.rotate_pitch(xb, zb, -self.ellipse_tilt * alpha)
         zb = zb + self.ellipse_shear * xb * xp.tan(alpha)
+        beta = xp.asarray(support_roll)[..., None]
+        zb = zb + self.roll_shear * (yb + xp.asarray(HIP_Y)) * xp.tan(beta)
         return xb, yb, zb
 
     def joint_targets(self, action, phase, s):
@@ -332,7 +342,7 @@ class DigitController(Controller):
         """
         xp = namespace(action, phase, s["pitch"])
         ctrl = s["ctrl"]
-        x, y, z = self.foot_targets(action, phase, ctrl["support_pitch"])
+        x, y, z = self.foot_targets(action, phase, ctrl["support_pitch"], ctrl["support_roll"])
         w_st = self.stance_weight(phase)
         f = self.swing_level + (self.stance_level - self.swing_level) * w_st
         # the feet's actual positions (joint encoders, FK) in the level frame
