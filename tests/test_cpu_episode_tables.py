@@ -1,6 +1,7 @@
 """The MuJoCo C episode's per-batch shortcuts give the numbers of what they replace, bit for
-bit: `HeightTable` is `terrain.height` (also as the reward's ground), and the C
-controller's own episode loop (`CEpisode`: policy packed once, state kept in the
+bit: `HeightTable` is `terrain.height` (also as the reward's ground), its rows under the
+feet are `PatchTable`'s (shared between the two), a batch without kinks is never near one,
+and the C controller's own episode loop (`CEpisode`: policy packed once, state kept in the
 library's struct) is step_with_gains on the state dicts."""
 
 import numpy as np
@@ -13,7 +14,7 @@ from lmpc_jax.episode.cpu import Episodes
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.robots.digit import DIGIT
 from lmpc_jax.robots.rabbit import RABBIT
-from lmpc_jax.world.contact import HeightTable
+from lmpc_jax.world.contact import HeightTable, PatchTable
 
 
 def _tracks(rng, R):
@@ -39,6 +40,32 @@ def test_height_table_is_terrain_height_bit_for_bit():
             want, got = terrain.height(tr, x), HeightTable(tr).height(x)
         assert got.shape == want.shape and got.dtype == want.dtype
         np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+
+
+@pytest.mark.parametrize("robot", [RABBIT, DIGIT], ids=lambda r: r.name)
+def test_patch_and_height_tables_share_the_feet_rows(robot):
+    """PatchTable.index is HeightTable.index of the same feet (Episodes.run computes it
+    once for both), and poses given it are the poses computing it; tracks without a kink
+    are never near one."""
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        tr = _tracks(rng, 12)
+        x = rng.uniform(-3.0, 8.0, (12, 2))
+        x[:, 1] = tr["x"][np.arange(12), rng.integers(0, 13, 12)]  # on the breakpoints
+        x[0, 0], x[1, 1], x[2, 1] = np.nan, np.inf, -np.inf
+        patches = PatchTable(robot, tr)
+        j = HeightTable(tr).index(x)
+        np.testing.assert_array_equal(patches.index(x), j)
+        with np.errstate(invalid="ignore"):  # (inf - inf at a sole's kink test)
+            got, want = patches.poses(x, None, j), patches.poses(x)
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    flat = terrain.stack_tracks([terrain.parse_track(s) for s in ("0:200", "0:1,0:2")], 3)
+    patches = PatchTable(robot, flat)
+    assert not patches.has_kinks
+    x = np.array([[0.0, np.nan], [np.inf, -np.inf]])
+    np.testing.assert_array_equal(patches.near_kink(x), [False, False])
+    assert PatchTable(robot, _tracks(rng, 4)).has_kinks
 
 
 def _mixed_tracks(rng, R):

@@ -226,7 +226,9 @@ class CEpisode:
     """`CController.step_with_gains` over the steps of a batch of episodes, bit for bit,
     without the dicts: the policy (fixed for the episodes) is packed once and the state
     stays a struct array from step to step; a simulation that is not alive keeps its
-    state, as Episodes.run does with the dicts."""
+    state, as Episodes.run does with the dicts. The sensors go into one struct array
+    made once (the library reads it during the call only); struct arrays are copied as
+    their bytes (numpy's struct copy goes field by field)."""
 
     def __init__(self, c: CController, params, ctrl_state):
         self.c = c
@@ -236,18 +238,27 @@ class CEpisode:
         self.template = dict(ctrl_state)  # the keys (and any the library does not hold)
         self.state = c._pack(c.dtypes["state"], c.layout.state, ctrl_state, self.batch)
         self.next = None
+        self.inputs = np.zeros(self.n, c.dtypes["inputs"])
+        #: (field of self.inputs (n, *shape), sensor key, batch + shape) per input
+        self._fill = [(self.inputs[f.name], f.key, self.batch + f.shape) for f in c.layout.inputs]
+        self._outputs = [(f.name, self.batch + f.shape) for f in c.layout.outputs]
+        self._pointers = (self.policy.ctypes.data, self.inputs.ctypes.data)
 
     def step(self, s):
         """(q_target, obs, action, gain_scale), batch-shaped, of one step on the sensors s
         from the current state; the new state waits for `advance`."""
-        c, n, batch = self.c, self.n, self.batch
-        ins = c._pack(c.dtypes["inputs"], c.layout.inputs, s, batch)
-        st = self.state.copy()  # the library writes the new state over its input
+        c, n = self.c, self.n
+        for field, key, shape in self._fill:  # CController._pack, into the kept array
+            v = np.asarray(s[key])
+            if v.shape != shape:  # (broadcast_to is slow: only where needed)
+                v = np.broadcast_to(v, shape)
+            field[...] = v.reshape(field.shape)
+        st = _copy_struct(self.state)  # the library writes the new state over its input
         out = np.empty(n, c.dtypes["outputs"])
-        pol = self.policy.ctypes.data
-        c.lib.lmpc_step_batch(n, pol, self.stride, ins.ctypes.data, st.ctypes.data, out.ctypes.data)
+        pol, ins = self._pointers
+        c.lib.lmpc_step_batch(n, pol, self.stride, ins, st.ctypes.data, out.ctypes.data)
         self.next = st
-        o = {f.key: out[f.name].reshape(batch + f.shape) for f in c.layout.outputs}
+        o = {name: out[name].reshape(shape) for name, shape in self._outputs}
         return o["q_target"], o["obs"], o["action"], o["gain_scale"]
 
     def ctrl_state(self) -> dict:
@@ -262,10 +273,20 @@ class CEpisode:
         """Take the last step's state, except where `alive` (bool, batch) is False."""
         new = self.next
         if alive is not None and not alive.all():
-            new = new.copy()  # (ctrl_state's arrays are views of the last step's state)
+            new = _copy_struct(new)  # (ctrl_state's arrays are views of the last step's state)
             keep = ~alive.reshape(-1)
-            new[keep] = self.state[keep]
+            _rows(new)[keep] = _rows(self.state)[keep]
         self.state, self.next = new, None
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    """The bytes of a contiguous 1-D struct array, one row per element: (n, itemsize) uint8."""
+    return a.view(np.uint8).reshape(a.shape[0], a.dtype.itemsize)
+
+
+def _copy_struct(a: np.ndarray) -> np.ndarray:
+    """A copy of a contiguous 1-D struct array, padding included, as one byte copy."""
+    return _rows(a).copy().view(a.dtype).reshape(a.shape[0])
 
 
 def build_for_robot(robot, model=None):

@@ -61,9 +61,8 @@ class Episodes:
         self._c = None  # the compiled C controller (controller="c"), built on first use
         self._expanded = {}  # model fields made per-simulation: their nominal values
         self.nominal = randomize.nominal_arrays(self.model, robot)
-        lo = int(self.patch_mocap.min())
-        contiguous = np.array_equal(self.patch_mocap, np.arange(lo, lo + len(self.patch_mocap)))
-        self._patch_slice = slice(lo, lo + len(self.patch_mocap)) if contiguous else None
+        self._patch_slice = _as_slice(self.patch_mocap)
+        self._foot_slice = _as_slice(self.foot_sites)
         if self.terrain == "geometry":
             self.box_mocap, self.box_geoms = terrain_window.slot_ids(m)
 
@@ -80,6 +79,7 @@ class Episodes:
             # attribute access would bind them again)
             names = ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat", "site_xpos")
             self._views = {name: getattr(b, name) for name in names}
+            self._views["qpos_qvel"] = _joint_view(b.state, b.qpos, b.qvel)
         return self._batch
 
     def _expand(self, b, name):
@@ -94,10 +94,11 @@ class Episodes:
             b.expand(name)[:] = value
 
     # -- the world, every physics substep -------------------------------------------
-    def _place_patches(self, b, table, ids, foot_x=None):
+    def _place_patches(self, b, table, ids, foot_x=None, foot_j=None):
         """Each foot's support patch on the track's plane under it (sims `ids`, or all);
         with terrain="geometry" the window of terrain boxes around each torso instead.
-        foot_x: the feet's x of those simulations (n, legs), if already read."""
+        foot_x: the feet's x of those simulations (n, legs), if already read; foot_j: their
+        rows of the plane tables (`PatchTable.index`), if already computed."""
         if self.terrain != "patches":
             if self.terrain == "geometry":
                 self._place_window(b, table, ids)
@@ -110,7 +111,7 @@ class Episodes:
                 if ids is None
                 else site[ids[:, None], self.foot_sites[None, :], 0]
             )
-        pos, quat = table.poses(foot_x, ids)
+        pos, quat = table.poses(foot_x, ids, foot_j)
         if ids is None and self._patch_slice is not None:
             v["mocap_pos"][:, self._patch_slice] = pos
             v["mocap_quat"][:, self._patch_slice] = quat
@@ -132,7 +133,7 @@ class Episodes:
         self._expand(b, "geom_rbound")[rows, g] = rbound
         self._expand(b, "geom_aabb")[rows, g] = aabb
 
-    def _substeps(self, b, table, ids, R, pushes, t0, watch, foot_x=None):
+    def _substeps(self, b, table, ids, R, pushes, t0, watch, foot_x=None, foot_j=None):
         """The physics substeps of one control step for the simulations `ids`.
 
         A foot's patch changes only while its sole is over a kink of the track. Simulations
@@ -141,11 +142,12 @@ class Episodes:
         step), go substep by substep. The physics is the same either way. Push forces
         are taken at each simulation's own time. `watch(b)`, if given, is called before
         every substep (all simulations then go substep by substep). foot_x: every
-        simulation's feet's x (R, legs) now, if already read.
+        simulation's feet's x (R, legs) now, if already read; foot_j: their rows of the
+        patch table (`PatchTable.index`, (R, legs)), if already computed.
         """
         n_sub = self.robot.n_substeps
         if foot_x is None:
-            foot_x = self._views["site_xpos"][:, self.foot_sites, 0]
+            foot_x, foot_j = self._views["site_xpos"][:, self.foot_sites, 0], None
         step_ids = [] if watch is None else [ids]
         if watch is None and pushes is not None:
             t1 = t0 + n_sub * self.model.opt.timestep
@@ -162,7 +164,10 @@ class Episodes:
             far = ids[~near]
             if far.size:
                 far_ids = None if far.size == R else far
-                self._place_patches(b, table, far_ids, foot_x if far_ids is None else None)
+                if far_ids is None:
+                    self._place_patches(b, table, None, foot_x, foot_j)
+                else:
+                    self._place_patches(b, table, far_ids)
                 b.step(far_ids, nstep=n_sub)
         for sub in step_ids:
             if sub.size == 0:
@@ -179,17 +184,31 @@ class Episodes:
                 b.step(sub_ids)
 
     def _sense(self, b, track, heights=None):
-        """(qpos, qvel, foot positions (R, legs, 3), sensors): a copy of the state and what
-        the robot reads from it.
+        """(qpos (R, nq), qvel (R, nv), finite (R,) bool, foot positions (R, legs, 3) (m),
+        foot_j, sensors): a copy of the state, whether it is all finite, and what the robot
+        reads from it; foot_j: the feet's rows of the plane tables (`HeightTable.index`,
+        (R, legs)) where computed, else None.
         heights: a `HeightTable` of the track for point feet on tracks without
         cross-slopes (the contact switches' ground, bit for bit `terrain.height`)."""
         robot, v = self.robot, self._views
-        qpos, qvel = v["qpos"].copy(), v["qvel"].copy()
-        foot = v["site_xpos"][:, self.foot_sites]
+        if v["qpos_qvel"] is not None:  # one copy of both (consecutive in the state rows)
+            qv = v["qpos_qvel"].copy()
+            nq = self.model.nq
+            qpos, qvel = qv[:, :nq], qv[:, nq:]
+            finite = np.isfinite(qv).all(axis=1)
+        else:
+            qpos, qvel = v["qpos"].copy(), v["qvel"].copy()
+            finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+        site = v["site_xpos"]
+        fs = self._foot_slice
+        foot = site[:, self.foot_sites] if fs is None else site[:, fs].copy()
         if heights is None:
-            return qpos, qvel, foot, sensors.read_sensors(robot, track, qpos, qvel, foot)
-        contact = sensors.foot_contacts(robot, track, foot, heights.height(foot[..., 0]))
-        return qpos, qvel, foot, robot.sensors(qpos, qvel, contact)
+            s = sensors.read_sensors(robot, track, qpos, qvel, foot)
+            return qpos, qvel, finite, foot, None, s
+        foot_j = heights.index(foot[..., 0])
+        ground = heights.height(foot[..., 0], foot_j)
+        contact = sensors.foot_contacts(robot, track, foot, ground)
+        return qpos, qvel, finite, foot, foot_j, robot.sensors(qpos, qvel, contact)
 
     def _contact_heights(self, track) -> bool:
         """Whether read_sensors' ground is terrain.height (point feet, no terrain sensing,
@@ -279,7 +298,9 @@ class Episodes:
             line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
         heights = HeightTable(tr)  # terrain.height, bit for bit
         contact_heights = heights if self._contact_heights(tr) else None
-        qpos, qvel, foot, s = self._sense(b, tr, contact_heights)
+        qpos, qvel, _, foot, foot_j, s = self._sense(b, tr, contact_heights)
+        if self.terrain != "patches":
+            foot_j = None  # (rows of the patch table)
         if rand is not None:
             line_c, s = sensors.measure(s, rand, 0, line_c)
         pose = robot.torso_pose(qpos, qvel)
@@ -314,14 +335,15 @@ class Episodes:
                 self._views["ctrl"][:] = targets
             else:
                 self._views["ctrl"][ids] = targets[ids]
-            self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0])
-            qpos, qvel, foot, s = self._sense(b, tr, contact_heights)
+            self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0], foot_j)
+            qpos, qvel, finite, foot, foot_j, s = self._sense(b, tr, contact_heights)
+            if self.terrain != "patches":
+                foot_j = None
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)
             pose = robot.torso_pose(qpos, qvel)
             ground = heights.height(pose["x"])  # under the torso: terrain.height, bit for bit
             reward, done = reward_and_done(robot, pose0, pose, tr, ground)
-            finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
             record = {
                 "alive": alive,
                 "live": alive & finite,
@@ -366,3 +388,23 @@ def _keep_fallen(ctrl, ctrl_next, alive, all_alive: bool):
         else:
             out[key] = np.where(alive.reshape(alive.shape + (1,) * (v.ndim - 1)), v, old)
     return out
+
+
+def _as_slice(idx):
+    """The slice of the sorted consecutive indices idx (1-D int), else None."""
+    lo = int(idx.min())
+    return slice(lo, lo + len(idx)) if np.array_equal(idx, np.arange(lo, lo + len(idx))) else None
+
+
+def _joint_view(state, qpos, qvel):
+    """The (nsim, nq + nv) view of the batch's state rows `state` holding qpos then qvel
+    (their live views (nsim, nq) and (nsim, nv)), or None where they are not consecutive."""
+    size = state.itemsize
+    lo = qpos.__array_interface__["data"][0] - state.__array_interface__["data"][0]
+    if lo % size or qpos.strides != state.strides or qvel.strides != state.strides:
+        return None
+    nq, nv = qpos.shape[1], qvel.shape[1]
+    if qvel.__array_interface__["data"][0] != qpos.__array_interface__["data"][0] + nq * size:
+        return None
+    view = state[:, lo // size : lo // size + nq + nv]
+    return view if view.shape[1] == nq + nv else None

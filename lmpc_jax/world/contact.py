@@ -48,12 +48,20 @@ class PatchTable:
         self.first = self.rows * k2  # each track's entry 0
         self.xb = track_bp["x"][:, None, :]  # (R, 1, K+1) breakpoints
         self.xk = terrain.kinks(track_bp)[:, None, :]  # the same, inf where no kink
+        #: whether a track of the batch has a kink at all (else no foot is ever near one)
+        self.has_kinks = bool(np.isfinite(self.xk).any())
 
-    def poses(self, foot_x, ids=None):
-        """pos (n, legs, 3), quat (n, legs, 4) for feet at foot_x (n, legs) of the
-        simulations `ids` (None: all R)."""
+    def index(self, foot_x, ids=None):
+        """The rows of the flat plane tables under feet at foot_x (n, legs) (m) of the
+        simulations `ids` (None: all R): (n, legs) int, `HeightTable.index` of the same x."""
         xb, first = (self.xb, self.first) if ids is None else (self.xb[ids], self.first[ids])
-        j = first + np.add.reduce(foot_x[..., None] >= xb, axis=-1)  # (n, legs)
+        return first + np.add.reduce(foot_x[..., None] >= xb, axis=-1)
+
+    def poses(self, foot_x, ids=None, j=None):
+        """pos (n, legs, 3), quat (n, legs, 4) for feet at foot_x (n, legs) of the
+        simulations `ids` (None: all R). j: `index(foot_x, ids)`, if already computed."""
+        if j is None:
+            j = self.index(foot_x, ids)  # (n, legs)
         pos, quat = self.flat_pos.take(j, axis=0), self.flat_quat.take(j, axis=0)
         h = self.half_length
         if h > 0:  # soles spanning a kink rest on the plane of terrain.support_plane
@@ -70,7 +78,9 @@ class PatchTable:
     def near_kink(self, foot_x, ids=None):
         """Which of the simulations `ids` (None: all R) (feet at foot_x (n, legs)) may reach
         a kink within a control step: their patches must be re-placed before every
-        substep. The others' patches cannot change during the step."""
+        substep. The others' patches cannot change during the step. (n,) bool."""
+        if not self.has_kinks:  # |x - inf| is inf (or NaN): never below the margin
+            return np.zeros(foot_x.shape[0], bool)
         xk = self.xk if ids is None else self.xk[ids]
         gap = np.min(np.abs(foot_x[..., None] - xk), axis=(-1, -2))
         return gap < KINK_MARGIN + self.half_length
@@ -102,9 +112,16 @@ class HeightTable:
         # the same for one point per track, x (R,): the torso (the reward's ground)
         self.xb1, self.first1 = xb, self.first[:, 0]
 
-    def height(self, x):
-        """Terrain height z (m) under x (R, n) or (R,) (m): `terrain.height(track_bp, x)`."""
+    def index(self, x):
+        """The table entries under x (R, n) or (R,) (m): int of x's shape (for (R, n) the
+        rows of `PatchTable`'s flat plane tables under x, `PatchTable.index`)."""
         xb, first = (self.xb1, self.first1) if x.ndim == 1 else (self.xb, self.first)
-        j = first + np.add.reduce(x[..., None] >= xb, axis=-1)
+        return first + np.add.reduce(x[..., None] >= xb, axis=-1)
+
+    def height(self, x, j=None):
+        """Terrain height z (m) under x (R, n) or (R,) (m): `terrain.height(track_bp, x)`.
+        j: `index(x)`, if already computed."""
+        if j is None:
+            j = self.index(x)
         x0, z0, dz, den, z_out = self.cols.take(j, axis=1)
         return np.where(self.outside.take(j), z_out, z0 + (x - x0) * dz / den)
