@@ -241,7 +241,11 @@ class CEpisode:
         self.inputs = np.zeros(self.n, c.dtypes["inputs"])
         #: (field of self.inputs (n, *shape), sensor key, batch + shape) per input
         self._fill = [(self.inputs[f.name], f.key, self.batch + f.shape) for f in c.layout.inputs]
-        self._outputs = [(f.name, self.batch + f.shape) for f in c.layout.outputs]
+        #: (field, its shape batch-shaped where the batch is not flat (n,)) per output
+        self._outputs = [
+            (f.name, None if len(self.batch) == 1 else self.batch + f.shape)
+            for f in c.layout.outputs
+        ]
         self._pointers = (self.policy.ctypes.data, self.inputs.ctypes.data)
 
     def step(self, s):
@@ -258,7 +262,7 @@ class CEpisode:
         pol, ins = self._pointers
         c.lib.lmpc_step_batch(n, pol, self.stride, ins, st.ctypes.data, out.ctypes.data)
         self.next = st
-        o = {name: out[name].reshape(shape) for name, shape in self._outputs}
+        o = {n: out[n] if shape is None else out[n].reshape(shape) for n, shape in self._outputs}
         return o["q_target"], o["obs"], o["action"], o["gain_scale"]
 
     def ctrl_state(self) -> dict:

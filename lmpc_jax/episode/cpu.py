@@ -160,8 +160,10 @@ class Episodes:
             every = ids.size == R  # (ids are sorted and unique)
             which = None if every and self.terrain == "patches" else ids  # None: all R
             near = table.near_kink(foot_x if every else foot_x[ids], which)
-            step_ids.append(ids[near])
-            far = ids[~near]
+            far = ids
+            if near.any():
+                step_ids.append(ids[near])
+                far = ids[~near]
             if far.size:
                 far_ids = None if far.size == R else far
                 if far_ids is None:
@@ -354,7 +356,7 @@ class Episodes:
                 "center": p["mu"],
                 "peak_angles": k + 1 >= settle_steps,
             }
-            acc = em.update(acc, record)
+            acc = em.update(acc, record, all_alive=ids.size == R)
             if on_step is not None:
                 if c_ep is not None:
                     ctrl_next = c_ep.ctrl_state()
@@ -372,7 +374,7 @@ class Episodes:
                 c_ep.advance(None if ids.size == R else alive)
             else:
                 ctrl = _keep_fallen(ctrl, ctrl_next, alive, ids.size == R)
-            alive = alive & ~(done | ~finite)
+            alive = record["live"] & ~done  # (alive & ~(done | ~finite))
         return em.finish(acc, alive)
 
 

@@ -43,17 +43,21 @@ def init(names, shape, n_obs: int, xp):
     return acc
 
 
-def update(acc, r):
-    """The accumulators after one control step of record r (see the module docstring)."""
+def update(acc, r, all_alive: bool = False):
+    """The accumulators after one control step of record r (see the module docstring).
+    all_alive: the caller knows every episode of r["alive"] is (a Python bool, as the
+    MuJoCo C episode does): the sums then skip masking with it, the same numbers."""
     xp = namespace(r["reward"], r["obs"])
     alive, live, pose = r["alive"], r["live"], r["pose"]
+    every = all_alive is True  # (where(alive, a, b) is then a)
     out = dict(acc)
     if "ret" in acc:
-        out["ret"] = acc["ret"] + xp.where(alive, r["reward"], 0.0)
+        out["ret"] = acc["ret"] + (r["reward"] if every else xp.where(alive, r["reward"], 0.0))
     if "steps" in acc:
-        out["steps"] = acc["steps"] + alive.astype(acc["steps"].dtype)
+        out["steps"] = acc["steps"] + (1 if every else alive.astype(acc["steps"].dtype))
     if "s1" in acc or "s2" in acc:
-        dev = xp.where(alive[..., None], r["obs"] - r["center"], 0.0)
+        dev = r["obs"] - r["center"]
+        dev = dev if every else xp.where(alive[..., None], dev, 0.0)
         if "s1" in acc:
             out["s1"] = acc["s1"] + dev
         if "s2" in acc:
