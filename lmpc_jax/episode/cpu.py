@@ -185,13 +185,15 @@ class Episodes:
                     watch(b)
                 b.step(sub_ids)
 
-    def _sense(self, b, track, heights=None):
+    def _sense(self, b, track, heights, contact_heights: bool):
         """(qpos (R, nq), qvel (R, nv), finite (R,) bool, foot positions (R, legs, 3) (m),
-        foot_j, sensors): a copy of the state, whether it is all finite, and what the robot
-        reads from it; foot_j: the feet's rows of the plane tables (`HeightTable.index`,
-        (R, legs)) where computed, else None.
-        heights: a `HeightTable` of the track for point feet on tracks without
-        cross-slopes (the contact switches' ground, bit for bit `terrain.height`)."""
+        foot_j, pose, ground (R,) (m), sensors): a copy of the state, whether it is all
+        finite, and what the robot reads from it; foot_j: the feet's rows of the plane
+        tables (`HeightTable.index`, (R, legs)) where computed, else None; pose:
+        robot.torso_pose; ground: the terrain's height under the torso.
+        heights: the track's `HeightTable` (terrain.height, bit for bit); contact_heights:
+        the contact switches' ground is terrain.height too (point feet on tracks without
+        cross-slopes: `_contact_heights`), then taken from it in the same lookup."""
         robot, v = self.robot, self._views
         if v["qpos_qvel"] is not None:  # one copy of both (consecutive in the state rows)
             qv = v["qpos_qvel"].copy()
@@ -204,13 +206,18 @@ class Episodes:
         site = v["site_xpos"]
         fs = self._foot_slice
         foot = site[:, self.foot_sites] if fs is None else site[:, fs].copy()
-        if heights is None:
+        pose = robot.torso_pose(qpos, qvel)
+        if not contact_heights:
             s = sensors.read_sensors(robot, track, qpos, qvel, foot)
-            return qpos, qvel, finite, foot, None, s
-        foot_j = heights.index(foot[..., 0])
-        ground = heights.height(foot[..., 0], foot_j)
-        contact = sensors.foot_contacts(robot, track, foot, ground)
-        return qpos, qvel, finite, foot, foot_j, robot.sensors(qpos, qvel, contact)
+            return qpos, qvel, finite, foot, None, pose, heights.height(pose["x"]), s
+        # the feet's and the torso's ground in one lookup: x (R, legs + 1)
+        x = np.concatenate([foot[..., 0], pose["x"][:, None]], axis=1)
+        j = heights.index(x)
+        z = heights.height(x, j)
+        n = foot.shape[1]
+        contact = sensors.foot_contacts(robot, track, foot, z[:, :n])
+        s = robot.sensors(qpos, qvel, contact)
+        return qpos, qvel, finite, foot, j[:, :n], pose, z[:, n], s
 
     def _contact_heights(self, track) -> bool:
         """Whether read_sensors' ground is terrain.height (point feet, no terrain sensing,
@@ -299,13 +306,12 @@ class Episodes:
             line_c = sensors.delay_line(np.ones((R, robot.n_legs)), n_con, np)
             line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
         heights = HeightTable(tr)  # terrain.height, bit for bit
-        contact_heights = heights if self._contact_heights(tr) else None
-        qpos, qvel, _, foot, foot_j, s = self._sense(b, tr, contact_heights)
+        contact_heights = self._contact_heights(tr)
+        qpos, qvel, _, foot, foot_j, pose, _, s = self._sense(b, tr, heights, contact_heights)
         if self.terrain != "patches":
             foot_j = None  # (rows of the patch table)
         if rand is not None:
             line_c, s = sensors.measure(s, rand, 0, line_c)
-        pose = robot.torso_pose(qpos, qvel)
         x_start = pose["x"].copy()
         n_obs = robot.n_obs
         acc = em.init(metrics, (R,), n_obs, np)
@@ -338,13 +344,12 @@ class Episodes:
             else:
                 self._views["ctrl"][ids] = targets[ids]
             self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0], foot_j)
-            qpos, qvel, finite, foot, foot_j, s = self._sense(b, tr, contact_heights)
+            sensed = self._sense(b, tr, heights, contact_heights)
+            qpos, qvel, finite, foot, foot_j, pose, ground, s = sensed
             if self.terrain != "patches":
                 foot_j = None
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)
-            pose = robot.torso_pose(qpos, qvel)
-            ground = heights.height(pose["x"])  # under the torso: terrain.height, bit for bit
             reward, done = reward_and_done(robot, pose0, pose, tr, ground)
             record = {
                 "alive": alive,
