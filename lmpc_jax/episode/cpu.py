@@ -284,7 +284,9 @@ class Episodes:
             rand = {k: np.asarray(v) for k, v in rand.items()}
             for name, value in randomize.model_fields(self.nominal, rand, np).items():
                 self._expand(b, name)[:] = value
-        b.reset()
+        # (no forward in the reset: the one below computes everything from the state written
+        # next; a forward writes no state)
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         b.xfrc_applied[:] = 0.0
         b.qpos[:] = start.initial_qpos(robot, tr, noise, self.model.nq, self.nu)
         b.forward()
