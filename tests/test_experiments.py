@@ -600,8 +600,8 @@ def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
 def test_push_and_slope_experiments_walk_with_the_files_controller_constants():
     """The push-recovery and slope-sweep experiments load a policy file's controller
     section with its gains: a calibrating policy (rabbit_calibrated: a stand before the
-    walk, a higher swing) keeps its constants; the seed (no file) and files with the
-    default constants get the registered robot."""
+    walk, a higher swing) keeps its constants; a file with the default constants
+    (rabbit_slopes) gets the registered robot itself."""
     from lmpc_jax.experiments._common import load_policy_or_seed
 
     path = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_calibrated.json")

@@ -189,7 +189,8 @@ class Episodes:
         """(qpos (R, nq), qvel (R, nv), finite (R,) bool, foot positions (R, legs, 3) (m),
         foot_j, pose, ground (R,) (m), sensors): a copy of the state, whether it is all
         finite, and what the robot reads from it; foot_j: the feet's rows of the plane
-        tables (`HeightTable.index`, (R, legs)) where computed, else None; pose:
+        tables (`HeightTable.index`, (R, legs)) where computed and the terrain is patches
+        (the rows `_place_patches` takes), else None; pose:
         robot.torso_pose; ground: the terrain's height under the torso.
         heights: the track's `HeightTable` (terrain.height, bit for bit); contact_heights:
         the contact switches' ground is terrain.height too (point feet on tracks without
@@ -217,7 +218,8 @@ class Episodes:
         n = foot.shape[1]
         contact = sensors.foot_contacts(robot, track, foot, z[:, :n])
         s = robot.sensors(qpos, qvel, contact)
-        return qpos, qvel, finite, foot, j[:, :n], pose, z[:, n], s
+        foot_j = j[:, :n] if self.terrain == "patches" else None  # (the patch table's rows)
+        return qpos, qvel, finite, foot, foot_j, pose, z[:, n], s
 
     def _contact_heights(self, track) -> bool:
         """Whether read_sensors' ground is terrain.height (point feet, no terrain sensing,
@@ -310,8 +312,6 @@ class Episodes:
         heights = HeightTable(tr)  # terrain.height, bit for bit
         contact_heights = self._contact_heights(tr)
         qpos, qvel, _, foot, foot_j, pose, _, s = self._sense(b, tr, heights, contact_heights)
-        if self.terrain != "patches":
-            foot_j = None  # (rows of the patch table)
         if rand is not None:
             line_c, s = sensors.measure(s, rand, 0, line_c)
         x_start = pose["x"].copy()
@@ -348,8 +348,6 @@ class Episodes:
             self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0], foot_j)
             sensed = self._sense(b, tr, heights, contact_heights)
             qpos, qvel, finite, foot, foot_j, pose, ground, s = sensed
-            if self.terrain != "patches":
-                foot_j = None
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)
             reward, done = reward_and_done(robot, pose0, pose, tr, ground)
