@@ -115,6 +115,8 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "stand_time": 0.5,
                 "stand_shift": 0.03,
                 "swing_lift": 0.015,
+                "handover_update": 1.0,
+                "support_filter": 0.7,
             },
         ),
         (

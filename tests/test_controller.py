@@ -27,8 +27,8 @@ def _params(rng):
     return p
 
 
-def _step(xp, p, qpos, qvel, contact, phase, support, prev):
-    s = ROBOT.sensors(xp.asarray(qpos), xp.asarray(qvel), xp.asarray(contact))
+def _step(xp, p, qpos, qvel, contact, phase, support, prev, robot=ROBOT):
+    s = robot.sensors(xp.asarray(qpos), xp.asarray(qvel), xp.asarray(contact))
     cs = {
         "phase": xp.asarray(phase),
         "support_pitch": xp.asarray(support),
@@ -36,7 +36,7 @@ def _step(xp, p, qpos, qvel, contact, phase, support, prev):
         "contact": xp.asarray(prev),
     }
     p = {k: xp.asarray(v) for k, v in p.items()}
-    return control.control_step(ROBOT, p, cs, s, 0.01)
+    return control.control_step(robot, p, cs, s, 0.01)
 
 
 def test_numpy_and_jax_controllers_agree():
@@ -54,6 +54,27 @@ def test_numpy_and_jax_controllers_agree():
             np.testing.assert_allclose(np.asarray(oj), on, atol=1e-6, rtol=0)
             np.testing.assert_allclose(float(csj["support_pitch"]), csn["support_pitch"], atol=1e-6)
             np.testing.assert_allclose(float(csj["phase"]), csn["phase"], atol=1e-12)
+
+
+def test_numpy_and_jax_agree_with_handover_updates_and_a_support_filter():
+    import dataclasses
+
+    ctrl = dataclasses.replace(ROBOT.controller, handover_update=1.0, support_filter=0.6)
+    robot = dataclasses.replace(ROBOT, controller=ctrl)
+    rng = np.random.default_rng(5)
+    p = _params(rng)
+    inputs = _random_inputs(rng, 200)
+    with jax.enable_x64(True):
+        step_jax = jax.jit(lambda *a: _step(jnp, p, *a, robot=robot))
+        moved = 0
+        for i in range(200):
+            args = [a[i] for a in inputs]
+            tn, csn, _, _ = _step(np, p, *args, robot=robot)
+            tj, csj, _, _ = step_jax(*args)
+            np.testing.assert_allclose(np.asarray(tj), tn, atol=1e-6, rtol=0)
+            np.testing.assert_allclose(float(csj["support_pitch"]), csn["support_pitch"], atol=1e-9)
+            moved += int(abs(float(csn["support_pitch"]) - args[4]) > 1e-9)
+    assert moved > 20  # the estimate was refreshed in many of the cases
 
 
 def test_numpy_and_jax_agree_in_float32_batch():
@@ -100,6 +121,46 @@ def test_support_estimate_from_two_contacts():
     # no new double support: the estimate is kept
     cs2 = {**new, "support_pitch": np.asarray(0.05)}
     assert np.isclose(ROBOT.support_update(cs2, s, None)["support_pitch"], 0.05)
+
+
+def test_handover_update_and_support_filter():
+    """RabbitController.handover_update: a foot that lands at the step at which the other
+    lifts (no double support seen) refreshes the estimate from where the lifted foot
+    stood (its encoders); without it the estimate is kept. support_filter: the estimate
+    moves that share of the way to the reading."""
+    import dataclasses
+
+    from lmpc_jax import kinematics
+
+    slope = np.radians(8.0)
+    fx = np.array([0.12, -0.12])
+    fz = -0.7 + fx * np.tan(slope)
+    q1, q2 = kinematics.ik_2r(fx, fz, 0.4, 0.4)
+    qpos = np.array([0, 0, 0, q1[0], q2[0], q1[1], q2[1]])
+    s = ROBOT.sensors(qpos, np.zeros(7), np.array([True, False]))  # left down, right up
+    cs = {
+        "phase": np.asarray(0.5),
+        "support_pitch": np.asarray(0.02),
+        "support_roll": np.asarray(0.0),
+        "contact": np.array([False, True]),  # the step before: right down, left in swing
+    }
+
+    def est(**kw):
+        robot = dataclasses.replace(ROBOT, controller=dataclasses.replace(ROBOT.controller, **kw))
+        return float(robot.support_update(cs, s, None)["support_pitch"])
+
+    assert est() == 0.02  # the paper's estimate: no double support, kept
+    np.testing.assert_allclose(est(handover_update=1.0), slope, atol=1e-9)
+    np.testing.assert_allclose(
+        est(handover_update=1.0, support_filter=0.25), 0.02 + 0.25 * (slope - 0.02), atol=1e-9
+    )
+    # a foot that lands while the other was already in the air at the step before: kept
+    s_air = {**s}
+    cs_air = {**cs, "contact": np.array([False, False])}
+    robot = dataclasses.replace(
+        ROBOT, controller=dataclasses.replace(ROBOT.controller, handover_update=1.0)
+    )
+    assert float(robot.support_update(cs_air, s_air, None)["support_pitch"]) == 0.02
 
 
 def test_swing_lift_raises_the_swing_foot_by_that_much_and_only_in_swing():

@@ -147,6 +147,14 @@ def test_version_1_file_loads_with_the_default_controller(saved):
             lambda d: d["controller"].update(swing_lift=0.5),
             r"swing_lift=0.5 is out of range: in \[-0.05, 0.1\] m",
         ),
+        (
+            lambda d: d["controller"].update(handover_update=0.5),
+            r"handover_update=0.5 is out of range: 0 \(off\) or 1 \(on\)",
+        ),
+        (
+            lambda d: d["controller"].update(support_filter=0.0),
+            r"support_filter=0.0 is out of range: in \[0.01, 1\]",
+        ),
     ],
 )
 def test_bad_controller_sections_are_refused(saved, mutation, message):

@@ -119,6 +119,17 @@ class RabbitController(Controller):
     #: otherwise strikes the rising ground early (falls cluster there). 0 = the paper's
     #: ellipse
     swing_lift: float = 0.0
+    #: 1 = the support-plane estimate is also refreshed when a foot lands at the control
+    #: step at which the other lifts (it was down at the step before: its encoders still
+    #: give where it stood), not only when double support begins. A fast gait, and one
+    #: climbing stairs, has too few double supports, and an estimate read across a riser
+    #: (the feet on two treads) was then kept for the rest of the walk. 0 = only at double
+    #: support (the paper's estimate)
+    handover_update: float = 0.0
+    #: share of the way the support-plane estimate moves to each new reading (1 = it is
+    #: the reading). Below 1 it averages the alternating readings of stairs (a riser
+    #: between the feet or not), at the cost of a lag where a slope starts
+    support_filter: float = 1.0
 
     def joint_targets(self, action, phase, s):
         """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
@@ -160,6 +171,8 @@ class RabbitController(Controller):
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "swing_lift": (-0.05, 0.1, "in [-0.05, 0.1] m"),
+            "handover_update": (0.0, 1.0, self.SWITCH),
+            "support_filter": (0.01, 1.0, "in [0.01, 1]"),
         }
         self.check_ranges(ranges)
 
@@ -239,12 +252,19 @@ class RabbitController(Controller):
 
         When double support begins (a foot lands while the other is still on the ground),
         the slope of the line joining the two contact points, in the gravity frame, is the
-        support-plane pitch (positive uphill). Kept when the feet are too close along x to
-        tell (stepping in place) and between double supports.
+        support-plane pitch (positive uphill); with handover_update = 1 also when a foot
+        lands at the step at which the other lifts. The estimate moves support_filter of
+        the way to that reading. Kept when the feet are too close along x to tell
+        (stepping in place) and between updates.
         """
         xp = namespace(s["q"], ctrl_state["support_pitch"])
         both = xp.all(s["contact"], axis=-1)
         touchdown = both & ~xp.all(ctrl_state["contact"], axis=-1)
+        if self.handover_update > 0.0:
+            was = ctrl_state["contact"]
+            landed = s["contact"] & ~was
+            other_was = xp.stack([was[..., 1], was[..., 0]], axis=-1)
+            touchdown = touchdown | xp.any(landed & other_was, axis=-1)
         x, z = feet_in_gravity_frame(s)
         dx = x[..., 0] - x[..., 1]
         dz = z[..., 0] - z[..., 1]
@@ -252,7 +272,8 @@ class RabbitController(Controller):
         estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
         estimate = xp.clip(estimate, -self.max_support_pitch, self.max_support_pitch)
         update = touchdown & ok
-        new = xp.where(update, estimate, ctrl_state["support_pitch"])
+        old = ctrl_state["support_pitch"]
+        new = xp.where(update, old + self.support_filter * (estimate - old), old)
         return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
 
 
