@@ -273,7 +273,9 @@ class RabbitController(Controller):
         estimate = xp.clip(estimate, -self.max_support_pitch, self.max_support_pitch)
         update = touchdown & ok
         old = ctrl_state["support_pitch"]
-        new = xp.where(update, old + self.support_filter * (estimate - old), old)
+        if self.support_filter != 1.0:  # (1: the reading itself, bit for bit)
+            estimate = old + self.support_filter * (estimate - old)
+        new = xp.where(update, estimate, old)
         return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
 
 
