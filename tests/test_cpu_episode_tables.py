@@ -29,13 +29,20 @@ def _tracks(rng, R):
     return terrain.stack_tracks(tracks, 12)
 
 
+def _probe_x(rng, tr, n):
+    """Points x (12, n) (m) to look up on the 12 tracks tr: uniform in [-3, 8], the last
+    column on the tracks' breakpoints, then a NaN, an inf and a -inf."""
+    x = rng.uniform(-3.0, 8.0, (12, n))
+    x[:, -1] = tr["x"][np.arange(12), rng.integers(0, 13, 12)]  # on the breakpoints
+    x[0, 0], x[1, 1], x[2, 1] = np.nan, np.inf, -np.inf
+    return x
+
+
 def test_height_table_is_terrain_height_bit_for_bit():
     rng = np.random.default_rng(0)
     for _ in range(30):
         tr = _tracks(rng, 12)
-        x = rng.uniform(-3.0, 8.0, (12, 3))
-        x[:, 2] = tr["x"][np.arange(12), rng.integers(0, 13, 12)]  # on the breakpoints
-        x[0, 0], x[1, 1], x[2, 1] = np.nan, np.inf, -np.inf
+        x = _probe_x(rng, tr, 3)
         with np.errstate(invalid="ignore"):
             want, got = terrain.height(tr, x), HeightTable(tr).height(x)
         assert got.shape == want.shape and got.dtype == want.dtype
@@ -50,9 +57,7 @@ def test_patch_and_height_tables_share_the_feet_rows(robot):
     rng = np.random.default_rng(11)
     for _ in range(10):
         tr = _tracks(rng, 12)
-        x = rng.uniform(-3.0, 8.0, (12, 2))
-        x[:, 1] = tr["x"][np.arange(12), rng.integers(0, 13, 12)]  # on the breakpoints
-        x[0, 0], x[1, 1], x[2, 1] = np.nan, np.inf, -np.inf
+        x = _probe_x(rng, tr, 2)
         patches = PatchTable(robot, tr)
         j = HeightTable(tr).index(x)
         np.testing.assert_array_equal(patches.index(x), j)
