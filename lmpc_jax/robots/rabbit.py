@@ -258,10 +258,9 @@ class RabbitController(Controller):
         (stepping in place) and between updates.
         """
         xp = namespace(s["q"], ctrl_state["support_pitch"])
-        both = xp.all(s["contact"], axis=-1)
-        touchdown = both & ~xp.all(ctrl_state["contact"], axis=-1)
+        was = ctrl_state["contact"]  # the contact switches at the step before
+        touchdown = xp.all(s["contact"], axis=-1) & ~xp.all(was, axis=-1)
         if self.handover_update > 0.0:
-            was = ctrl_state["contact"]
             landed = s["contact"] & ~was
             other_was = xp.stack([was[..., 1], was[..., 0]], axis=-1)
             touchdown = touchdown | xp.any(landed & other_was, axis=-1)
