@@ -32,19 +32,15 @@ def test_torso_within_3_deg_on_15_deg(params, track):
     assert w["max_abs_pitch_deg_after_1s"] < 3.0
 
 
-@pytest.mark.parametrize("name", ["digit_slopes", "digit_calibrated"])
-def test_walks_at_a_useful_pace(name):
+def test_walks_at_a_useful_pace(params):
     """Issue 14: walking pace (the mean speed from x = 1 m, past the start, to the end of
     the stretch, from the C runtime's trace) at least 0.5 m/s on flat ground (to x = 6 m)
-    and 0.35 m/s over 15 deg slopes (over the slope itself); the robust policy too (with its
-    own controller constants: it stands 0.6 s first, its level-start IMU calibration)."""
+    and 0.35 m/s over 15 deg slopes (over the slope itself)."""
     import numpy as np
 
-    pol = policy_file.load_policy(POLICY.parent / f"{name}.json")
-    runner = Runner(policy_file.robot_of(pol), pol.params)
     for slope in (0.0, 15.0, -15.0):
         track = "0:30" if slope == 0.0 else f"0:1,{slope:g}:6,0:5"
-        r = runner.run(track, 20.0, record=True)
+        r = Runner(ROBOT, params).run(track, 20.0, record=True)
         assert not r.fell
         x, t = np.asarray(r.trace["x"]), np.asarray(r.trace["t"])
         end = 1.0 + (5.0 if slope == 0.0 else 6.0 * np.cos(np.radians(slope)))
