@@ -15,7 +15,11 @@
   Planar root: slide x (forward), slide z (up), hinge about y (torso pitch; positive leans
   the torso forward). Hip and knee angles are positive when they swing the distal link
   backwards (flexed knee = positive). Point feet: spheres of 2 cm radius, the only geoms
-  that collide; the terrain is added by lmpc_jax.terrain.
+  that collide with the support patches; the terrain is added by lmpc_jax.terrain. With the
+  real-geometry terrain (lmpc_jax.world.terrain_window) every geom collides: the shin capsule
+  ends 2.5 cm above the foot's centre, its cap no lower than that centre, so the foot sphere
+  is the lowest point of the leg (a shin ending at the centre, radius 2.5 cm > 2 cm, stood
+  the robot on its shins 5 mm above its feet).
 
   Actuators are the joint PD law of the controller, tau = kp (q* - q) - kd qdot, clipped:
   kp 2000 N m/rad, kd 110 N m s/rad (about critical damping of the stiffest joint with its
@@ -65,7 +69,7 @@
         <body name="left_shin" pos="0 0 -0.4">
           <joint name="left_knee" type="hinge" axis="0 1 0" range="0 2.6"/>
           <inertial pos="0 0 -0.24" mass="3.2" diaginertia="0.2 0.2 0.01"/>
-          <geom name="left_shin" type="capsule" fromto="0 0 0 0 0 -0.4" size="0.025"/>
+          <geom name="left_shin" type="capsule" fromto="0 0 0 0 0 -0.375" size="0.025"/>
           <geom name="left_foot" type="sphere" pos="0 0 -0.4" size="0.02" mass="0"
                 contype="2" conaffinity="0" condim="3" friction="1 0.005 0.0001"
                 rgba="0.2 0.2 0.2 1"/>
@@ -81,7 +85,7 @@
         <body name="right_shin" pos="0 0 -0.4">
           <joint name="right_knee" type="hinge" axis="0 1 0" range="0 2.6"/>
           <inertial pos="0 0 -0.24" mass="3.2" diaginertia="0.2 0.2 0.01"/>
-          <geom name="right_shin" type="capsule" fromto="0 0 0 0 0 -0.4" size="0.025"
+          <geom name="right_shin" type="capsule" fromto="0 0 0 0 0 -0.375" size="0.025"
                 rgba="0.7 0.45 0.35 1"/>
           <geom name="right_foot" type="sphere" pos="0 0 -0.4" size="0.02" mass="0"
                 contype="4" conaffinity="0" condim="3" friction="1 0.005 0.0001"

@@ -168,3 +168,29 @@ def test_mjx_window_matches_mujoco_c():
     for a, b in zip(c, j, strict=True):
         assert a["fell"] == b["fell"]
         assert abs(a["distance_m"] - b["distance_m"]) <= 0.02 * max(abs(a["distance_m"]), 0.5)
+
+
+@pytest.mark.parametrize("name", ["rabbit_calibrated", "digit_calibrated"])
+def test_a_standing_robot_rests_on_its_feet_on_the_real_geometry(name):
+    """Every body collides with the terrain boxes, so a leg geom reaching below the foot
+    would carry the robot instead (Rabbit's shin capsules, radius 2.5 cm, once ended at the
+    2 cm foot spheres' centres: it stood on its shins 5 mm above its feet, the contact
+    switches at their threshold). Standing still (the policies' level-start stand), the
+    feet rest at the same height on the boxes as on the support patches (within 1 mm), and
+    the contact switches are closed."""
+    from lmpc_jax.deploy import Runner
+
+    pol = load_policy(f"policies/{name}.json")
+    robot = robot_of(pol)
+    feet = {}
+    for mode, model in (("patches", None), ("geometry", tw.geometry_model(robot))):
+        runner = Runner(robot, pol.params, model)
+        seen = []
+
+        def watch(b, runner=runner, seen=seen):
+            seen.append(np.asarray(b.site_xpos)[0, runner.episodes.foot_sites, 2].copy())
+
+        assert not runner.run("0:5", 0.4, watch=watch).fell
+        feet[mode] = seen[-1]
+    np.testing.assert_allclose(feet["geometry"], feet["patches"], atol=1e-3)
+    assert np.all(feet["geometry"] - robot.foot_radius < 0.5 * 0.005)  # switches closed
