@@ -194,3 +194,28 @@ def test_a_standing_robot_rests_on_its_feet_on_the_real_geometry(name):
         feet[mode] = seen[-1]
     np.testing.assert_allclose(feet["geometry"], feet["patches"], atol=1e-3)
     assert np.all(feet["geometry"] - robot.foot_radius < 0.5 * 0.005)  # switches closed
+
+
+def test_the_window_is_written_again_only_where_its_first_piece_changes():
+    """WindowTable.moved: every simulation at first; then only those whose torso crossed
+    into a window starting at another piece (the boxes are a function of that piece)."""
+    tracks = [terrain.parse_track(s) for s in ("0:1,10:2,0:3", "0:0.5,stairs:4:0.05:0.3,0:5")]
+    table = tw.WindowTable(terrain.stack_tracks(tracks))
+    x = np.array([0.2, 0.2])
+    moved, i0 = table.moved(x)
+    assert moved.all()
+    table.written(np.arange(2), i0)
+    assert not table.moved(x + 0.05)[0].any()  # the same pieces
+    # the second's torso 1.2 m past its first tread's end: the flat before, the run-up and
+    # that tread have left its window
+    x2 = np.array([0.2, 0.5 + 0.3 + tw.REACH_M + 0.01])
+    moved, i1 = table.moved(x2)
+    assert moved.tolist() == [False, True] and (i0[1], i1[1]) == (0, 3)
+    ids = np.array([1])
+    assert table.moved(x2[ids], ids)[0].tolist() == [True]
+    table.written(ids, i1[ids])
+    assert not table.moved(x2)[0].any()
+    # what is written for a moved simulation is its window from the new piece
+    pos, _, _ = table.boxes(x2[ids], ids)
+    want = tw.window({k: v[ids] for k, v in table.pieces.items()}, x2[ids])[0]
+    np.testing.assert_array_equal(pos, want)

@@ -121,10 +121,16 @@ class Episodes:
             v["mocap_quat"][rows, self.patch_mocap[None, :]] = quat
 
     def _place_window(self, b, table, ids):
-        """The terrain boxes around each torso (sims `ids`, or all): poses and sizes."""
-        rows = table.rows if ids is None else ids[:, None]
+        """The terrain boxes around each torso (sims `ids`, or all): poses and sizes,
+        written only where a window's first piece changed (`WindowTable.moved`)."""
         torso_x = b.xpos[:, self.torso, 0] if ids is None else b.xpos[ids, self.torso, 0]
-        pos, quat, size = table.boxes(torso_x, ids)
+        moved, i0 = table.moved(torso_x, ids)
+        if not moved.any():
+            return
+        sel = np.flatnonzero(moved) if ids is None else ids[moved]
+        rows = sel[:, None]
+        pos, quat, size = table.boxes(torso_x[moved], sel)
+        table.written(sel, i0[moved])
         b.mocap_pos[rows, self.box_mocap[None, :]] = pos
         b.mocap_quat[rows, self.box_mocap[None, :]] = quat
         rbound, aabb = terrain_window.box_rbound_aabb(size)

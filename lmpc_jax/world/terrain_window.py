@@ -239,24 +239,50 @@ def slot_ids(model, k: int = WINDOW_BOXES):
 
 class WindowTable:
     """The window of a batch of R tracks in MuJoCo C: the pieces computed once per batch,
-    the boxes placed from the torsos' x (duck-types contact.PatchTable for episode.cpu)."""
+    the boxes placed from the torsos' x (duck-types contact.PatchTable for episode.cpu).
+
+    A window is fixed by its first piece (`window`: slot j holds solid piece i0 + j), so
+    `moved` tells which simulations' i0 changed since their boxes were last written: only
+    those need writing again (a torso crosses a piece boundary about once per metre, the
+    boxes are placed every control step)."""
 
     def __init__(self, track_bp, k: int = WINDOW_BOXES):
         self.k = k
         self.pieces = solid_pieces(track_bp)
-        self.rows = np.arange(track_bp["x"].shape[0])[:, None]
+        n_sims = track_bp["x"].shape[0]
+        self.rows = np.arange(n_sims)[:, None]
+        self._ok = np.arange(self.pieces["x1"].shape[-1]) < self.pieces["n"][:, None]
+        self._written = np.full(n_sims, -1)  # each simulation's i0 in its boxes (-1: none)
+
+    def _refuse_uncovered(self, covered) -> None:
+        if not np.all(covered):
+            raise ValueError(
+                f"the terrain window of {self.k} boxes does not reach {REACH_M:g} m ahead of "
+                "the robot on this track (too many short segments); use fewer, longer ones"
+            )
 
     def boxes(self, torso_x, ids=None):
         """pos, quat, size (n, k, ...) of the simulations ids (None: all) with torsos at
         torso_x (n,); raises if a track's pieces are too short for the window."""
         pc = self.pieces if ids is None else {key: v[ids] for key, v in self.pieces.items()}
         pos, quat, size, covered = window(pc, torso_x, self.k)
-        if not np.all(covered):
-            raise ValueError(
-                f"the terrain window of {self.k} boxes does not reach {REACH_M:g} m ahead of "
-                "the robot on this track (too many short segments); use fewer, longer ones"
-            )
+        self._refuse_uncovered(covered)
         return pos, quat, size
+
+    def moved(self, torso_x, ids=None):
+        """Which of the simulations ids (None: all) need their boxes written, (n,) bool,
+        and their windows' first pieces i0 (n,): written where i0 differs from the one last
+        written (`written`); raises, as `boxes`, if a window does not reach far enough."""
+        rows = slice(None) if ids is None else ids
+        x1, ok, n = self.pieces["x1"][rows], self._ok[rows], self.pieces["n"][rows]
+        i0 = np.sum(ok & (x1 <= (torso_x - REACH_M)[:, None]), axis=-1)
+        last = np.take_along_axis(x1, np.clip(i0 + self.k - 1, 0, x1.shape[-1] - 1)[:, None], -1)
+        self._refuse_uncovered((i0 + self.k >= n) | (last[:, 0] >= torso_x + REACH_M))
+        return i0 != self._written[rows], i0
+
+    def written(self, ids, i0) -> None:
+        """Record that the boxes of simulations ids (n,) now hold the windows from i0 (n,)."""
+        self._written[ids] = i0
 
     def near_kink(self, foot_x, ids):
         """Geometry needs no re-placement within a control step: all False."""
