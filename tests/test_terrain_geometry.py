@@ -11,6 +11,7 @@ from lmpc_jax.episode.cpu import Episodes
 from lmpc_jax.experiments.acceptance import tracks_for
 from lmpc_jax.policy_file import load_policy, robot_of
 from lmpc_jax.world import terrain_window as tw
+from lmpc_jax.world.sensors import CONTACT_CLEARANCE
 from lmpc_jax.world.start import seeded_joint_noise
 
 
@@ -193,7 +194,8 @@ def test_a_standing_robot_rests_on_its_feet_on_the_real_geometry(name):
         assert not runner.run("0:5", 0.4, watch=watch).fell
         feet[mode] = seen[-1]
     np.testing.assert_allclose(feet["geometry"], feet["patches"], atol=1e-3)
-    assert np.all(feet["geometry"] - robot.foot_radius < 0.5 * 0.005)  # switches closed
+    # the contact switches closed, with half their clearance to spare
+    assert np.all(feet["geometry"] - robot.foot_radius < 0.5 * CONTACT_CLEARANCE)
 
 
 def test_the_window_is_written_again_only_where_its_first_piece_changes():

@@ -104,17 +104,28 @@ def solid_pieces(track_bp):
     return {"x0": x0, "x1": x1, "pos": pos, "quat": quat, "size": size, "n": n}
 
 
-def window(pieces, torso_x, k: int = WINDOW_BOXES):
-    """The k boxes around a torso at torso_x (...): pos (..., k, 3), quat (..., k, 4),
-    size (..., k, 3), and `covered` (...): the window reaches REACH_M ahead of the torso.
-
-    Slot j holds solid piece i0 + j, i0 the first solid piece that ends beyond
-    torso_x - REACH_M; slots past the last solid piece hold parked boxes."""
+def first_piece(pieces, torso_x, k: int = WINDOW_BOXES):
+    """The window's first piece i0 (...), the first solid piece that ends beyond
+    torso_x - REACH_M (the window of a torso at torso_x (...) is pieces i0 ... i0 + k - 1),
+    and `covered` (...): the window reaches REACH_M ahead of the torso."""
     xp = namespace(pieces["x1"], torso_x)
     x1, n = pieces["x1"], pieces["n"]
     ok = xp.arange(x1.shape[-1]) < n[..., None]
     behind = ok & (x1 <= (torso_x - REACH_M)[..., None])
     i0 = xp.sum(behind.astype(xp.int32), axis=-1)
+    last = xp.take_along_axis(x1, xp.clip(i0 + k - 1, 0, x1.shape[-1] - 1)[..., None], -1)
+    return i0, (i0 + k >= n) | (last[..., 0] >= torso_x + REACH_M)
+
+
+def window(pieces, torso_x, k: int = WINDOW_BOXES):
+    """The k boxes around a torso at torso_x (...): pos (..., k, 3), quat (..., k, 4),
+    size (..., k, 3), and `covered` (...): the window reaches REACH_M ahead of the torso.
+
+    Slot j holds solid piece i0 + j (`first_piece`); slots past the last solid piece hold
+    parked boxes."""
+    xp = namespace(pieces["x1"], torso_x)
+    x1, n = pieces["x1"], pieces["n"]
+    i0, covered = first_piece(pieces, torso_x, k)
     idx = i0[..., None] + xp.arange(k)
     valid = idx < n[..., None]
     idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
@@ -127,8 +138,6 @@ def window(pieces, torso_x, k: int = WINDOW_BOXES):
     parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
     pos = xp.where(valid[..., None], pos, parked)
     size = xp.where(valid[..., None], size, PARK_SIZE_M)
-    last = xp.take_along_axis(x1, xp.clip(i0 + k - 1, 0, x1.shape[-1] - 1)[..., None], -1)
-    covered = (i0 + k >= n) | (last[..., 0] >= torso_x + REACH_M)
     return pos, quat, size, covered
 
 
@@ -249,10 +258,8 @@ class WindowTable:
     def __init__(self, track_bp, k: int = WINDOW_BOXES):
         self.k = k
         self.pieces = solid_pieces(track_bp)
-        n_sims = track_bp["x"].shape[0]
-        self.rows = np.arange(n_sims)[:, None]
-        self._ok = np.arange(self.pieces["x1"].shape[-1]) < self.pieces["n"][:, None]
-        self._written = np.full(n_sims, -1)  # each simulation's i0 in its boxes (-1: none)
+        # each simulation's first piece in its boxes (-1: none written yet)
+        self._written = np.full(track_bp["x"].shape[0], -1)
 
     def _refuse_uncovered(self, covered) -> None:
         if not np.all(covered):
@@ -274,10 +281,9 @@ class WindowTable:
         and their windows' first pieces i0 (n,): written where i0 differs from the one last
         written (`written`); raises, as `boxes`, if a window does not reach far enough."""
         rows = slice(None) if ids is None else ids
-        x1, ok, n = self.pieces["x1"][rows], self._ok[rows], self.pieces["n"][rows]
-        i0 = np.sum(ok & (x1 <= (torso_x - REACH_M)[:, None]), axis=-1)
-        last = np.take_along_axis(x1, np.clip(i0 + self.k - 1, 0, x1.shape[-1] - 1)[:, None], -1)
-        self._refuse_uncovered((i0 + self.k >= n) | (last[:, 0] >= torso_x + REACH_M))
+        pc = {key: self.pieces[key][rows] for key in ("x1", "n")}
+        i0, covered = first_piece(pc, torso_x, self.k)
+        self._refuse_uncovered(covered)
         return i0 != self._written[rows], i0
 
     def written(self, ids, i0) -> None:
