@@ -1,6 +1,6 @@
 """Time per control step of the generated C controller and of the numpy controller.
 
-    python benchmarks/c_controller.py [--policy policies/rabbit_slopes.json] [--json]
+    python benchmarks/c_controller.py [--policy policies/rabbit_nominal.json] [--json]
 
 C: a small C driver (compiled with the same flags as the tests, -O2) calls lmpc_step in
 a loop over a table of sensor records (the model's standing pose plus noise, written by
@@ -32,7 +32,7 @@ from lmpc_jax.codegen import emit_c, runtime  # noqa: E402
 from lmpc_jax.policy_file import load_policy, robot_of  # noqa: E402
 from lmpc_jax.robots import get_robot  # noqa: E402
 
-DEFAULT_POLICY = os.path.join(ROOT, "policies", "rabbit_slopes.json")
+DEFAULT_POLICY = os.path.join(ROOT, "policies", "rabbit_nominal.json")
 N_TABLE = 1024
 
 # The driver varies the sensors from step to step (a table of N_TABLE records) so that the

@@ -1,7 +1,7 @@
 """Episodes per second of the statistical evaluation (`lmpc_jax.stats.evaluate_many`) in
 MuJoCo C: N episodes of S seconds, batched C_CHUNK simulations per `Episodes.run` call.
 
-    python benchmarks/evaluate_many.py [--policy policies/rabbit_slopes.json]
+    python benchmarks/evaluate_many.py [--policy policies/rabbit_nominal.json]
         [--episodes 100] [--seconds 20] [--tracks random:10:1:3 | --track 0:30] [--seed 0]
 
 Prints one JSON object: the settings, wall time, episodes/s, simulated seconds per wall
@@ -27,7 +27,7 @@ from lmpc_jax.robots import get_robot  # noqa: E402
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default=os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    ap.add_argument("--policy", default=os.path.join(ROOT, "policies", "rabbit_nominal.json"))
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--seed", type=int, default=0)

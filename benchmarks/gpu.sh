@@ -112,8 +112,8 @@ step scaling_mjx "$py" benchmarks/scaling.py --backends mjx --mjx-processes 1 \
 # the Rabbit recipe on MJX with the faster implementation (auto), then its acceptance table
 step rabbit_recipe "$py" -m lmpc_jax.experiments.rabbit_slopes --train.backend mjx \
   --train.mjx-impl auto --train.iterations "$iters" --train.no-progress \
-  --train.run-dir "$out/rabbit_slopes" --train.export "$out/rabbit_slopes.json"
-step rabbit_acceptance "$py" -m lmpc_jax.experiments.acceptance --policy "$out/rabbit_slopes.json"
+  --train.run-dir "$out/rabbit_slopes" --train.export "$out/rabbit_nominal.json"
+step rabbit_acceptance "$py" -m lmpc_jax.experiments.acceptance --policy "$out/rabbit_nominal.json"
 
 # -- 5. one JSON -----------------------------------------------------------------------
 [ "$dry" = 1 ] && exit 0

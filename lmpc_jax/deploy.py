@@ -6,7 +6,7 @@ PD law (applied by the model's actuators every physics substep). The episode is 
 MuJoCo C batch episode (`lmpc_jax.episode.cpu`) with a batch of one.
 
     from lmpc_jax import deploy
-    runner = deploy.Runner.from_file("policies/rabbit_slopes.json")
+    runner = deploy.Runner.from_file("policies/rabbit_nominal.json")
     result = runner.run(track="0:1,13:3,0:2,-13:3,0:3", seconds=20)
 """
 

@@ -69,7 +69,7 @@ class TrainConfig:
     resume: bool = False
     """continue the run in run_dir from its newest checkpoint"""
     export: str | None = None
-    """also export the final policy to this path (e.g. policies/rabbit_slopes.json)"""
+    """also export the final policy to this path (e.g. policies/rabbit_nominal.json)"""
     validation_episodes: int = 32
     """episodes of the closing check: the seed and the final policy on held-out validation
     worlds (random tracks up to the steepest training slope, the run's randomisation, the

@@ -225,15 +225,16 @@ def _c_vs_numpy_episode(robot, name, track, push):
     assert abs(got.max_abs_pitch_deg - ref.max_abs_pitch_deg) < 1e-6
 
 
-def test_rabbit_episode_with_c_in_the_loop_matches_numpy():
+@pytest.mark.parametrize("name", ["rabbit_slopes", "rabbit_nominal"])
+def test_rabbit_episode_with_c_in_the_loop_matches_numpy(name):
     """20 s on slopes with a push in MuJoCo C: the compiled controller walks the numpy
-    controller's distance to 1e-6 m."""
-    _c_vs_numpy_episode(RABBIT, "rabbit_slopes", *SLOPE_PUSH)
+    controller's distance to 1e-6 m (the shipped policy and the nominal-world one)."""
+    _c_vs_numpy_episode(RABBIT, name, *SLOPE_PUSH)
 
 
 @pytest.mark.slow
 def test_digit_episode_with_c_in_the_loop_matches_numpy():
-    _c_vs_numpy_episode(DIGIT, "digit_slopes", "0:1,13:3,0:2,-13:3,0:3", SLOPE_PUSH[1])
+    _c_vs_numpy_episode(DIGIT, "digit_nominal", "0:1,13:3,0:2,-13:3,0:3", SLOPE_PUSH[1])
 
 
 def test_episodes_auto_controller_falls_back_to_numpy(monkeypatch):
@@ -330,7 +331,9 @@ int main(void)
 """
 
 
-@pytest.mark.parametrize("name", ["rabbit_slopes", "digit_slopes"])
+@pytest.mark.parametrize(
+    "name", ["rabbit_slopes", "digit_slopes", "rabbit_nominal", "digit_nominal"]
+)
 def test_cli_export_c_of_every_robot(tmp_path, name):
     """`lmpc export POLICY --format c` for both robots: the files compile with zero
     warnings under -std=c99 -Wall -Wextra -pedantic -Werror and a worked example runs."""
@@ -346,10 +349,17 @@ def test_cli_export_c_of_every_robot(tmp_path, name):
     assert cc.returncode == 0 and cc.stderr == "", cc.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout
-    # 199 good steps advance the clock by 199 f dt (the bad step holds it)
-    robot = get_robot(name.split("_")[0])
-    expected = (199 * robot.gait.frequency * robot.control_dt(robot.load_model())) % 1.0
-    assert abs(float(run.stdout.split()[1]) - expected) < 1e-5
+    phase = float(run.stdout.split()[1])
+    robot = robot_of(load_policy(os.path.join(POLICIES, f"{name}.json")))
+    if robot.controller.level_start:
+        # a calibrating controller first stands on the level start (Rabbit until both
+        # feet are down, which this example never sets); its clock against numpy's:
+        # test_calibrating_controllers_match_numpy
+        assert 0.0 <= phase < 1.0
+    else:
+        # 199 good steps advance the clock by 199 f dt (the bad step holds it)
+        expected = (199 * robot.gait.frequency * robot.control_dt(robot.load_model())) % 1.0
+        assert abs(phase - expected) < 1e-5
 
 
 def test_cli_export_c_from_a_policy_file(tmp_path):
@@ -386,7 +396,7 @@ def test_cli_bad_input(args):
 
 
 def test_cli_evaluate_controller_c_gives_the_numpy_json():
-    args = ["evaluate", os.path.join(POLICIES, "rabbit_slopes.json"), "--track"]
+    args = ["evaluate", os.path.join(POLICIES, "rabbit_nominal.json"), "--track"]
     args += [SLOPE_PUSH[0], "--push", SLOPE_PUSH[1], "--seconds", "6", "--json"]
     ref = _lmpc(*args)
     got = _lmpc(*args, "--controller", "c")

@@ -1,4 +1,4 @@
-"""The shipped Digit policy (policies/digit_slopes.json) meets the issue's torso and push
+"""The shipped Digit policy (policies/digit_nominal.json) meets the issue's torso and push
 requirements: a regression guard for controller, contact-model and recipe changes."""
 
 from pathlib import Path
@@ -12,7 +12,7 @@ from lmpc_jax.robots import get_robot
 from lmpc_jax.world.pushes import Push
 
 ROBOT = get_robot("digit")
-POLICY = Path(__file__).resolve().parents[1] / "policies" / "digit_slopes.json"
+POLICY = Path(__file__).resolve().parents[1] / "policies" / "digit_nominal.json"
 #: the issue's pushes: world-frame forces on the torso at t = 1.5 s for 0.2 s (N)
 PUSHES = [Push(1.5, fx, fy, 0.2) for fx, fy in ((-120, 0), (100, 0), (0, 40), (0, -40))]
 

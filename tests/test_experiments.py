@@ -581,7 +581,7 @@ def test_shim_runs_as_a_module():
 @pytest.mark.skipif(codegen_c.find_compiler() is None, reason="no C compiler")
 def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
     base = acceptance.Acceptance(
-        policy=os.path.join(ROOT, "policies", "rabbit_slopes.json"),
+        policy=os.path.join(ROOT, "policies", "rabbit_nominal.json"),
         slopes=(11.0,),
         seconds=4.0,
         compare_seconds=1.0,
@@ -599,17 +599,17 @@ def test_acceptance_walks_with_the_generated_c_controller_as_with_numpy():
 
 def test_push_and_slope_experiments_walk_with_the_files_controller_constants():
     """The push-recovery and slope-sweep experiments load a policy file's controller
-    section with its gains: a calibrating policy (rabbit_calibrated: a stand before the
+    section with its gains: a calibrating policy (rabbit_slopes: a stand before the
     walk, a higher swing) keeps its constants; a file with the default constants
     (rabbit_slopes) gets the registered robot itself."""
     from lmpc_jax.experiments._common import load_policy_or_seed
 
-    path = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_calibrated.json")
+    path = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_slopes.json")
     pol = load_policy(path)
     robot, params, _ = load_policy_or_seed("rabbit", path)
     assert robot.controller == pol.controller
     assert robot.controller.stand_time == 1.0 and robot.controller.swing_lift > 0.0
     np.testing.assert_array_equal(params["M"], pol.params["M"])
-    slopes = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_slopes.json")
+    slopes = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_nominal.json")
     robot, _, _ = load_policy_or_seed("rabbit", slopes)
     assert robot is get_robot("rabbit")

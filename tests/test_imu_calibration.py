@@ -88,7 +88,7 @@ def test_off_by_default_and_the_step_is_unchanged():
 
 
 def test_a_constant_imu_pitch_bias_is_estimated_and_cancelled_on_flat_ground():
-    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_nominal.json"))
     biases = [-2.0, 2.0]
     plain, _ = _biased_episodes(robot_of(pol), pol.params, biases, "0:30", 20.0)
     cal, last = _biased_episodes(_calibrating(robot_of(pol)), pol.params, biases, "0:30", 20.0)
@@ -161,7 +161,7 @@ def test_numpy_and_jax_calibration_agree(stand):
 def test_the_generated_c_calibrates_as_numpy_does(stand):
     """A biased 10 s walk with the C controller in the loop: numpy's distance to 1e-6 m and
     its offset estimate to 1e-9 rad; with and without the stand before the walk."""
-    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_nominal.json"))
     robot = _calibrating(robot_of(pol), pitch_bias_delay=1.0, **stand)
     ref, last_ref = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0)
     got, last_got = _biased_episodes(robot, pol.params, [1.5], "0:2,8:4,0:3", 10.0, "c")
@@ -172,10 +172,10 @@ def test_the_generated_c_calibrates_as_numpy_does(stand):
 
 
 def test_the_shipped_calibrated_policy_walks_an_incline_with_either_bias():
-    """policies/rabbit_calibrated.json (in-sample scenario): 20 s up 10 deg with a -2, 0 and
+    """policies/rabbit_slopes.json (in-sample scenario): 20 s up 10 deg with a -2, 0 and
     +2 deg IMU pitch bias; rabbit_steep, uncalibrated, falls with -2 and walks backwards
     with +2."""
-    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_calibrated.json"))
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
     assert pol.controller.level_start == 1.0 and pol.controller.pitch_bias_gain > 0.0
     out, _ = _biased_episodes(robot_of(pol), pol.params, [-2.0, 0.0, 2.0], "0:1,10:20", 20.0)
     assert not out["fell"].any()
@@ -191,7 +191,7 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
     ahead of the start pose (stand_shift) it stands, whatever the start's joint offsets, and
     the reading is the bias to 0.25 deg (the single first-step reading is off by up to
     about 1.5 deg: the start's joint offsets); with the feet under the hip it tips forward."""
-    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_nominal.json"))
     biases = [-2.0, -1.0, 0.0, 1.0, 2.0]
 
     def stand(**kw):
@@ -333,8 +333,8 @@ def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
     assert np.max(np.abs(rec[0] - biases)) > 0.5
 
 
-def test_the_shipped_digit_calibrated_policy_walks_whatever_the_imu_bias():
-    """policies/digit_calibrated.json (in-sample scenario): 10 s on flat ground with IMU
+def test_the_shipped_digit_slopes_policy_walks_whatever_the_imu_bias():
+    """policies/digit_slopes.json (in-sample scenario): 10 s on flat ground with IMU
     roll or pitch biases of +-2 deg walks the same distance as with a true IMU;
     digit_randomised, uncalibrated, falls at once with -2 deg of roll bias."""
     biases = [(0.0, -2.0), (0.0, 2.0), (-2.0, 0.0), (2.0, 0.0), (0.0, 0.0)]  # (pitch, roll)
@@ -344,7 +344,7 @@ def test_the_shipped_digit_calibrated_policy_walks_whatever_the_imu_bias():
         specs = [_imu_bias(p, r) for p, r in biases]
         return pol, _run(robot_of(pol), pol.params, specs, "0:20", 10.0)
 
-    pol, out = walk("digit_calibrated")
+    pol, out = walk("digit_slopes")
     assert pol.controller.level_start == 1.0 and pol.controller.stand_time > 0.0
     assert not out["fell"].any()
     assert np.all(out["distance"] > 3.0)

@@ -176,7 +176,7 @@ def test_bad_controller_sections_are_refused(saved, mutation, message):
     ],
 )
 def test_digit_calibration_constants_out_of_range_are_refused(tmp_path, constants, message):
-    src = os.path.join(os.path.dirname(__file__), "..", "policies", "digit_calibrated.json")
+    src = os.path.join(os.path.dirname(__file__), "..", "policies", "digit_slopes.json")
     with open(src) as f:
         d = json.load(f)
     d["controller"].update(constants)
@@ -204,15 +204,15 @@ def test_shipped_policies_load_with_their_recorded_constants():
     files = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "policies", "*.json")))
     assert len(files) >= 7
     #: shipped before Digit's controller changed (issue 14: estimator, faster gait): they
-    #: record the constants they were made with, and load with those; rabbit_calibrated
+    #: record the constants they were made with, and load with those; rabbit_slopes
     #: turns Rabbit's IMU calibration on (its own constants)
     own_constants = {
         "digit_slopes_v1",
         "digit_randomised_v1",
         "digit_backward",
         "digit_in_place",
-        "rabbit_calibrated",
-        "digit_calibrated",
+        "rabbit_slopes",
+        "digit_slopes",
     }
     for path in files:
         pol = load_policy(path)

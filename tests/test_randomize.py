@@ -196,4 +196,4 @@ def test_init_must_be_a_policy_of_the_same_robot():
     from lmpc_jax.train import TrainConfig
 
     with pytest.raises(ValueError, match="robot 'digit', not 'rabbit'"):
-        TrainConfig(robot="rabbit", init="policies/digit_slopes.json").validate()
+        TrainConfig(robot="rabbit", init="policies/digit_nominal.json").validate()

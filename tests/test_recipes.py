@@ -30,7 +30,7 @@ def test_the_digit_recipe_reproduces_the_shipped_policy_bit_for_bit(tmp_path):
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stderr[-2000:]
     got = json.loads(out.read_text())
-    with open(os.path.join(ROOT, "policies", "digit_slopes.json")) as f:
+    with open(os.path.join(ROOT, "policies", "digit_nominal.json")) as f:
         shipped = json.load(f)
     np.testing.assert_array_equal(got["policy"]["M"], shipped["policy"]["M"])
     for key in ("mean", "std"):

@@ -14,7 +14,7 @@ from lmpc_jax.experiments.present import robustness as present_rob
 from lmpc_jax.robots import get_robot
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHIPPED = os.path.join(ROOT, "policies", "rabbit_slopes.json")
+SHIPPED = os.path.join(ROOT, "policies", "rabbit_nominal.json")
 
 
 # -- the protocol ---------------------------------------------------------------------------
@@ -143,7 +143,7 @@ def test_seed_at_path_is_the_seed_with_that_files_controller():
     from lmpc_jax import policy
     from lmpc_jax.policy_file import load_policy
 
-    path = os.path.join(ROOT, "policies", "rabbit_calibrated.json")
+    path = os.path.join(ROOT, "policies", "rabbit_slopes.json")
     cfg = rob.RobustnessConfig(policies=("seed", f"seedc=seed@{path}", f"cal={path}"))
     cfg.validate()
     (seed, seedc, cal), skipped = rob.load_policies(cfg, log=lambda *a: None)

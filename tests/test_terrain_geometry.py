@@ -71,11 +71,11 @@ NEW_TERRAIN = [
     "policy,specs,seconds",
     [
         (
-            "policies/rabbit_slopes.json",
+            "policies/rabbit_nominal.json",
             tracks_for([13.0])[:1] + ["0:0.5," + NEW_TERRAIN[0][4:]],
             6.0,
         ),
-        ("policies/digit_slopes.json", ["0:0.3,-11:3,0:2", "0:0.3,5:3:8,0:5"], 4.0),
+        ("policies/digit_nominal.json", ["0:0.3,-11:3,0:2", "0:0.3,5:3:8,0:5"], 4.0),
     ],
 )
 def test_window_matches_the_static_model(policy, specs, seconds):
@@ -83,7 +83,7 @@ def test_window_matches_the_static_model(policy, specs, seconds):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy", ["policies/rabbit_slopes.json", "policies/digit_slopes.json"])
+@pytest.mark.parametrize("policy", ["policies/rabbit_nominal.json", "policies/digit_nominal.json"])
 def test_window_matches_the_static_model_everywhere(policy):
     specs = tracks_for([7.0, 11.0, 13.0, 15.0, 17.0, 20.0]) + sweep_tracks() + NEW_TERRAIN
     _assert_agree(specs, *compare(policy, specs, 20.0))
@@ -161,7 +161,7 @@ def test_mjx_window_matches_mujoco_c():
     """The same window in MJX (LmpcEnv.create_geometry) walks as MuJoCo C does."""
     from lmpc_jax.experiments.acceptance import _walks_c, _walks_mjx
 
-    pol = load_policy("policies/rabbit_slopes.json")
+    pol = load_policy("policies/rabbit_nominal.json")
     robot = robot_of(pol)
     tracks = [terrain.parse_track(s) for s in ("0:1,13:3,0:2", "0:0.5,stairs:5:0.03:0.3,0:5")]
     c = _walks_c(robot, pol.params, tracks, 4.0, "geometry")
@@ -171,7 +171,7 @@ def test_mjx_window_matches_mujoco_c():
         assert abs(a["distance_m"] - b["distance_m"]) <= 0.02 * max(abs(a["distance_m"]), 0.5)
 
 
-@pytest.mark.parametrize("name", ["rabbit_calibrated", "digit_calibrated"])
+@pytest.mark.parametrize("name", ["rabbit_slopes", "digit_slopes"])
 def test_a_standing_robot_rests_on_its_feet_on_the_real_geometry(name):
     """Every body collides with the terrain boxes, so a leg geom reaching below the foot
     would carry the robot instead (Rabbit's shin capsules, radius 2.5 cm, once ended at the

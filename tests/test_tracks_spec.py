@@ -163,7 +163,7 @@ def test_extended_specs_parse_or_refuse_in_one_line(items):
 )
 def test_cli_refuses_bad_terrain_input_in_one_line(args, says):
     r = subprocess.run(
-        [sys.executable, "-m", "lmpc_jax.cli", "evaluate", "policies/rabbit_slopes.json"]
+        [sys.executable, "-m", "lmpc_jax.cli", "evaluate", "policies/rabbit_nominal.json"]
         + args
         + ["--seconds", "1"],
         capture_output=True,

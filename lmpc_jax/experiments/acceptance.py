@@ -1,6 +1,6 @@
 """Walk a policy on incline-plateau-decline tracks in both backends: the acceptance table.
 
-    python -m experiments.acceptance --policy policies/rabbit_slopes.json \\
+    python -m experiments.acceptance --policy policies/rabbit_nominal.json \\
         [--slopes 7 11 13 15 17 20] [--seconds 20] [--json]
 
 Each slope s gives two tracks, incline first "0:1,s:3,0:2,-s:3,0:3" and decline first
@@ -25,7 +25,7 @@ import sys
 
 @dataclasses.dataclass(frozen=True)
 class Acceptance:
-    policy: str = "policies/rabbit_slopes.json"
+    policy: str = "policies/rabbit_nominal.json"
     """exported policy to walk"""
     slopes: tuple[float, ...] = (7.0, 11.0, 13.0, 15.0, 17.0, 20.0)
     """slope magnitudes (deg)"""

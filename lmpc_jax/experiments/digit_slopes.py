@@ -5,7 +5,7 @@
 Trains the 80-parameter policy with ARS from the seed (eqs. 1-4) on tracks of +-7, 11 and
 13 deg with plateaus, 80 % of the episodes with a random push (-160..140 N longitudinal,
 -70..70 N lateral, 0.1-0.3 s, `world.pushes.PushConfig`), exports the final policy
-to `--train.export` (default policies/digit_slopes.json) and walks it on the acceptance
+to `--train.export` (default policies/digit_nominal.json) and walks it on the acceptance
 tracks in both backends, printing distance, lateral drift and torso oscillation.
 """
 
@@ -33,7 +33,7 @@ class DigitSlopes:
         robot="digit",
         iterations=30,
         run_dir="runs/digit_slopes",
-        export="policies/digit_slopes.json",
+        export="policies/digit_nominal.json",
         lr=0.02,
         noise=0.03,
         # seeds 0-3 of this recipe were trained; 3 is shipped: the only one that walks every

@@ -4,7 +4,7 @@
 
 Trains with ARS from the seed policy (eqs. 1 and 4) on tracks of +-7, 11 and 13 deg with
 plateaus, checkpoints as it goes (`--resume` continues), exports the final policy to
-`--export` (default policies/rabbit_slopes.json) and prints its walk on the acceptance
+`--export` (default policies/rabbit_nominal.json) and prints its walk on the acceptance
 tracks in the CPU runtime.
 """
 
@@ -26,7 +26,7 @@ class RabbitSlopes:
         robot="rabbit",
         iterations=150,
         run_dir="runs/rabbit_slopes",
-        export="policies/rabbit_slopes.json",
+        export="policies/rabbit_nominal.json",
         ars=ARSConfig(n_directions=16, tracks_per_direction=2, episode_seconds=10.0),
     )
     check_seconds: float = 20.0

@@ -2,10 +2,12 @@
 
     python -m experiments.robustness --robot rabbit [--episodes 200 --seconds 20 --seed 9001]
 
-Three policies by default, each with its key and label: `seed` (the untrained seed,
+Five policies by default, each with its key and label: `seed` (the untrained seed,
 `policy.seed_params`), `nominal` (trained without randomisation,
-policies/<robot>_slopes_nominal.json) and `randomised` (trained with it,
-policies/<robot>_slopes.json); `--policies seed KEY=PATH ...` names others. A missing file
+policies/<robot>_nominal.json), `randomised` (fine-tuned with it,
+policies/<robot>_randomised.json), `seedc` (the untrained seed with the shipped policy's
+controller constants, `seed@policies/<robot>_slopes.json`) and `shipped`
+(policies/<robot>_slopes.json); `--policies seed KEY=PATH ...` names others. A missing file
 is reported in one line and skipped. Each policy walks N episodes (`stats.evaluate_many`,
 batched) of `seconds` in every condition:
 
@@ -89,9 +91,9 @@ class RobustnessConfig:
     policies: tuple[str, ...] | None = None
     """policies: 'seed', KEY=PATH, PATH or KEY=seed@PATH (the untrained seed's gains with
     PATH's controller constants: the learning check for a policy whose controller differs
-    from the default); None: seed,
-    nominal=policies/<robot>_slopes_nominal.json, randomised=policies/<robot>_slopes.json
-    (missing files are skipped)"""
+    from the default); None: seed, nominal=policies/<robot>_nominal.json,
+    randomised=policies/<robot>_randomised.json, seedc=seed@policies/<robot>_slopes.json,
+    shipped=policies/<robot>_slopes.json (missing files are skipped)"""
     tracks: str = DEFAULT_TRACKS
     """random tracks of the non-slope conditions: random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M"""
     factors: tuple[str, ...] | None = None
@@ -102,7 +104,8 @@ class RobustnessConfig:
     """randomisation presets (or spec files) evaluated on the random tracks"""
     checks: tuple[str, ...] | None = None
     """learning checks BASELINE:CANDIDATE (keys of --policies): under the hard preset, does
-    the candidate's 95 % interval lie strictly above the baseline's? None: seed:randomised"""
+    the candidate's 95 % interval lie strictly above the baseline's? None: seed:randomised,
+    and seedc:shipped with the default --policies"""
     allow_tuning_seed: bool = False
     """accept a TRAIN/TUNE seed (the results are then in-sample, and say so)"""
     dry_run: bool = False
@@ -174,12 +177,28 @@ def parse_check(arg: str) -> tuple[str, str]:
 
 
 def default_policies(robot_name: str) -> list[dict]:
-    p = os.path.join("policies", f"{robot_name}_slopes")
+    p = os.path.join("policies", robot_name)
+    shipped = p + "_slopes.json"
     return [
         {"key": "seed", "label": "untrained seed", "path": None},
         {"key": "nominal", "label": "trained, nominal world", "path": p + "_nominal.json"},
-        {"key": "randomised", "label": "trained, randomised", "path": p + ".json"},
+        {"key": "randomised", "label": "trained, randomised", "path": p + "_randomised.json"},
+        {
+            "key": "seedc",
+            "label": f"untrained seed, {os.path.basename(shipped)}'s controller",
+            "path": "seed@" + shipped,
+        },
+        {"key": "shipped", "label": "shipped", "path": shipped},
     ]
+
+
+def default_checks(cfg: RobustnessConfig) -> tuple[str, ...]:
+    """--checks when not given: seed:randomised, and seedc:shipped with the default
+    --policies."""
+    if cfg.checks is not None:
+        return cfg.checks
+    pairs = (f"{CHECK_BASELINE}:{CHECK_CANDIDATE}",)
+    return pairs + (("seedc:shipped",) if cfg.policies is None else ())
 
 
 def policy_entries(cfg: RobustnessConfig) -> list[dict]:
@@ -329,7 +348,7 @@ def run(cfg: RobustnessConfig, log=print) -> dict | None:
             f"  {cond['label']}: {line}  [{done}/{total} episodes, {el:.0f} s, "
             f"about {el / done * (total - done) / 60:.1f} min left]"
         )
-    pairs = cfg.checks if cfg.checks is not None else (f"{CHECK_BASELINE}:{CHECK_CANDIDATE}",)
+    pairs = default_checks(cfg)
     checks = [learning_check(pl["conditions"], CHECK_PRESET, *parse_check(c)) for c in pairs]
     for check in checks:
         log(check["text"])

@@ -18,15 +18,15 @@ ROOT = os.environ.get("LMPC_GOLDEN_ROOT", os.path.join(os.path.dirname(__file__)
 
 CASES = [
     ("rabbit_seed", "0:30", 10, [], None),
-    ("rabbit_slopes", "0:2,13:4,0:3,-13:4,0:3", 20, ["t=2.0,fx=10,fy=0,dur=0.25"], None),
-    ("rabbit_slopes", "0:1,11:3,0:2,-11:3,0:3", 20, [], None),
-    ("rabbit_slopes", "0:1,-15:3,0:2,15:3,0:3", 20, [], None),
-    ("rabbit_slopes", "0:1,13:3,0:2,-13:3,0:3", 20, [], 3),
+    ("rabbit_nominal", "0:2,13:4,0:3,-13:4,0:3", 20, ["t=2.0,fx=10,fy=0,dur=0.25"], None),
+    ("rabbit_nominal", "0:1,11:3,0:2,-11:3,0:3", 20, [], None),
+    ("rabbit_nominal", "0:1,-15:3,0:2,15:3,0:3", 20, [], None),
+    ("rabbit_nominal", "0:1,13:3,0:2,-13:3,0:3", 20, [], 3),
     ("rabbit_backward", "0:30", 20, [], None),
     ("rabbit_in_place", "0:30", 20, [], None),
-    ("digit_slopes", "0:1,13:3,0:2,-13:3,0:3", 20, ["t=1.5,fx=0,fy=40,dur=0.2"], None),
-    ("digit_slopes", "0:1,15:6,0:5", 20, [], None),
-    ("digit_slopes", "0:1,-11:3,0:2,11:3,0:3", 20, [], 2),
+    ("digit_nominal", "0:1,13:3,0:2,-13:3,0:3", 20, ["t=1.5,fx=0,fy=40,dur=0.2"], None),
+    ("digit_nominal", "0:1,15:6,0:5", 20, [], None),
+    ("digit_nominal", "0:1,-11:3,0:2,11:3,0:3", 20, [], 2),
     ("digit_backward", "0:30", 20, [], None),
     ("digit_in_place", "0:30", 20, [], None),
 ]
