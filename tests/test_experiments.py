@@ -251,6 +251,34 @@ def test_report_writes_its_files(tmp_path, monkeypatch):
         assert os.path.getsize(out / name) > 200, name
 
 
+def test_report_all_checks_the_shipped_behaviour_policies_without_rewriting_them(
+    tmp_path, monkeypatch
+):
+    """`--all` reruns the behaviours experiment on the shipped files (ship=False): the
+    policy files stay byte for byte as they were (they once were re-exported with the
+    current controller defaults, changing the behaviour policies)."""
+    from lmpc_jax.experiments import behaviours as behaviours_exp
+    from lmpc_jax.experiments import push_recovery, slope_sweep
+
+    pdir = tmp_path / "policies"
+    pdir.mkdir()
+    save_policy(pdir / "rabbit_slopes.json", RABBIT, policy.seed_params(RABBIT))
+    for name in ("backward", "in_place"):
+        shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.json"), pdir)
+        shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.npz"), pdir)
+    before = {p.name: p.read_bytes() for p in pdir.iterdir()}
+    ROW = {"backend": "mujoco", "seed": None, "seconds": 1.0, "fell": False, "passed": True}
+    ROW.update(distance_m=-1.0, excursion_m=1.0, max_abs_pitch_deg=1.0)
+    seen = []
+    monkeypatch.setattr(push_recovery, "run", lambda c, log=None: seen.append(c.policy))
+    monkeypatch.setattr(slope_sweep, "run", lambda c, log=None: seen.append(c.policy))
+    monkeypatch.setattr(behaviours_exp, "check_policy", lambda *a, **k: [dict(ROW, behaviour=a[2])])
+    cfg = report.ReportConfig(robots=("rabbit",), out_dir=str(tmp_path / "r"), policy_dir=str(pdir))
+    report.run_all(cfg, log=lambda *a: None)
+    assert {p.name: p.read_bytes() for p in pdir.iterdir()} == before
+    assert seen == [str(pdir / "rabbit_slopes.json")] * 2
+
+
 # -- presentation from saved results -------------------------------------------------------
 
 

@@ -242,7 +242,7 @@ def pushes(robot, params) -> tuple[dict, dict]:
 
 def behaviours(robot, policy_dir: str, seconds: float = 20.0) -> tuple[dict, list]:
     """The robot's behaviour policies on flat ground: facts (by behaviour) and traces."""
-    from lmpc_jax.policy_file import load_policy
+    from lmpc_jax.policy_file import load_policy, robot_of
 
     found = []
     for name in ("slopes", "backward", "in_place"):
@@ -251,7 +251,8 @@ def behaviours(robot, policy_dir: str, seconds: float = 20.0) -> tuple[dict, lis
             found.append(("forward" if name == "slopes" else name, p))
     facts, traces = {}, []
     for name, p in found:
-        (res,) = record_walks(robot, load_policy(p).params, [("0:1", seconds, ())])
+        pol = load_policy(p)  # walked with the file's own controller constants
+        (res,) = record_walks(robot_of(pol), pol.params, [("0:1", seconds, ())])
         x = np.asarray(res.trace["x"])
         facts[name] = {
             "policy": p,
@@ -280,6 +281,7 @@ def run_all(cfg: ReportConfig, log=print):
                     robot=r,
                     out_dir=cfg.policy_dir,
                     results=os.path.join(cfg.out_dir, f"behaviours_{r}"),
+                    ship=False,  # check the shipped files; never rewrite them
                 ),
                 log=log,
             )
@@ -303,7 +305,7 @@ def run_all(cfg: ReportConfig, log=print):
 def compute(cfg: ReportConfig, log=print) -> dict:
     """The report's walks: writes `<out_dir>/report.json` and the traces files; returns
     the saved report document."""
-    from lmpc_jax.policy_file import load_policy
+    from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.robots import get_robot
 
     t0 = time.time()
@@ -312,14 +314,16 @@ def compute(cfg: ReportConfig, log=print) -> dict:
         run_all(cfg, log)
     all_facts, missing = {}, {}
     for r in cfg.robots:
-        robot = get_robot(r)
+        get_robot(r)  # (an unknown robot is an error)
         path = os.path.join(cfg.policy_dir, f"{r}_slopes.json")
         if not os.path.exists(path):
             missing[r] = f"no policy file {path}"
             log(f"{r}: {missing[r]}")
             continue
-        params = load_policy(path).params
+        pol = load_policy(path)
+        robot, params = robot_of(pol), pol.params  # the file's own controller constants
         facts = {"policy": path, "n_params": int(np.asarray(params["M"]).size)}
+        facts["training_slopes_deg"] = pol.meta.get("training_slopes_deg")
         traces = {"robot": r, "command": "python -m experiments.report"}
         facts["slopes"], traces["slopes"] = slopes(robot, params, cfg.seconds)
         facts["pushes"], traces["pushes"] = pushes(robot, params)

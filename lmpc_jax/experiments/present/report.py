@@ -217,7 +217,7 @@ HEADER = [
     "Produced by `python -m experiments.report` (figures: CPU runtime, MuJoCo C) from the",
     "policies in `policies/` and the results of the experiments in this folder. Every number",
     "comes from the command in its row; regenerate everything with",
-    "`python -m experiments.report --all` (within 15 minutes on 2 CPU cores: Rabbit and",
+    "`python -m experiments.report --all` (34 min on 2 CPU cores on 2026-12-22: Rabbit and",
     "Digit, both backends for the paper's tests; the time of this run is at the end).",
     "",
     "The figures, the tables and this page are drawn only from the JSON files here",
@@ -238,7 +238,14 @@ def write_readme(out_dir, robots, all_facts: dict, missing: dict, wall, what: st
             lines += [f"Not reported: {missing[robot_name]}", ""]
             continue
         facts = all_facts[robot_name]
-        lines += [f"Policy: `{facts['policy']}`", ""]
+        trained = facts.get("training_slopes_deg")
+        on = (
+            f" (the slopes of its training pool: +-{', '.join(f'{v:g}' for v in trained)} deg,"
+            " besides any random tracks its meta.recipe names)"
+            if trained
+            else ""
+        )
+        lines += [f"Policy: `{facts['policy']}`{on}", ""]
         lines += ["| paper (figure / claim) | ours | command |", "|---|---|---|"]
         for paper, ours, cmd in readme_rows(robot_name, facts, out_dir):
             lines.append(f"| {paper} | {ours} | `{cmd}` |")
