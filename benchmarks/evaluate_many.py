@@ -21,8 +21,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from lmpc_jax import stats  # noqa: E402
-from lmpc_jax.policy_file import load_policy  # noqa: E402
-from lmpc_jax.robots import get_robot  # noqa: E402
+from lmpc_jax.policy_file import load_policy, robot_of  # noqa: E402
 
 
 def main(argv=None):
@@ -38,7 +37,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     kw = {"track": a.track} if a.track else {"random_tracks": a.tracks or "random:10:1:3"}
     pol = load_policy(a.policy)
-    robot = get_robot(pol.robot)
+    robot = robot_of(pol)  # the file's own controller constants
     t0 = time.perf_counter()
     res = stats.evaluate_many(robot, pol.params, a.episodes, a.seed, a.seconds, chunk=a.chunk, **kw)
     wall = time.perf_counter() - t0

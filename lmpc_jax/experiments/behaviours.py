@@ -182,8 +182,8 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
             policy_file.save_policy(path, robot, behaviours.seed_params(robot, name), meta=meta)
             log(f"wrote {path}")
         pol = policy_file.load_policy(path)
-        for row in check_policy(
-            robot, pol.params, name, cfg.backends, cfg.seconds, cfg.noise_seeds
+        for row in check_policy(  # with the file's own controller constants
+            policy_file.robot_of(pol), pol.params, name, cfg.backends, cfg.seconds, cfg.noise_seeds
         ):
             row["policy"] = path
             rows.append(row)
