@@ -207,13 +207,19 @@ def _no_simulation(monkeypatch):
             monkeypatch.setattr(evaluate, name, refuse)
 
 
-def test_report_writes_its_files(tmp_path, monkeypatch):
+def _report_policies(tmp_path):
+    """A policy folder for the report: the seed as rabbit_slopes, the shipped behaviours."""
     pdir = tmp_path / "policies"
     pdir.mkdir()
     save_policy(pdir / "rabbit_slopes.json", RABBIT, policy.seed_params(RABBIT))
     for name in ("backward", "in_place"):
         shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.json"), pdir)
         shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.npz"), pdir)
+    return pdir
+
+
+def test_report_writes_its_files(tmp_path, monkeypatch):
+    pdir = _report_policies(tmp_path)
     out = tmp_path / "results"
     cfg = report.ReportConfig(
         robots=("rabbit",), out_dir=str(out), policy_dir=str(pdir), seconds=6.0
@@ -260,12 +266,7 @@ def test_report_all_checks_the_shipped_behaviour_policies_without_rewriting_them
     from lmpc_jax.experiments import behaviours as behaviours_exp
     from lmpc_jax.experiments import push_recovery, slope_sweep
 
-    pdir = tmp_path / "policies"
-    pdir.mkdir()
-    save_policy(pdir / "rabbit_slopes.json", RABBIT, policy.seed_params(RABBIT))
-    for name in ("backward", "in_place"):
-        shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.json"), pdir)
-        shutil.copy(os.path.join(ROOT, "policies", f"rabbit_{name}.npz"), pdir)
+    pdir = _report_policies(tmp_path)
     before = {p.name: p.read_bytes() for p in pdir.iterdir()}
     ROW = {"backend": "mujoco", "seed": None, "seconds": 1.0, "fell": False, "passed": True}
     ROW.update(distance_m=-1.0, excursion_m=1.0, max_abs_pitch_deg=1.0)
@@ -629,7 +630,7 @@ def test_push_and_slope_experiments_walk_with_the_files_controller_constants():
     """The push-recovery and slope-sweep experiments load a policy file's controller
     section with its gains: a calibrating policy (rabbit_slopes: a stand before the
     walk, a higher swing) keeps its constants; a file with the default constants
-    (rabbit_slopes) gets the registered robot itself."""
+    (rabbit_nominal) gets the registered robot itself."""
     from lmpc_jax.experiments._common import load_policy_or_seed
 
     path = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_slopes.json")
@@ -638,6 +639,6 @@ def test_push_and_slope_experiments_walk_with_the_files_controller_constants():
     assert robot.controller == pol.controller
     assert robot.controller.stand_time == 1.0 and robot.controller.swing_lift > 0.0
     np.testing.assert_array_equal(params["M"], pol.params["M"])
-    slopes = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_nominal.json")
-    robot, _, _ = load_policy_or_seed("rabbit", slopes)
+    nominal = os.path.join(os.path.dirname(__file__), "..", "policies", "rabbit_nominal.json")
+    robot, _, _ = load_policy_or_seed("rabbit", nominal)
     assert robot is get_robot("rabbit")
