@@ -89,7 +89,9 @@ def run_export(cfg: Export):
     from lmpc_jax import policy_file
 
     source = cfg.run_dir
-    if source.endswith(".json") and not os.path.isdir(source):
+    if not os.path.isdir(source) and (
+        source.endswith(".json") or policy_file.resolve_policy_path(source) != source
+    ):  # a policy file, or the name of a shipped one
         pol = policy_file.load_policy(source)
         robot, params = policy_file.robot_of(pol), pol.params
         name = cfg.name or pol.name or os.path.splitext(os.path.basename(source))[0]

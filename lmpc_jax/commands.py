@@ -13,7 +13,7 @@ from lmpc_jax import clikit
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class _Episode:
     policy: str = clikit.positional(metavar="POLICY")
-    """exported policy (.json)"""
+    """exported policy (.json), or a shipped policy's name (rabbit_slopes, digit_slopes, ...)"""
     track: str
     """'slope_deg:length_m[:roll_deg],...' segments from x = 0 (positive slopes rise in +x,
     roll > 0: +y side higher), 'stairs:n:rise_m:run_m', 'rough:length_m:amplitude_m:seed';
@@ -163,7 +163,7 @@ class Export:
     """Export a run's newest checkpoint (or re-export a policy .json) as JSON or C99."""
 
     run_dir: str = clikit.positional(metavar="RUN_DIR")
-    """a training run folder (with checkpoints/) or a policy .json"""
+    """a training run folder (with checkpoints/), a policy .json, or a shipped policy's name"""
     format: Literal["json", "c"] = "json"
     """json: policies/<name>.json (+ .npz); c: a C99 header and source in the folder --out"""
     out: str | None = None

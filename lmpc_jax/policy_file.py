@@ -328,15 +328,56 @@ def _controller(doc, robot, version, source):
     return controller
 
 
+def shipped_policies() -> dict[str, str]:
+    """The policies installed with the package (`lmpc_jax.policies`): name -> .json path."""
+    from importlib import resources
+
+    try:
+        folder = resources.files("lmpc_jax.policies")
+    except ModuleNotFoundError:  # pragma: no cover - a broken installation
+        return {}
+    out = {}
+    for entry in folder.iterdir():
+        if entry.name.endswith(".json") and entry.is_file():
+            out[entry.name[: -len(".json")]] = os.fspath(entry)
+    return dict(sorted(out.items()))
+
+
+def resolve_policy_path(path: str) -> str:
+    """`path` if it names a file; otherwise the shipped policy it names, so that a user
+    outside the source tree can write `rabbit_slopes`, `rabbit_slopes.json` or
+    `policies/rabbit_slopes.json` (the README's spelling). A path that exists always wins;
+    a path that names neither is returned unchanged (the loader then says it is missing,
+    listing the shipped names)."""
+    path = os.fspath(path)
+    if os.path.exists(path):
+        return path
+    head, name = os.path.split(path)
+    if head not in ("", "policies"):
+        return path
+    for suffix in (".json", ".npz"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+    return shipped_policies().get(name, path)
+
+
 def load_policy(path: str) -> PolicyFile:
     """Load and validate an exported policy (.json; a .npz path loads its .json twin).
 
-    Reads regular files of at most 16 MB (`safeio.MAX_FILE_BYTES`) only: anything else
-    (a device such as /dev/zero, a pipe, a huge file) is refused before it is read."""
+    `path` may also name a shipped policy (`rabbit_slopes`, `policies/digit_slopes.json`;
+    see `resolve_policy_path`). Reads regular files of at most 16 MB
+    (`safeio.MAX_FILE_BYTES`) only: anything else (a device such as /dev/zero, a pipe, a
+    huge file) is refused before it is read."""
     from lmpc_jax import safeio
 
-    path = str(path)
+    path = resolve_policy_path(str(path))
     if path.endswith(".npz"):
         path = path[:-4] + ".json"
+    if not os.path.lexists(path):
+        names = ", ".join(shipped_policies()) or "none installed"
+        raise PolicyFileError(
+            f"policy file {path!r} does not exist (give a path to a .json policy file, "
+            f"or the name of a shipped policy: {names})"
+        )
     doc = safeio.read_json(path, "policy file", PolicyFileError)
     return validate_document(doc, source=path)

@@ -78,6 +78,26 @@ def test_bad_input_exits_2_with_one_line(seed_file, args, needle):
     assert "Traceback" not in r.stderr
 
 
+def test_shipped_policies_by_name_from_any_folder(tmp_path):
+    def run(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "lmpc_jax.cli", *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=tmp_path,
+        )
+
+    r = run("evaluate", "rabbit_slopes", "--track", "0:2", "--seconds", "0.5", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["robot"] == "rabbit"
+    r = run("export", "digit_slopes", "--format", "c", "--out", "c_out")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "c_out" / "lmpc_controller.c").is_file()
+    r = run("evaluate", "digit_slope", "--track", "0:2", "--seconds", "0.5")
+    assert r.returncode == 2 and "digit_slopes" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_missing_policy_and_unknown_robot(tmp_path, seed_file):
     r = lmpc("evaluate", str(tmp_path / "none.json"), "--track", "0:2", "--seconds", "1")
     assert r.returncode == 2 and "does not exist" in r.stderr

@@ -10,8 +10,10 @@ from lmpc_jax.policy_file import (
     FORMAT_VERSION,
     PolicyFileError,
     load_policy,
+    resolve_policy_path,
     robot_of,
     save_policy,
+    shipped_policies,
 )
 from lmpc_jax.robots import get_robot
 
@@ -77,6 +79,47 @@ def test_missing_and_garbage_files(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(PolicyFileError, match="not valid JSON"):
         load_policy(bad)
+
+
+# ---- shipped policies by name (package data) ------------------------------------------
+
+
+def test_shipped_policies_are_the_package_data():
+    import lmpc_jax.policies
+
+    shipped = shipped_policies()
+    folder = os.path.dirname(lmpc_jax.policies.__file__)
+    assert {"rabbit_slopes", "digit_slopes", "rabbit_nominal", "digit_nominal"} <= set(shipped)
+    for name, path in shipped.items():
+        assert os.path.dirname(path) == folder and os.path.basename(path) == f"{name}.json"
+
+
+def test_a_shipped_policy_loads_by_name_outside_the_source_tree(tmp_path, monkeypatch):
+    shipped = load_policy(shipped_policies()["digit_slopes"])
+    monkeypatch.chdir(tmp_path)  # no policies/ folder here
+    for spelling in ("digit_slopes", "digit_slopes.json", "policies/digit_slopes.json"):
+        pol = load_policy(spelling)
+        assert pol.name == shipped.name and pol.robot == "digit"
+        for k in shipped.params:
+            np.testing.assert_array_equal(pol.params[k], shipped.params[k])
+        assert robot_of(pol).controller == robot_of(shipped).controller
+
+
+def test_a_file_that_exists_wins_over_the_shipped_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    p = policy.seed_params(ROBOT)
+    save_policy(tmp_path / "rabbit_slopes.json", ROBOT, p, name="mine")
+    assert resolve_policy_path("rabbit_slopes.json") == "rabbit_slopes.json"
+    assert load_policy("rabbit_slopes.json").name == "mine"
+    assert load_policy("rabbit_slopes").name == "rabbit_slopes"  # no file of that name here
+    assert resolve_policy_path("elsewhere/rabbit_slopes.json") == "elsewhere/rabbit_slopes.json"
+
+
+def test_an_unknown_name_lists_the_shipped_ones(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(PolicyFileError, match="does not exist") as e:
+        load_policy("rabbit_slope")
+    assert "rabbit_slopes" in str(e.value) and "\n" not in str(e.value)
 
 
 # ---- the controller section (format version 2) ----------------------------------------

@@ -20,16 +20,17 @@ def is_planar(robot) -> bool:
 
 
 def load_policy_or_seed(robot_name: str, path: str | None = None):
-    """(robot, params, label): the policy file, policies/<robot>_slopes.json by default, or
-    the robot's seed when no path is given and that file does not exist. The robot carries
+    """(robot, params, label): the policy file, policies/<robot>_slopes.json by default (the
+    shipped one outside the source tree), or the robot's seed when no path is given and no
+    such file exists. The robot carries
     the file's controller constants (`policy_file.robot_of`)."""
     from lmpc_jax import policy
-    from lmpc_jax.policy_file import load_policy, robot_of
+    from lmpc_jax.policy_file import load_policy, resolve_policy_path, robot_of
     from lmpc_jax.robots import get_robot
 
     robot = get_robot(robot_name)
-    if path is None:
-        default = os.path.join("policies", f"{robot.name}_slopes.json")
+    if path is None:  # outside the source tree: the shipped file
+        default = resolve_policy_path(os.path.join("policies", f"{robot.name}_slopes.json"))
         if not os.path.exists(default):
             return robot, policy.seed_params(robot), "seed (no trained policy file)"
         path = default

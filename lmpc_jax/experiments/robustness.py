@@ -223,7 +223,7 @@ def load_policies(cfg: RobustnessConfig, log=print):
     """(loaded, skipped): loaded entries carry "robot" and "params"; a missing file is
     skipped (one line in the log for all of them); a file for another robot is an error."""
     from lmpc_jax import policy
-    from lmpc_jax.policy_file import load_policy, robot_of
+    from lmpc_jax.policy_file import load_policy, resolve_policy_path, robot_of
     from lmpc_jax.robots import get_robot
 
     loaded, skipped = [], []
@@ -233,6 +233,7 @@ def load_policies(cfg: RobustnessConfig, log=print):
             loaded.append({**e, "robot": robot, "params": policy.seed_params(robot)})
             continue
         seed, path = seed_at(e["path"])
+        path = resolve_policy_path(path)  # outside the source tree: the shipped file
         if not os.path.isfile(path):
             skipped.append({**e, "reason": "not found"})
             continue
