@@ -62,3 +62,37 @@ def test_recovers_the_issues_pushes_in_both_backends(params):
     for p, o in zip(PUSHES, out, strict=True):
         assert not o["fell"], f"MJX fell after {p}"
         assert o["time_s"] == pytest.approx(5.0)
+
+
+def test_digit_steep_is_digit_slopes_with_a_support_pitch_feedforward_that_climbs_20_deg():
+    """policies/digit_steep.json (in-sample): digit_slopes with +0.03 m of x shift per rad
+    of perceived support pitch on both legs and nothing else (same controller, same
+    normalisation); on a long +20 deg incline it walks where digit_slopes falls (7.8 s)."""
+    import json
+
+    import numpy as np
+
+    from lmpc_jax import policy
+    from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
+
+    steep = load_policy(shipped_policies()["digit_steep"])
+    slopes = load_policy(shipped_policies()["digit_slopes"])
+    assert steep.controller == slopes.controller and steep.robot == "digit"
+    with open(shipped_policies()["digit_steep"]) as f:
+        doc = json.load(f)
+    obs_names, act_names = doc["observation"]["names"], doc["action"]["names"]
+    j = obs_names.index("support_pitch")
+    shifts = [act_names.index("left_x_shift"), act_names.index("right_x_shift")]
+    rng = np.random.default_rng(0)
+    mu, sigma = slopes.params["mu"], slopes.params["sigma"]
+    s = mu + 0.5 * sigma * rng.standard_normal((64, len(obs_names)))
+    da = policy.act(steep.params, s) - policy.act(slopes.params, s)  # within the limits here
+    expected = np.zeros_like(da)
+    expected[:, shifts] = 0.03 * s[:, [j]]
+    np.testing.assert_allclose(da, expected, atol=1e-9)
+
+    track = "0:1,20:20"
+    w_steep = walk(robot_of(steep), steep.params, track, 12.0, "mujoco")
+    w_slopes = walk(robot_of(slopes), slopes.params, track, 12.0, "mujoco")
+    assert w_slopes["fell"] and w_slopes["time_s"] < 10.0
+    assert not w_steep["fell"] and w_steep["distance_m"] > 2.5
