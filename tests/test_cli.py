@@ -9,9 +9,13 @@ from lmpc_jax.policy_file import save_policy
 from lmpc_jax.robots import get_robot
 
 
-def lmpc(*args):
+def lmpc(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "lmpc_jax.cli", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "lmpc_jax.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
     )
 
 
@@ -80,13 +84,7 @@ def test_bad_input_exits_2_with_one_line(seed_file, args, needle):
 
 def test_shipped_policies_by_name_from_any_folder(tmp_path):
     def run(*args):
-        return subprocess.run(
-            [sys.executable, "-m", "lmpc_jax.cli", *args],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            cwd=tmp_path,
-        )
+        return lmpc(*args, cwd=tmp_path)
 
     r = run("evaluate", "rabbit_slopes", "--track", "0:2", "--seconds", "0.5", "--json")
     assert r.returncode == 0, r.stderr

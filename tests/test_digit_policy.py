@@ -75,10 +75,10 @@ def test_digit_steep_is_digit_slopes_with_a_support_pitch_feedforward_that_climb
     from lmpc_jax import policy
     from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
 
-    steep = load_policy(shipped_policies()["digit_steep"])
-    slopes = load_policy(shipped_policies()["digit_slopes"])
+    paths = shipped_policies()
+    steep, slopes = load_policy(paths["digit_steep"]), load_policy(paths["digit_slopes"])
     assert steep.controller == slopes.controller and steep.robot == "digit"
-    with open(shipped_policies()["digit_steep"]) as f:
+    with open(paths["digit_steep"]) as f:
         doc = json.load(f)
     obs_names, act_names = doc["observation"]["names"], doc["action"]["names"]
     j = obs_names.index("support_pitch")
