@@ -249,6 +249,29 @@ def test_roll_shear_moves_each_ankle_by_its_lateral_offset_times_tan_roll():
         np.testing.assert_array_equal(z_flat, z_ref)
 
 
+def test_incline_lead_moves_both_ankles_ahead_only_beyond_incline_from():
+    """DigitController.incline_lead: on a perceived incline alpha steeper than
+    incline_from both ankle targets move ahead by incline_lead x (alpha - incline_from),
+    in stance and in swing (their height follows the slope shear, ellipse_shear x dx x
+    tan(alpha)), y unchanged; at or below incline_from and on declines nothing moves."""
+    action = np.asarray(ROBOT.nominal_action)
+    lead = dataclasses.replace(C, incline_lead=0.08, incline_from=np.radians(10.0))
+    for phase in (0.25, 0.75):
+        ph = np.asarray(phase)
+        alpha = np.radians(18.0)
+        x0, y0, z0 = C.foot_targets(action, ph, alpha)
+        x1, y1, z1 = lead.foot_targets(action, ph, alpha)
+        dx = 0.08 * np.radians(8.0)
+        np.testing.assert_allclose(x1 - x0, [dx, dx], atol=1e-12)
+        np.testing.assert_allclose(z1 - z0, C.ellipse_shear * dx * np.tan(alpha), atol=1e-12)
+        np.testing.assert_array_equal(y1, y0)
+        for gentle in (np.radians(10.0), np.radians(5.0), 0.0, np.radians(-20.0)):
+            ref = C.foot_targets(action, ph, gentle)
+            got = lead.foot_targets(action, ph, gentle)
+            for a, b in zip(got, ref):
+                np.testing.assert_array_equal(a, b)
+
+
 def test_stance_target_blends_the_feet_actual_position():
     """At mid-stance of the left leg (phase 0.25) with an upright torso, the left ankle's
     horizontal target is the ellipse's moved stance_servo of the way to where the ankle

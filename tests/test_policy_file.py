@@ -216,6 +216,8 @@ def test_bad_controller_sections_are_refused(saved, mutation, message):
         ({"max_imu_bias": 1.0}, "max_imu_bias=1.0 is out of range"),
         ({"swing_lift": -0.05}, r"swing_lift=-0.05 is out of range: in \[-0.04, 0.1\] m"),
         ({"roll_shear": 1.5}, r"roll_shear=1.5 is out of range: in \[0, 1\]"),
+        ({"incline_lead": -0.1}, r"incline_lead=-0.1 is out of range: in \[0, 0.5\] m/rad"),
+        ({"incline_from": 1.0}, r"incline_from=1.0 is out of range: in \[0, 0.61\] rad"),
     ],
 )
 def test_digit_calibration_constants_out_of_range_are_refused(tmp_path, constants, message):

@@ -145,6 +145,14 @@ class DigitController(Controller):
     #: the uphill foot is not driven into the ground nor the downhill one left short of it
     #: (as ellipse_shear does along the slope). 0 = off
     roll_shear: float = 0.0
+    #: incline lead (m per rad): on an incline steeper than incline_from, both ellipses
+    #: move ahead by incline_lead x (support pitch - incline_from), so the feet land
+    #: further ahead against the torso's backward pitch on steep inclines, while gentler
+    #: slopes, short bumps and declines are walked as without it (a dead band, which a
+    #: linear policy's support-pitch column cannot give). 0 = off
+    incline_lead: float = 0.0
+    #: where the incline lead starts (rad of perceived support pitch)
+    incline_from: float = 0.0
 
     def check(self) -> None:
         """The calibration's constants in range (ValueError, one line, otherwise)."""
@@ -155,6 +163,8 @@ class DigitController(Controller):
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
             "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
             "roll_shear": (0.0, 1.0, "in [0, 1]"),
+            "incline_lead": (0.0, 0.5, "in [0, 0.5] m/rad"),
+            "incline_from": (0.0, 0.61, "in [0, 0.61] rad (35 deg)"),
         }
         self.check_ranges(ranges)
 
@@ -312,7 +322,7 @@ class DigitController(Controller):
         """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame
         (heading of the torso, z up), from the ellipses (tilted by ellipse_tilt * support
         pitch and sheared along its pitch by ellipse_shear, across its roll by
-        roll_shear)."""
+        roll_shear; moved ahead on steep inclines by incline_lead)."""
         xp = namespace(action, phase)
         phases = gait.leg_phases(phase, 2)
         x, z = gait.ellipse(
@@ -321,10 +331,14 @@ class DigitController(Controller):
             GAIT.hip_height - ANKLE_HEIGHT,
             GAIT.swing_height + self.swing_lift,
         )
-        xb, yb, zb = gait.transform(
-            x, z, _per_leg(action, 1), _per_leg(action, 2), _per_leg(action, 3), _per_leg(action, 4)
-        )
         alpha = xp.asarray(support_pitch)[..., None]
+        x_shift = _per_leg(action, 2)
+        if self.incline_lead != 0.0:  # a constant: off, the walk is bit for bit without it
+            steep = xp.maximum(alpha - self.incline_from, 0.0 * alpha)
+            x_shift = x_shift + self.incline_lead * steep
+        xb, yb, zb = gait.transform(
+            x, z, _per_leg(action, 1), x_shift, _per_leg(action, 3), _per_leg(action, 4)
+        )
         xb, zb = kinematics.rotate_pitch(xb, zb, -self.ellipse_tilt * alpha)
         zb = zb + self.ellipse_shear * xb * xp.tan(alpha)
         beta = xp.asarray(support_roll)[..., None]
