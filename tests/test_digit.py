@@ -268,7 +268,7 @@ def test_incline_lead_moves_both_ankles_ahead_only_beyond_incline_from():
         for gentle in (np.radians(10.0), np.radians(5.0), 0.0, np.radians(-20.0)):
             ref = C.foot_targets(action, ph, gentle)
             got = lead.foot_targets(action, ph, gentle)
-            for a, b in zip(got, ref):
+            for a, b in zip(got, ref, strict=True):
                 np.testing.assert_array_equal(a, b)
 
 
