@@ -64,35 +64,29 @@ def test_recovers_the_issues_pushes_in_both_backends(params):
         assert o["time_s"] == pytest.approx(5.0)
 
 
-def test_digit_steep_is_digit_slopes_with_a_support_pitch_feedforward_that_climbs_20_deg():
-    """policies/digit_steep.json (in-sample): digit_slopes with +0.03 m of x shift per rad
-    of perceived support pitch on both legs and nothing else (same controller, same
-    normalisation); on a long +20 deg incline it walks where digit_slopes falls (7.8 s)."""
-    import json
+def test_digit_slopes_incline_lead_climbs_20_deg_and_changes_nothing_below_16_deg():
+    """policies/digit_slopes.json (in-sample): its incline lead (controller incline_lead
+    beyond incline_from = 16 deg of perceived support pitch) climbs a long +20 deg incline
+    where the same policy without it (its sixth revision) falls within 10 s; on 15 deg
+    the two walks are the same to the bit."""
+    import dataclasses
+    import math
 
     import numpy as np
 
-    from lmpc_jax import policy
     from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
 
-    paths = shipped_policies()
-    steep, slopes = load_policy(paths["digit_steep"]), load_policy(paths["digit_slopes"])
-    assert steep.controller == slopes.controller and steep.robot == "digit"
-    with open(paths["digit_steep"]) as f:
-        doc = json.load(f)
-    obs_names, act_names = doc["observation"]["names"], doc["action"]["names"]
-    j = obs_names.index("support_pitch")
-    shifts = [act_names.index("left_x_shift"), act_names.index("right_x_shift")]
-    rng = np.random.default_rng(0)
-    mu, sigma = slopes.params["mu"], slopes.params["sigma"]
-    s = mu + 0.5 * sigma * rng.standard_normal((64, len(obs_names)))
-    da = policy.act(steep.params, s) - policy.act(slopes.params, s)  # within the limits here
-    expected = np.zeros_like(da)
-    expected[:, shifts] = 0.03 * s[:, [j]]
-    np.testing.assert_allclose(da, expected, atol=1e-9)
-
-    track = "0:1,20:20"
-    w_steep = walk(robot_of(steep), steep.params, track, 12.0, "mujoco")
-    w_slopes = walk(robot_of(slopes), slopes.params, track, 12.0, "mujoco")
-    assert w_slopes["fell"] and w_slopes["time_s"] < 10.0
-    assert not w_steep["fell"] and w_steep["distance_m"] > 2.5
+    pol = load_policy(shipped_policies()["digit_slopes"])
+    robot = robot_of(pol)
+    assert robot.controller.incline_lead > 0.0
+    assert robot.controller.incline_from == pytest.approx(math.radians(16.0))
+    off = dataclasses.replace(
+        robot, controller=dataclasses.replace(robot.controller, incline_lead=0.0)
+    )
+    w_lead = walk(robot, pol.params, "0:1,20:20", 12.0, "mujoco")
+    w_off = walk(off, pol.params, "0:1,20:20", 12.0, "mujoco")
+    assert w_off["fell"] and w_off["time_s"] < 10.0
+    assert not w_lead["fell"] and w_lead["distance_m"] > 2.5
+    a = Runner(robot, pol.params).run("0:1,15:6", 6.0, record=True)
+    b = Runner(off, pol.params).run("0:1,15:6", 6.0, record=True)
+    np.testing.assert_array_equal(np.asarray(a.trace["x"]), np.asarray(b.trace["x"]))

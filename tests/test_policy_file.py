@@ -258,7 +258,6 @@ def test_shipped_policies_load_with_their_recorded_constants():
         "digit_in_place",
         "rabbit_slopes",
         "digit_slopes",
-        "digit_steep",
     }
     for path in files:
         pol = load_policy(path)
