@@ -128,6 +128,8 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "swing_lift": 0.01,
                 "roll_shear": 0.4,
                 "lateral_placement": 0.1,
+                "incline_lead": 0.25,
+                "incline_from": 0.1,
             },
         ),
     ],
@@ -135,8 +137,8 @@ def test_digit_control_step_matches_numpy(c_digit):
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; with a swing lift, and for Digit the cross-slope shear and the lateral
-    foot placement) in the generated C: numpy's step on random states
+    integrator; with a swing lift, and for Digit the cross-slope shear, the lateral
+    foot placement and the incline lead) in the generated C: numpy's step on random states
     standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)
