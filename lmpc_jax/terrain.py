@@ -442,6 +442,32 @@ def surface_height(track_bp, x, y, pitch, z_line):
     return z_line + y * xp.tan(roll_at(track_bp, x)) / xp.cos(pitch)
 
 
+def _chord(track_bp, x, h: float, risers: bool = True):
+    """The terrain under a sole of half-length h (m) centred at x: (xp, xk, zk, lo, hi,
+    za, zb) with the breakpoints shaped for x, the heel's and toe's x (lo, hi: x -+ h, with
+    a trailing axis) and the track's height under them (za, zb). risers False: za, zb of
+    the track with its risers taken out (each tread continues the previous one's level)."""
+    xp = namespace(track_bp["x"], x)
+    x = xp.asarray(x)
+    xb, zb = track_bp["x"], track_bp["z"]
+    extra = x.ndim - (xb.ndim - 1)
+    shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
+    xk, zk = xb.reshape(shape), zb.reshape(shape)
+    x0, dx = xk[..., :-1], xk[..., 1:] - xk[..., :-1]
+    grade = xp.where(dx > 0, (zk[..., 1:] - zk[..., :-1]) / xp.where(dx > 0, dx, 1.0), 0.0)
+    lo, hi = (x - h)[..., None], (x + h)[..., None]
+
+    jump = xp.where(dx > 0, 0.0, zk[..., 1:] - zk[..., :-1])  # risers (0 elsewhere)
+
+    def ground(u):  # the track's height at u (..., 1): flat before and after it
+        z = zk[..., 0] + xp.sum(grade * xp.clip(u - x0, 0.0, dx), axis=-1)
+        if risers:
+            z = z + xp.sum(xp.where(u >= x0, jump, 0.0), axis=-1)  # exactly 0 without risers
+        return z
+
+    return xp, xk, zk, lo, hi, ground(lo), ground(hi)
+
+
 def support_plane(track_bp, x, half_length: float = 0.0):
     """The plane a flat sole of `half_length` (m, along x) centred at x rests on.
 
@@ -460,24 +486,9 @@ def support_plane(track_bp, x, half_length: float = 0.0):
     if half_length == 0.0:
         pos, quat = patch_pose(track_bp, x)
         return pos, quat, slope_at(track_bp, x)
-    xp = namespace(track_bp["x"], x)
-    x = xp.asarray(x)
     h = float(half_length)
-    xb, zb = track_bp["x"], track_bp["z"]
-    extra = x.ndim - (xb.ndim - 1)
-    shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
-    xk, zk = xb.reshape(shape), zb.reshape(shape)
-    x0, dx = xk[..., :-1], xk[..., 1:] - xk[..., :-1]
-    grade = xp.where(dx > 0, (zk[..., 1:] - zk[..., :-1]) / xp.where(dx > 0, dx, 1.0), 0.0)
-    lo, hi = (x - h)[..., None], (x + h)[..., None]
-
-    jump = xp.where(dx > 0, 0.0, zk[..., 1:] - zk[..., :-1])  # risers (0 elsewhere)
-
-    def ground(u):  # the track's height at u (..., 1): flat before and after it
-        rise = xp.sum(xp.where(u >= x0, jump, 0.0), axis=-1)  # exactly 0 without risers
-        return zk[..., 0] + xp.sum(grade * xp.clip(u - x0, 0.0, dx), axis=-1) + rise
-
-    za, zb_ = ground(lo), ground(hi)
+    xp, xk, zk, lo, hi, za, zb_ = _chord(track_bp, x, h)
+    x = xp.asarray(x)
     s = (zb_ - za) / (2.0 * h)
     under = (xk > lo) & (xk < hi)
     chord = za[..., None] + s[..., None] * (xk - lo)
@@ -488,6 +499,21 @@ def support_plane(track_bp, x, half_length: float = 0.0):
     pos = xp.stack([x, zeros, z], axis=-1)
     quat = plane_quat(a, roll_at(track_bp, x) if "roll" in track_bp else None)
     return pos, quat, a
+
+
+def tread_pitch(track_bp, x, half_length: float = 0.0):
+    """The pitch (rad, uphill > 0) of the ground a sole of `half_length` (m) centred at x
+    stands on, as a terrain sensor reads it: the chord under heel and toe of the track
+    with its risers taken out. A riser is a step, not a slope: a sole across one lands
+    on a tread, flat, with its heel or toe over the edge, so it reads the treads' plane
+    (0 on level stairs), where `support_plane`'s chord through the lower tread and the
+    edge reads up to atan(rise / (2 half_length)). Without risers under the sole it is
+    `support_plane`'s pitch (to rounding); half_length 0: `slope_at`."""
+    if half_length == 0.0:
+        return slope_at(track_bp, x)
+    h = float(half_length)
+    xp, _, _, _, _, za, zb = _chord(track_bp, x, h, risers=False)
+    return xp.arctan((zb - za) / (2.0 * h))
 
 
 def add_track_visual(

@@ -343,6 +343,24 @@ def test_stance_hip_roll_feedforward():
         np.testing.assert_allclose(np.delete(diff, [0, 6]), 0.0, atol=1e-12)
 
 
+def test_terrain_reading_across_a_stair_edge_is_the_tread():
+    """A sole across a riser (heel over the lower tread, the edge under its middle)
+    reads the treads' plane (level), not the chord from the lower tread to the edge;
+    the contact switch still closes on the edge."""
+    bp = terrain.breakpoints(terrain.parse_track("0:1,stairs:5:0.04:0.3"))
+    qpos = np.zeros(19)
+    qpos[3] = 1.0
+    qpos[0] = 1.0
+    h = ROBOT.foot_half_length
+    x = np.asarray([1.02, 1.33])  # each sole 2-3 cm past a riser
+    plane, _, chord = terrain.support_plane(bp, x, h)
+    assert np.all(chord > math.radians(8))  # the rigid sole's plane rests on the edge
+    feet = np.stack([x, [0.1, -0.1], plane[:, 2]], axis=-1)
+    r = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
+    np.testing.assert_array_equal(r["foot_pitch"], 0.0)
+    assert sensors.foot_contacts(ROBOT, bp, feet).all()
+
+
 def test_terrain_reading_over_a_kink():
     """Digit perceives the support plane as the chord of the track over terrain_window on
     either side of the torso, and under each foot the plane its sole rests on; a foot

@@ -128,6 +128,33 @@ def test_support_plane_batched_and_jax_agree():
         np.testing.assert_allclose(np.asarray(aj), a1, atol=1e-6)
 
 
+def test_tread_pitch_reads_the_treads_across_a_riser_and_the_chord_elsewhere():
+    """A sole across a stair edge perceives the treads' plane (0 on level stairs; the
+    flight's slope on sloped treads), where support_plane's chord from the lower tread
+    to the edge is tilted; on tracks without risers both are the same floats."""
+    h = 0.12
+    bp = terrain.breakpoints(terrain.parse_track("0:1,stairs:3:0.04:0.3,0:1,stairs:3:-0.04:0.3"))
+    x = np.asarray([0.95, 1.0, 1.05, 1.3, 2.85, 3.0, 3.25])  # across risers, up and down
+    _, _, chord = terrain.support_plane(bp, x, h)
+    assert np.all(np.abs(np.degrees(chord)) > 4.0)  # up to atan(0.04 / 0.24) = 9.5 deg
+    np.testing.assert_array_equal(terrain.tread_pitch(bp, x, h), 0.0)
+    t5 = math.tan(math.radians(5))  # 5 deg treads with a 4 cm riser between them
+    sloped = {
+        "x": np.asarray([0.0, 1.0, 1.3, 1.3, 1.6]),
+        "z": np.asarray([0.0, 0.0, 0.3 * t5, 0.3 * t5 + 0.04, 0.6 * t5 + 0.04]),
+        "slope": np.radians([0.0, 5.0, 90.0, 5.0]),
+    }
+    a = terrain.tread_pitch(sloped, np.asarray([1.25, 1.3, 1.35]), 0.04)
+    np.testing.assert_allclose(a, math.radians(5), atol=1e-12)
+    for spec in ("0:1,15:2,0:2,-15:2", "0:1,10:0.25,-10:0.25,0:2", "rough:4:0.02:3"):
+        bp = terrain.breakpoints(terrain.parse_track(spec))
+        x = np.arange(-0.5, 5.0, 0.013)
+        np.testing.assert_array_equal(
+            terrain.tread_pitch(bp, x, h), terrain.support_plane(bp, x, h)[2]
+        )
+        np.testing.assert_array_equal(terrain.tread_pitch(bp, x, 0.0), terrain.slope_at(bp, x))
+
+
 def test_kinks_are_the_breakpoints_where_the_slope_changes():
     bp = terrain.breakpoints(terrain.parse_track("0:1,15:2,15:1,0:2"), 6)
     k = terrain.kinks(bp)

@@ -16,14 +16,19 @@ CONTACT_CLEARANCE = 0.005
 
 
 def sole_planes(robot, track_bp, foot_x, foot_y=None):
-    """Height (m) and pitch (rad) of the plane under each foot, (..., n_legs) each: the
-    plane a flat sole rests on (`terrain.support_plane`, robot.foot_half_length), or the
-    track under a point foot (then the height is exactly `terrain.height`); at the feet's
-    lateral positions foot_y on cross-slopes (`terrain.surface_height`)."""
-    pos, _, pitch = terrain.support_plane(track_bp, foot_x, robot.foot_half_length)
+    """Height (m) of the plane under each foot and the pitch (rad) a terrain sensor reads
+    there, (..., n_legs) each. The height is the plane's a flat sole rests on
+    (`terrain.support_plane`, robot.foot_half_length), or the track's under a point foot
+    (then exactly `terrain.height`); at the feet's lateral positions foot_y on
+    cross-slopes (`terrain.surface_height`). The pitch is the ground's under the sole with
+    any riser taken out (`terrain.tread_pitch`: a sole across a stair edge reads the
+    treads' plane, not the chord from the lower tread to the edge)."""
+    h = robot.foot_half_length
+    pos, _, pitch = terrain.support_plane(track_bp, foot_x, h)
+    read = pitch if h == 0.0 else terrain.tread_pitch(track_bp, foot_x, h)
     if foot_y is None:
-        return pos[..., 2], pitch
-    return terrain.surface_height(track_bp, foot_x, foot_y, pitch, pos[..., 2]), pitch
+        return pos[..., 2], read
+    return terrain.surface_height(track_bp, foot_x, foot_y, pitch, pos[..., 2]), read
 
 
 def foot_contacts(robot, track_bp, foot_pos, ground=None):
