@@ -516,6 +516,22 @@ def tread_pitch(track_bp, x, half_length: float = 0.0):
     return xp.arctan((zb - za) / (2.0 * h))
 
 
+def risers_near(track_bp, x, window: float):
+    """1.0 where the track has a riser (a vertical step, up or down) within `window` (m)
+    of x along x, ahead or behind, else 0.0; shaped like x (..., as for `height`). What a
+    terrain sensor that detects stair edges reads; the flats before and after the track
+    have none."""
+    xp = namespace(track_bp["x"], x)
+    x = xp.asarray(x)
+    xb, zb = track_bp["x"], track_bp["z"]
+    extra = x.ndim - (xb.ndim - 1)
+    shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
+    xk, zk = xb.reshape(shape), zb.reshape(shape)
+    riser = (xk[..., 1:] == xk[..., :-1]) & (zk[..., 1:] != zk[..., :-1])
+    near = riser & (xp.abs(xk[..., :-1] - x[..., None]) <= window)
+    return xp.where(xp.any(near, axis=-1), 1.0, 0.0) + 0.0 * x
+
+
 def add_track_visual(
     spec,
     track: Track,

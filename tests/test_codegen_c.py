@@ -130,6 +130,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "lateral_placement": 0.1,
                 "incline_lead": 0.25,
                 "incline_from": 0.1,
+                "stair_placement": 0.06,
             },
         ),
     ],
@@ -138,8 +139,8 @@ def test_digit_control_step_matches_numpy(c_digit):
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
     integrator; with a swing lift, and for Digit the cross-slope shear, the lateral
-    foot placement and the incline lead) in the generated C: numpy's step on random states
-    standing and walking."""
+    foot placement, the incline lead and the stair placement) in the generated C:
+    numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)
     )

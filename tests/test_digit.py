@@ -313,6 +313,55 @@ def test_velocity_moves_only_the_swing_foot():
     assert x1 - x0 == pytest.approx(0.5 * C.velocity_placement, abs=1e-9)
 
 
+def test_stair_placement_adds_to_the_velocity_placement_only_where_stairs_are_seen():
+    """DigitController.stair_placement: with the stair sensor reading 1 the swing foot
+    lands a further stair_placement x velocity ahead; reading 0 (or the constant off),
+    every target is the same floats as without it."""
+    action = np.asarray(ROBOT.nominal_action)
+    phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing
+    q = np.zeros(12)
+    q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
+    on = dataclasses.replace(C, stair_placement=0.06)
+    s = _standing_sensors(q, vx=0.5)
+    ref = C.joint_targets(action, phase, s)
+    np.testing.assert_array_equal(on.joint_targets(action, phase, s), ref)  # stairs 0
+    seen = {**s, "stairs": np.asarray(1.0)}
+    np.testing.assert_array_equal(C.joint_targets(action, phase, seen), ref)  # off
+    t = on.joint_targets(action, phase, seen)
+    np.testing.assert_array_equal(t[:6], ref[:6])  # the stance leg
+    x0 = digit.leg_fk(ref[6], ref[8], ref[9], ref[7])[0]
+    x1 = digit.leg_fk(t[6], t[8], t[9], t[7])[0]
+    assert x1 - x0 == pytest.approx(0.5 * 0.06, abs=1e-9)
+
+
+def test_stair_sensor_reads_risers_within_the_window_of_the_torso():
+    """Digit's terrain perception reads "stairs" = 1 where a riser (up or down) lies within
+    STAIR_WINDOW of the torso along x, 0 elsewhere and on tracks without risers; the
+    same in numpy and JAX."""
+    import jax.numpy as jnp
+
+    bp = terrain.breakpoints(terrain.parse_track("0:2,stairs:3:0.04:0.3,0:3,stairs:2:-0.05:0.4"))
+    # risers at x = 2.0, 2.3, 2.6 (up) and 5.9, 6.3 (down); a window of 1 m
+    x = np.asarray([0.0, 0.99, 1.01, 2.3, 3.59, 3.61, 4.5, 4.89, 4.91, 7.29, 7.31])
+    want = [0, 0, 1, 1, 1, 0, 0, 0, 1, 1, 0]
+    np.testing.assert_array_equal(terrain.risers_near(bp, x, 1.0), want)
+    jb = {k: jnp.asarray(v) for k, v in bp.items()}
+    np.testing.assert_array_equal(np.asarray(terrain.risers_near(jb, jnp.asarray(x), 1.0)), want)
+    w = digit.STAIR_WINDOW
+    for spec in ("0:1,15:2,0:2,-15:2", "rough:4:0.02:3", "0:1,10:2:8"):
+        flat = terrain.breakpoints(terrain.parse_track(spec))
+        np.testing.assert_array_equal(terrain.risers_near(flat, x, w), 0.0)
+    qpos = np.zeros(19)
+    qpos[3] = 1.0
+    feet = np.zeros((2, 3))
+    for tx, seen in ((2.0 - 0.9 * w, 1.0), (2.0 - 1.1 * w, 0.0), (4.25, 0.0)):
+        qpos[0] = tx
+        r = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
+        assert float(r["stairs"]) == seen
+        s = digit.sensors(qpos, np.zeros(18), np.array([True, True]), terrain=r)
+        assert float(s["stairs"]) == seen
+
+
 def test_support_plane_estimate_is_low_pass_filtered():
     """A step in the terrain reading reaches the estimate as 1 - (1 - k)^n after n steps."""
     k = C.support_filter

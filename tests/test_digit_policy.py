@@ -94,26 +94,29 @@ def test_digit_slopes_incline_lead_climbs_20_deg_and_changes_nothing_below_16_de
 
 def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
     """policies/digit_slopes.json on 10 steps of 4 cm x 30 cm, every body colliding with
-    the track's real pieces (held-out seed): two walks climb past the stairs' end (4 m).
-    With the old reading of the plane under a sole across a riser (the chord from the
-    lower tread to the edge, `terrain.support_plane`) both fall at the first risers."""
+    the track's real pieces (held-out seed): two walks climb past the stairs' end (4 m)
+    and two walk down them. With the old reading of the plane under a sole across a riser
+    (the chord from the lower tread to the edge, `terrain.support_plane`) both fall on
+    the way up (before 3 m)."""
     from lmpc_jax import stats
     from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
 
     pol = load_policy(shipped_policies()["digit_slopes"])
     robot = robot_of(pol)
-    track = terrain.parse_track("0:1,stairs:10:0.04:0.3,0:3")
+    assert robot.controller.stair_placement > 0.0 and robot.stair_window > 0.0
 
-    def run():
+    def run(spec):
+        track = terrain.parse_track(spec)
         return stats.run_episodes(
-            robot, pol.params, 2, 9001, 12.0, track=track, terrain_mode="geometry"
+            robot, pol.params, 2, 9001, 16.0, track=track, terrain_mode="geometry"
         )
 
-    r = run()
-    assert not r["fell"].any()
-    assert (r["distance_m"] > 4.3).all(), r["distance_m"]
+    for spec in ("0:1,stairs:10:0.04:0.3,0:3", "0:1,stairs:10:-0.04:0.3,0:3"):
+        r = run(spec)
+        assert not r["fell"].any(), spec
+        assert (r["distance_m"] > 4.3).all(), (spec, r["distance_m"])
     monkeypatch.setattr(
         terrain, "tread_pitch", lambda bp, x, h=0.0: terrain.support_plane(bp, x, h)[2]
     )
-    old = run()
-    assert old["fell"].all() and (old["distance_m"] < 2.0).all(), old["distance_m"]
+    old = run("0:1,stairs:10:0.04:0.3,0:3")
+    assert old["fell"].all() and (old["distance_m"] < 3.0).all(), old["distance_m"]

@@ -209,6 +209,10 @@ class RobotSpec:
     #: half-width (m, along x) of the stretch of track under the torso whose chord is the
     #: perceived support plane (`terrain.support_plane`); 0: the slope right under it
     terrain_window: float = 0.0
+    #: stair detection of the terrain perception (m): a riser (a vertical step of the
+    #: track) within this distance of the torso along x, ahead or behind, reads as
+    #: sensor "stairs" = 1 (`terrain.risers_near`); 0: no stair detection (no such sensor)
+    stair_window: float = 0.0
     #: optional left-right mirror of the policy's spaces: (obs signs (n,), action
     #: permutation (m,), action signs (m,)). Mirroring the robot maps observation i to
     #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric

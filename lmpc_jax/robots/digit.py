@@ -50,6 +50,8 @@ FOOT_HALF_LENGTH = 0.12  #: half-length of the box foot's sole (mjcf/digit.xml),
 #: half-width of the stretch of track under the torso whose chord is the perceived
 #: support plane (m): the estimate turns over 0.3 m of walking across a kink
 TERRAIN_WINDOW = 0.15
+#: the terrain sensor's stair detection: a riser within this far of the torso along x (m)
+STAIR_WINDOW = 1.0
 JOINTS_PER_LEG = 6  #: hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll
 ANKLES = np.array([4, 5, 10, 11])
 
@@ -58,8 +60,9 @@ def sensors(qpos, qvel, contact, terrain=None):
     """What the robot measures: IMU (torso roll, pitch, yaw (rad); gyro rates (rad/s) in
     the torso frame, as MuJoCo's free joint gives them), joint encoders (q (rad), qd
     (rad/s), (..., 12) each), contact switches (bool, (..., 2)) and the terrain reading
-    (support plane under the torso and under each foot, rad). Nothing else: the base's
-    position and linear velocity (qpos[0:3], qvel[0:3]) are not read."""
+    (support plane under the torso and under each foot, rad; stairs: 1.0 where the
+    terrain sensor sees a stair edge within STAIR_WINDOW of the torso, else 0.0). Nothing
+    else: the base's position and linear velocity (qpos[0:3], qvel[0:3]) are not read."""
     xp = namespace(qpos, qvel)
     roll, pitch, yaw = quat_to_rpy(qpos[..., 3:7])
     if terrain is None:
@@ -87,6 +90,7 @@ def sensors(qpos, qvel, contact, terrain=None):
         "terrain_roll": terrain["roll"],
         "foot_pitch": terrain["foot_pitch"],
         "foot_roll": terrain["foot_roll"],
+        "stairs": terrain["stairs"] if "stairs" in terrain else xp.zeros_like(roll),
     }
 
 
@@ -251,6 +255,7 @@ DIGIT = RobotSpec(
     terrain_sensing=True,
     foot_half_length=FOOT_HALF_LENGTH,
     terrain_window=TERRAIN_WINDOW,
+    stair_window=STAIR_WINDOW,
     # left <-> right: roll, yaw, their rates and the support roll change sign; the legs
     # swap, and each leg's steering and y-shift change sign
     mirror=(

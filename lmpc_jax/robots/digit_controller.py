@@ -79,6 +79,10 @@ class DigitController(Controller):
     #: sideways per m/s of lateral velocity (0: the paper's controller, no velocity feedback)
     velocity_placement: float = 0.1573
     lateral_placement: float = 0.0
+    #: added to velocity_placement (s) where the terrain sensor sees stairs (s["stairs"]
+    #: = 1): each step down a riser turns its drop into forward speed, which the flat
+    #: ground's placement does not brake. 0 = off
+    stair_placement: float = 0.0
     #: width (leg phase) of the ramps between the stance and swing settings
     ramp: float = 0.08
     #: share of the measured torso roll and pitch the ankle targets compensate (1: the feet
@@ -165,6 +169,7 @@ class DigitController(Controller):
             "roll_shear": (0.0, 1.0, "in [0, 1]"),
             "incline_lead": (0.0, 0.5, "in [0, 0.5] m/rad"),
             "incline_from": (0.0, 0.61, "in [0, 0.61] rad (35 deg)"),
+            "stair_placement": (0.0, 0.3, "in [0, 0.3] s"),
         }
         self.check_ranges(ranges)
 
@@ -368,10 +373,14 @@ class DigitController(Controller):
         y = y + servo * (ya - y)
         # foot placement from the estimated velocity (Raibert; the controller's state
         # estimate s["ctrl"]["velocity"]): the swing foot lands ahead of the hip by
-        # velocity_placement x velocity, sideways by lateral_placement x velocity
+        # velocity_placement x velocity (plus stair_placement x velocity where stairs
+        # are perceived), sideways by lateral_placement x velocity
         w_sw = 1.0 - w_st
         v = ctrl["velocity"]
-        x = x + w_sw * self.velocity_placement * v[..., 0:1]
+        placement = self.velocity_placement
+        if self.stair_placement != 0.0:  # a constant: off, the walk is bit for bit without it
+            placement = placement + self.stair_placement * s["stairs"][..., None]
+        x = x + w_sw * placement * v[..., 0:1]
         y = y + w_sw * self.lateral_placement * v[..., 1:2]
         roll = f * s["roll"][..., None]
         pitch = f * s["pitch"][..., None]

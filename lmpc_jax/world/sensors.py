@@ -54,18 +54,23 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
     either side), and under each foot (..., n_legs: the plane its sole rests on,
     robot.foot_half_length; `sole_planes`, passed in if already computed); see
     `terrain.support_plane`; the roll is the cross-slope of the segment under the torso
-    and under each foot (`terrain.roll_at`, 0 on tracks without cross-slopes)."""
+    and under each foot (`terrain.roll_at`, 0 on tracks without cross-slopes); for robots
+    with stair detection (robot.stair_window > 0) also "stairs": 1.0 where a riser lies
+    within stair_window of the torso (`terrain.risers_near`), else 0.0."""
     xp = namespace(qpos, foot_pos)
     x = robot.torso_pose(qpos, qvel)["x"]
     pitch = terrain.support_plane(track_bp, x, robot.terrain_window)[2]
     if foot_pitch is None:
         foot_pitch = sole_planes(robot, track_bp, foot_pos[..., 0])[1]
-    return {
+    out = {
         "pitch": pitch,
         "roll": terrain.roll_at(track_bp, x) + xp.zeros_like(pitch),
         "foot_pitch": foot_pitch,
         "foot_roll": terrain.roll_at(track_bp, foot_pos[..., 0]) + xp.zeros_like(foot_pitch),
     }
+    if robot.stair_window > 0:  # stair detection: a riser within stair_window of the torso
+        out["stairs"] = terrain.risers_near(track_bp, x, robot.stair_window)
+    return out
 
 
 def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
