@@ -36,6 +36,9 @@ def initial_state(n_legs: int, xp=None):
         # capped (s)
         "pitch_offset": zero,
         "roll_offset": zero,
+        # the terrain sensor's roll and pitch bias estimate (rad), for robots with
+        # terrain perception whose calibration reads it (Digit's terrain_level_start)
+        "terrain_offset": xp.zeros((2,)),
         "feet_x": xp.zeros((n_legs,)),
         "clock": zero,
     }

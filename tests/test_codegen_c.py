@@ -131,6 +131,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "incline_lead": 0.25,
                 "incline_from": 0.1,
                 "stair_placement": 0.06,
+                "terrain_level_start": 1.0,
             },
         ),
     ],
@@ -139,7 +140,8 @@ def test_digit_control_step_matches_numpy(c_digit):
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
     integrator; with a swing lift, and for Digit the cross-slope shear, the lateral
-    foot placement, the incline lead and the stair placement) in the generated C:
+    foot placement, the incline lead, the stair placement and the terrain sensor's
+    calibration) in the generated C:
     numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)

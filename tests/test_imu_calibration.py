@@ -351,3 +351,36 @@ def test_the_shipped_digit_slopes_policy_walks_whatever_the_imu_bias():
     np.testing.assert_allclose(out["distance"], out["distance"][-1], atol=0.05)
     _, ref = walk("digit_randomised")
     assert ref["fell"][0] and ref["distance"][0] < 1.0
+
+
+def test_digit_terrain_level_start_reads_the_terrain_sensors_bias_and_keeps_the_pace():
+    """terrain_level_start: while Digit stands on the level start the terrain sensor's
+    roll and pitch are its bias; the estimate (ctrl "terrain_offset") is the bias to 0.01
+    deg and is taken off every terrain reading, so a biased sensor walks the flat at the
+    unbiased pace (without it +-2 deg of pitch bias halve or raise it by half). Off: the
+    walk is the same floats as before the constant existed."""
+    pol = load_policy(os.path.join(ROOT, "policies", "digit_slopes.json"))
+    base = robot_of(pol)
+    on = dataclasses.replace(
+        base, controller=dataclasses.replace(base.controller, terrain_level_start=1.0)
+    )
+    off = dataclasses.replace(
+        base, controller=dataclasses.replace(base.controller, terrain_level_start=0.0)
+    )
+    biases = [(-2.0, 1.5), (0.0, 0.0), (2.0, -1.5)]  # (pitch, roll) deg
+    specs = [{"terrain_pitch_bias_deg": [p, p], "terrain_roll_bias_deg": [r, r]} for p, r in biases]
+    rec = {}
+
+    def on_step(k, r):
+        if k == 55:  # standing (stand_time 0.6 s): the estimate after the stand's mean
+            rec["offset"] = np.degrees(r["ctrl"]["terrain_offset"]).copy()
+
+    out = _run(on, pol.params, specs, "0:10", 8.0, 9001, on_step=on_step)
+    np.testing.assert_allclose(rec["offset"], [[r, p] for p, r in biases], atol=0.01)
+    assert not out["fell"].any()
+    d = out["distance"]
+    np.testing.assert_allclose(d, d[1], rtol=0.05)
+    raw = _run(off, pol.params, specs, "0:10", 8.0, 9001)
+    assert raw["distance"][0] < 0.7 * raw["distance"][1]
+    assert raw["distance"][2] > 1.3 * raw["distance"][1]
+    np.testing.assert_array_equal(raw["distance"][1], d[1])  # no bias: the same walk

@@ -219,6 +219,7 @@ def test_bad_controller_sections_are_refused(saved, mutation, message):
         ({"incline_lead": -0.1}, r"incline_lead=-0.1 is out of range: in \[0, 0.5\] m/rad"),
         ({"incline_from": 1.0}, r"incline_from=1.0 is out of range: in \[0, 0.61\] rad"),
         ({"stair_placement": 0.5}, r"stair_placement=0.5 is out of range: in \[0, 0.3\] s"),
+        ({"terrain_level_start": 0.5}, r"terrain_level_start=0.5 is out of range: 0 \(off\)"),
     ],
 )
 def test_digit_calibration_constants_out_of_range_are_refused(tmp_path, constants, message):

@@ -59,6 +59,7 @@ DOCS = {
     "velocity": ("m/s", "base velocity estimate (x forward, y left), heading frame"),
     "pitch_offset": ("rad", "IMU pitch bias estimate (online calibration; 0 when off)"),
     "roll_offset": ("rad", "IMU roll bias estimate (level-start calibration; 0 when off)"),
+    "terrain_offset": ("rad", "terrain-sensor roll, pitch bias estimate (0 when off)"),
     "feet_x": ("m", "feet's x in the gravity frame at the last step (kinematic speed)"),
     "clock": ("s", "time since the start, capped (calibration: stand, integrator delay)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),

@@ -138,8 +138,14 @@ class DigitController(Controller):
     stand_time: float = 0.0
     #: while standing, the ankles are held this far ahead of the start pose's (m)
     stand_shift: float = 0.0
-    #: largest IMU roll or pitch bias estimated (rad)
+    #: largest IMU roll or pitch bias estimated (rad); also the largest terrain-sensor
+    #: bias (terrain_level_start)
     max_imu_bias: float = math.radians(4.0)
+    #: with level_start = 1: 1 = also read the terrain sensor's roll and pitch bias while
+    #: standing (the start is level, so whatever plane it perceives there is its error,
+    #: the mean over the stand's second half) and take it off every terrain reading
+    #: (under the torso and under each foot); 0 = off (the readings as they are)
+    terrain_level_start: float = 0.0
     #: added to the gait's peak swing-foot lift h_sf (GAIT.swing_height, 0.055 m) (m):
     #: clearance for the swing sole where an incline starts. 0 = the tuned gait's
     #: ellipse
@@ -162,6 +168,7 @@ class DigitController(Controller):
         """The calibration's constants in range (ValueError, one line, otherwise)."""
         ranges = {
             "level_start": (0.0, 1.0, self.SWITCH),
+            "terrain_level_start": (0.0, 1.0, self.SWITCH),
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
@@ -187,7 +194,10 @@ class DigitController(Controller):
         the IMU's, are the bias: read at the first step with both feet down and, while
         the robot stands (stand_time), averaged over the stand's second half
         (`imu_calibration.stand_mean`); within +-max_imu_bias. The estimates are
-        ctrl_state["roll_offset"] / ["pitch_offset"] (rad). dt: control period (s).
+        ctrl_state["roll_offset"] / ["pitch_offset"] (rad). With terrain_level_start the
+        terrain sensor's roll and pitch read while standing are its bias, estimated the
+        same way (ctrl_state["terrain_offset"], (..., 2): roll, pitch) and taken off the
+        terrain readings. dt: control period (s).
         """
         if not self.calibrates:
             return ctrl_state, s
@@ -223,6 +233,21 @@ class DigitController(Controller):
             "clock": xp.minimum(clock + dt, self.stand_time + dt),
         }
         s = {**s, "pitch": s["pitch"] - pitch_off, "roll": s["roll"] - roll_off}
+        if self.terrain_level_start != 0.0:  # a constant: off, bit for bit without it
+            off = ctrl_state["terrain_offset"]
+            read = xp.stack([s["terrain_roll"], s["terrain_pitch"]], axis=-1)
+            off = imu_calibration.stand_mean(
+                off, read, both[..., None], clock[..., None], self.stand_time, dt
+            )
+            off = xp.clip(off, -self.max_imu_bias, self.max_imu_bias)
+            state = {**state, "terrain_offset": off}
+            s = {
+                **s,
+                "terrain_roll": s["terrain_roll"] - off[..., 0],
+                "terrain_pitch": s["terrain_pitch"] - off[..., 1],
+                "foot_roll": s["foot_roll"] - off[..., 0:1],
+                "foot_pitch": s["foot_pitch"] - off[..., 1:2],
+            }
         return state, {**s, "standing": standing}
 
     def stance_weight(self, phase):
