@@ -442,17 +442,24 @@ def surface_height(track_bp, x, y, pitch, z_line):
     return z_line + y * xp.tan(roll_at(track_bp, x)) / xp.cos(pitch)
 
 
-def _chord(track_bp, x, h: float, risers: bool = True):
-    """The terrain under a sole of half-length h (m) centred at x: (xp, xk, zk, lo, hi,
-    za, zb) with the breakpoints shaped for x, the heel's and toe's x (lo, hi: x -+ h, with
-    a trailing axis) and the track's height under them (za, zb). risers False: za, zb of
-    the track with its risers taken out (each tread continues the previous one's level)."""
+def _breakpoints_for(track_bp, x):
+    """(xp, x, xk, zk): x as an array and the track's breakpoints x, z shaped to broadcast
+    against x with a trailing segment axis (one track or a batch, x as for `height`)."""
     xp = namespace(track_bp["x"], x)
     x = xp.asarray(x)
     xb, zb = track_bp["x"], track_bp["z"]
     extra = x.ndim - (xb.ndim - 1)
     shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
-    xk, zk = xb.reshape(shape), zb.reshape(shape)
+    return xp, x, xb.reshape(shape), zb.reshape(shape)
+
+
+def _chord(track_bp, x, h: float, risers: bool = True):
+    """The terrain under a sole of half-length h (m) centred at x: (xp, x, xk, zk, lo, hi,
+    za, zb) with x as an array, the breakpoints shaped for it (`_breakpoints_for`), the
+    heel's and toe's x (lo, hi: x -+ h, with a trailing axis) and the track's height under
+    them (za, zb). risers False: za, zb of the track with its risers taken out (each tread
+    continues the previous one's level)."""
+    xp, x, xk, zk = _breakpoints_for(track_bp, x)
     x0, dx = xk[..., :-1], xk[..., 1:] - xk[..., :-1]
     grade = xp.where(dx > 0, (zk[..., 1:] - zk[..., :-1]) / xp.where(dx > 0, dx, 1.0), 0.0)
     lo, hi = (x - h)[..., None], (x + h)[..., None]
@@ -465,7 +472,7 @@ def _chord(track_bp, x, h: float, risers: bool = True):
             z = z + xp.sum(xp.where(u >= x0, jump, 0.0), axis=-1)  # exactly 0 without risers
         return z
 
-    return xp, xk, zk, lo, hi, ground(lo), ground(hi)
+    return xp, x, xk, zk, lo, hi, ground(lo), ground(hi)
 
 
 def support_plane(track_bp, x, half_length: float = 0.0):
@@ -487,8 +494,7 @@ def support_plane(track_bp, x, half_length: float = 0.0):
         pos, quat = patch_pose(track_bp, x)
         return pos, quat, slope_at(track_bp, x)
     h = float(half_length)
-    xp, xk, zk, lo, hi, za, zb_ = _chord(track_bp, x, h)
-    x = xp.asarray(x)
+    xp, x, xk, zk, lo, hi, za, zb_ = _chord(track_bp, x, h)
     s = (zb_ - za) / (2.0 * h)
     under = (xk > lo) & (xk < hi)
     chord = za[..., None] + s[..., None] * (xk - lo)
@@ -512,7 +518,7 @@ def tread_pitch(track_bp, x, half_length: float = 0.0):
     if half_length == 0.0:
         return slope_at(track_bp, x)
     h = float(half_length)
-    xp, _, _, _, _, za, zb = _chord(track_bp, x, h, risers=False)
+    xp, _, _, _, _, _, za, zb = _chord(track_bp, x, h, risers=False)
     return xp.arctan((zb - za) / (2.0 * h))
 
 
@@ -521,12 +527,7 @@ def risers_near(track_bp, x, window: float):
     of x along x, ahead or behind, else 0.0; shaped like x (..., as for `height`). What a
     terrain sensor that detects stair edges reads; the flats before and after the track
     have none."""
-    xp = namespace(track_bp["x"], x)
-    x = xp.asarray(x)
-    xb, zb = track_bp["x"], track_bp["z"]
-    extra = x.ndim - (xb.ndim - 1)
-    shape = xb.shape[:-1] + (1,) * extra + xb.shape[-1:]
-    xk, zk = xb.reshape(shape), zb.reshape(shape)
+    xp, x, xk, zk = _breakpoints_for(track_bp, x)
     riser = (xk[..., 1:] == xk[..., :-1]) & (zk[..., 1:] != zk[..., :-1])
     near = riser & (xp.abs(xk[..., :-1] - x[..., None]) <= window)
     return xp.where(xp.any(near, axis=-1), 1.0, 0.0) + 0.0 * x
