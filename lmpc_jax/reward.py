@@ -19,14 +19,16 @@ def gaussian(w, e):
 def reward_and_done(robot, pose_before, pose, track, ground=None):
     """Reward of one control step and whether the episode ends (bool).
 
-    ground: the terrain height under the torso, `terrain.height(track, pose["x"])`, if the
-    caller already has it (the MuJoCo C episode's `world.contact.HeightTable`, bit for bit
-    the same); None: computed here (as the MJX / JAX path always does).
+    ground: the terrain height under the torso, `terrain.ground_height(track, pose["x"],
+    pose["y"])` (on a cross-slope the rolled surface at the torso's y, not the centreline's
+    height), if the caller already has it (the MuJoCo C episode's
+    `world.contact.HeightTable`, bit for bit the same); None: computed here (as the MJX /
+    JAX path always does).
     """
     xp = namespace(pose["x"])
     w, term = robot.reward, robot.termination
     if ground is None:
-        ground = terrain.height(track, pose["x"])
+        ground = terrain.ground_height(track, pose["x"], pose["y"])
     h = pose["z"] - ground
     r = (
         gaussian(w.roll, pose["roll"])

@@ -442,6 +442,17 @@ def surface_height(track_bp, x, y, pitch, z_line):
     return z_line + y * xp.tan(roll_at(track_bp, x)) / xp.cos(pitch)
 
 
+def ground_height(track_bp, x, y, z_line=None):
+    """Height (m) of the terrain at (x, y) (numpy or jax arrays of one shape): the track's
+    `height` at x, and on cross-slopes the rolled surface at y (`surface_height`).
+    z_line: `height(track_bp, x)` if already computed. Exactly `height` on tracks without
+    rolls."""
+    z_line = height(track_bp, x) if z_line is None else z_line
+    if "roll" not in track_bp:
+        return z_line
+    return surface_height(track_bp, x, y, slope_at(track_bp, x), z_line)
+
+
 def _breakpoints_for(track_bp, x):
     """(xp, x, xk, zk): x as an array and the track's breakpoints x, z shaped to broadcast
     against x with a trailing segment axis (one track or a batch, x as for `height`)."""

@@ -88,8 +88,10 @@ def _mixed_tracks(rng, R):
 
 @pytest.mark.parametrize("robot", [RABBIT, DIGIT], ids=lambda r: r.name)
 def test_reward_with_the_height_tables_ground_is_bit_for_bit(robot):
-    """reward_and_done(..., ground=HeightTable(track).height(x)) == reward_and_done computing
-    terrain.height itself: reward and done, bit for bit, with NaN / inf poses."""
+    """reward_and_done(..., ground) with the ground the MuJoCo C episode passes
+    (HeightTable(track).height(x), on cross-slopes at the torso's y:
+    terrain.ground_height) == reward_and_done computing it itself: reward and done, bit
+    for bit, with NaN / inf poses."""
     rng = np.random.default_rng(7)
     R = 64
     keys = ("x", "y", "z", "roll", "pitch", "yaw", "vx")
@@ -106,14 +108,41 @@ def test_reward_with_the_height_tables_ground_is_bit_for_bit(robot):
         for k in keys:  # a simulation whose state is all NaN
             pose[k][16] = np.nan
         with np.errstate(invalid="ignore"):
-            ground, height = table.height(pose["x"]), terrain.height(tr, pose["x"])
+            line, height = table.height(pose["x"]), terrain.height(tr, pose["x"])
+            ground = terrain.ground_height(tr, pose["x"], pose["y"], line)
             want = reward_and_done(robot, pose0, pose, tr)
             got = reward_and_done(robot, pose0, pose, tr, ground)
-        np.testing.assert_array_equal(ground.view(np.int64), height.view(np.int64))
+        np.testing.assert_array_equal(line.view(np.int64), height.view(np.int64))
         assert got[0].dtype == want[0].dtype and got[1].dtype == want[1].dtype
         np.testing.assert_array_equal(got[0].view(np.int64), want[0].view(np.int64))
         np.testing.assert_array_equal(got[1], want[1])
         assert np.isnan(want[0]).any() and want[1].any() and not want[1].all()
+
+
+@pytest.mark.parametrize("robot", [RABBIT, DIGIT], ids=lambda r: r.name)
+def test_patch_table_is_patch_poses_on_cross_slopes_and_kinks(robot):
+    """PatchTable's planes (MuJoCo C) are `contact.patch_poses`' (the definition, which MJX
+    runs), also for soles spanning a kink of a track with cross-slopes (the table once
+    dropped the roll there: a plane y tan(roll) off under an offset foot); the planes,
+    given by other points of them."""
+    from lmpc_jax.world.contact import patch_poses
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        tr = _mixed_tracks(rng, 12)
+        x = rng.uniform(-1.0, 6.0, (12, robot.n_legs))
+        # feet right at the breakpoints (kinks for flat soles)
+        x[:, 0] = tr["x"][np.arange(12), rng.integers(0, tr["x"].shape[1], 12)] + 0.01
+        got, want = _plane(*PatchTable(robot, tr).poses(x)), _plane(*patch_poses(robot, tr, x))
+        for a, b in zip(got, want, strict=True):  # the same planes (through other points)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def _plane(pos, quat):
+    """(unit normal (..., 3), offset n . pos (...)) of the z-up planes rotated by quat."""
+    w, qx, qy, qz = np.moveaxis(quat, -1, 0)
+    n = np.stack([2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), 1 - 2 * (qx * qx + qy * qy)], -1)
+    return n, np.sum(n * pos, axis=-1)
 
 
 def _append_to(records):

@@ -161,3 +161,42 @@ def test_kinks_are_the_breakpoints_where_the_slope_changes():
     x = bp["x"]
     np.testing.assert_array_equal(np.isfinite(k), [False, True, False, True, False, False, False])
     np.testing.assert_array_equal(k[np.isfinite(k)], x[[1, 3]])
+
+
+def test_ground_height_is_the_rolled_surface_at_y_and_the_fall_check_uses_it():
+    """terrain.ground_height: exactly `height` on tracks without cross-slopes, and on a
+    cross-slope the segment's plane at (x, y) (the plane of `patch_pose`, through its
+    point at y = 0). The fall check and the reward take the hip height over that ground:
+    a robot walking upright 1.3 m to the low side of a 10 deg cross-slope has not fallen
+    (over the centreline's height it read 0.23 m too low, below Digit's 0.6 m band)."""
+    import jax.numpy as jnp
+
+    from lmpc_jax.reward import reward_and_done
+    from lmpc_jax.robots.digit import DIGIT
+
+    flat = terrain.breakpoints(terrain.parse_track("0:1,10:2,-5:2"))
+    x = np.linspace(-1.0, 6.0, 29)
+    y = np.linspace(-1.5, 1.5, 29)
+    np.testing.assert_array_equal(terrain.ground_height(flat, x, y), terrain.height(flat, x))
+    tr = terrain.breakpoints(terrain.parse_track("0:1,-8:20:10"))
+    pos, quat = terrain.patch_pose(tr, np.array(5.0))
+    w, qx, qy, qz = quat
+    n = np.array([2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), 1 - 2 * (qx * qx + qy * qy)])
+    for yy in (-1.3, 0.0, 0.7):
+        z = terrain.ground_height(tr, np.array(5.0), np.array(yy))
+        assert abs(np.dot(n, np.array([5.0, yy, float(z)]) - pos)) < 1e-12
+    # an upright Digit at its hip height over the ground at y = -1.3: not fallen
+    y_off = -1.3
+    z_here = float(terrain.ground_height(tr, np.array(5.0), np.array(y_off)))
+    z_line = float(terrain.height(tr, np.array(5.0)))
+    assert z_line - z_here > 0.22  # the centreline is 0.23 m higher there
+    keys = ("x", "y", "z", "roll", "pitch", "yaw", "vx")
+    pose = dict.fromkeys(keys, 0.0) | {"x": 5.0, "y": y_off, "z": z_here + 0.9, "vx": 0.4}
+    pose0 = pose | {"x": 4.996}
+    for xp in (np, jnp):
+        trk = {k: xp.asarray(v) for k, v in tr.items()}
+        p0, p1 = ({k: xp.asarray(v) for k, v in p.items()} for p in (pose0, pose))
+        _, done = reward_and_done(DIGIT, p0, p1, trk)
+        assert not bool(done)
+        _, done = reward_and_done(DIGIT, p0, p1 | {"z": xp.asarray(z_here + 0.5)}, trk)
+        assert bool(done)  # 0.5 m over the ground there: below the band

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from lmpc_jax import control, faults
+from lmpc_jax import control, faults, terrain
 from lmpc_jax.episode import metrics as em
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
@@ -197,7 +197,8 @@ class Episodes:
         finite, and what the robot reads from it; foot_j: the feet's rows of the plane
         tables (`HeightTable.index`, (R, legs)) where computed and the terrain is patches
         (the rows `_place_patches` takes), else None; pose:
-        robot.torso_pose; ground: the terrain's height under the torso.
+        robot.torso_pose; ground: the terrain's height under the torso (at its y on
+        cross-slopes, `terrain.ground_height`).
         heights: the track's `HeightTable` (terrain.height, bit for bit); contact_heights:
         the contact switches' ground is terrain.height too (point feet on tracks without
         cross-slopes: `_contact_heights`), then taken from it in the same lookup."""
@@ -216,7 +217,8 @@ class Episodes:
         pose = robot.torso_pose(qpos, qvel)
         if not contact_heights:
             s = sensors.read_sensors(robot, track, qpos, qvel, foot)
-            return qpos, qvel, finite, foot, None, pose, heights.height(pose["x"]), s
+            ground = terrain.ground_height(track, pose["x"], pose["y"], heights.height(pose["x"]))
+            return qpos, qvel, finite, foot, None, pose, ground, s
         # the feet's and the torso's ground in one lookup: x (R, legs + 1)
         x = np.concatenate([foot[..., 0], pose["x"][:, None]], axis=1)
         j = heights.index(x)

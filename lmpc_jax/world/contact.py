@@ -70,7 +70,8 @@ class PatchTable:
             if spans.any():
                 r, leg = np.nonzero(spans)
                 sims = r if ids is None else ids[r]
-                sub = {k: self.track[k][sims] for k in ("x", "z", "slope")}
+                keys = ("x", "z", "slope", "roll") if "roll" in self.track else ("x", "z", "slope")
+                sub = {k: self.track[k][sims] for k in keys}
                 p_k, q_k, _ = terrain.support_plane(sub, foot_x[r, leg], h)
                 pos[r, leg], quat[r, leg] = p_k, q_k
         return pos, quat
