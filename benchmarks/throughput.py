@@ -17,7 +17,10 @@ falls and every backend does the same work):
                            geometry (world.terrain_window: a window of boxes, every body
                            colliding) instead of the support patches
   mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
-  mjx_geometry             MJX with the real-geometry terrain
+  mjx_geometry             MJX with the real-geometry terrain (its default layout: each
+                           robot geom against its own GEOM_BOXES pieces)
+  mjx_geometry_window      MJX with the window layout (every geom against the 16 boxes
+                           around the torso, as MuJoCo C collides), for the ratio
 steps are physics steps (a control step is robot.n_substeps of them). The MuJoCo C rows
 of a batch size are timed --repeats times, interleaved, and each keeps its best: on a
 shared machine the ratios between rows are then taken at like load.
@@ -101,14 +104,17 @@ def _batch_physics(robot, n, seconds):
     return n * n_phys / (time.perf_counter() - t)
 
 
-def bench_mjx(robot, n, seconds, terrain="patches"):
+def bench_mjx(robot, n, seconds, terrain="patches", per_geom=None):
     import jax
     import jax.numpy as jnp
 
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.episode import mjx as episode
 
-    env = LmpcEnv.create(robot) if terrain == "patches" else LmpcEnv.create_geometry(robot)
+    if terrain == "patches":
+        env = LmpcEnv.create(robot)
+    else:
+        env = LmpcEnv.create_geometry(robot, per_geom=per_geom)
     pb, worlds = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
     n_steps = int(round(seconds / env.dt))
     fn = jax.jit(lambda a, w: episode.batched(env, a, w, n_steps))
@@ -158,6 +164,9 @@ def main(argv=None):
             row["mjx"] = bench_mjx(robot, n, a.seconds)
             if not a.skip_mjx_geometry:
                 row["mjx_geometry"] = bench_mjx(robot, n, a.seconds, terrain="geometry")
+                row["mjx_geometry_window"] = bench_mjx(
+                    robot, n, a.seconds, terrain="geometry", per_geom=0
+                )
         row["default"] = row["mjx"] if default == "mjx" else row["mujoco_batch_controller"]
         per_batch[n] = row
     loop = bench_loop(robot, a.seconds)
@@ -166,6 +175,7 @@ def main(argv=None):
     steps["mujoco_loop"] = round(loop, 1)
     steps.setdefault("mjx", None)
     steps.setdefault("mjx_geometry", None)
+    steps.setdefault("mjx_geometry_window", None)
     steps.setdefault("mujoco_batch_c_controller", None)
     out = {
         "robot": robot.name,
@@ -185,6 +195,9 @@ def main(argv=None):
             "geometry_vs_patches_mjx": None
             if steps["mjx_geometry"] is None or steps["mjx"] is None
             else round(steps["mjx_geometry"] / steps["mjx"], 3),
+            "geometry_window_vs_patches_mjx": None
+            if steps["mjx_geometry_window"] is None or steps["mjx"] is None
+            else round(steps["mjx_geometry_window"] / steps["mjx"], 3),
             "c_controller_vs_batch_physics": None
             if steps["mujoco_batch_c_controller"] is None
             else round(steps["mujoco_batch_c_controller"] / steps["mujoco_batch_physics"], 3),

@@ -43,17 +43,39 @@ class LmpcEnv:
     #: geom ids (k,); None: support patches
     box_mocap: np.ndarray | None = None
     box_geoms: np.ndarray | None = None
+    #: the per-geom layout (`create_geometry`'s per_geom > 0): the robot geoms touching the
+    #: terrain (G,), each with per_geom boxes of its own, and their half-extent along x
+    #: (`terrain_window.geom_half_extent`: w (G, 3), c (G,)); None: the window layout
+    terrain_geoms: np.ndarray | None = None
+    extent_w: np.ndarray | None = None
+    extent_c: np.ndarray | None = None
 
     @classmethod
-    def create_geometry(cls, robot, k: int | None = None):
+    def create_geometry(cls, robot, k: int | None = None, per_geom: int | None = None):
         """The environment with the terrain as real geometry (world.terrain_window): every
-        body collides with a window of k boxes carrying the track's pieces."""
-        from lmpc_jax.world import terrain_window
+        body collides with the track's pieces as boxes. per_geom (default
+        terrain_window.GEOM_BOXES): each robot geom touching the terrain gets that many
+        boxes of its own, the pieces under it (MJX collides every pair of geoms it may,
+        each substep, so pairs are what cost); 0: a window of k boxes around the torso
+        (default WINDOW_BOXES) that every geom collides with, as MuJoCo C does. Both give
+        the contacts of the static model of the whole track (tests/test_terrain_geometry)."""
+        from lmpc_jax.world import terrain_window as tw
 
-        k = terrain_window.WINDOW_BOXES if k is None else k
-        env = cls.create(robot, terrain_window.geometry_model(robot, k))
-        mocap, geoms = terrain_window.slot_ids(env.model, k)
-        return dataclasses.replace(env, box_mocap=mocap, box_geoms=geoms)
+        b = tw.GEOM_BOXES if per_geom is None else int(per_geom)
+        if b > 0:
+            model = tw.geometry_model(robot, per_geom=b)
+            g = tw.terrain_geoms(model)
+            k = len(g) * b
+        else:
+            k = tw.WINDOW_BOXES if k is None else k
+            model = tw.geometry_model(robot, k)
+        env = cls.create(robot, model)
+        mocap, geoms = tw.slot_ids(env.model, k)
+        env = dataclasses.replace(env, box_mocap=mocap, box_geoms=geoms)
+        if b > 0:
+            w, c = tw.geom_half_extent(env.model, g)
+            env = dataclasses.replace(env, terrain_geoms=g, extent_w=w, extent_c=c)
+        return env
 
     @classmethod
     def create(cls, robot, model: mujoco.MjModel | None = None, impl: str = "jax"):
@@ -92,7 +114,14 @@ class LmpcEnv:
 
         k = len(self.box_mocap)
         pieces = terrain_window.solid_pieces(track)
-        pos, quat, size, _ = terrain_window.window(pieces, d.xpos[self.torso_body, 0], k)
+        if self.terrain_geoms is None:
+            pos, quat, size, _ = terrain_window.window(pieces, d.xpos[self.torso_body, 0], k)
+        else:  # each geom's own boxes, under its reach along x
+            g = self.terrain_geoms
+            reach = jnp.abs(d.geom_xmat[g, 0, :])  # (G, 3): |R[0, :]|
+            half = jnp.sum(reach * self.extent_w, axis=-1) + self.extent_c
+            b = k // len(g)
+            pos, quat, size, _ = terrain_window.geom_boxes(pieces, d.geom_xpos[g, 0], half, b)
         rbound, aabb = terrain_window.box_rbound_aabb(size, jnp)
         g = self.box_geoms
         m = m.replace(

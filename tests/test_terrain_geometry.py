@@ -118,6 +118,97 @@ def test_every_body_collides_with_the_terrain_and_digit_legs_with_each_other():
     assert not collide("left_thigh", "left_foot") and not collide("left_thigh", "chest")
 
 
+def _states(robot, params, spec, seconds, every=15):
+    """(qpos, qvel, ctrl) rows along a walk on spec in the window model (MuJoCo C)."""
+    from lmpc_jax.deploy import Runner
+
+    runner = Runner(robot, params, tw.geometry_model(robot))
+    rows = []
+
+    def watch(b):
+        rows.append((b.qpos[0].copy(), b.qvel[0].copy(), b.ctrl[0].copy()))
+
+    runner.run(spec, seconds, watch=watch)
+    return rows[::every]
+
+
+def _place(model, data, boxes, mocap, geoms):
+    pos, quat, size = (np.asarray(a) for a in boxes[:3])
+    data.mocap_pos[mocap], data.mocap_quat[mocap] = pos, quat
+    model.geom_size[geoms] = size
+    model.geom_rbound[geoms], model.geom_aabb[geoms] = tw.box_rbound_aabb(size)
+
+
+@pytest.mark.parametrize("name", ["rabbit_slopes", "digit_slopes"])
+def test_per_geom_boxes_give_the_windows_contacts(name):
+    """The per-geom layout (MJX's: each geom touching the terrain collides with its own
+    GEOM_BOXES pieces, `geom_boxes`) gives, in MuJoCo C, the contacts and accelerations of
+    the window layout (every geom against 16 boxes around the torso), at states along
+    walks over stairs, rough ground, bumps and cross-slopes; its boxes cover every geom."""
+    pol = load_policy(f"policies/{name}.json")
+    robot = robot_of(pol)
+    win = tw.geometry_model(robot)
+    per = tw.geometry_model(robot, per_geom=tw.GEOM_BOXES)
+    g = tw.terrain_geoms(per)
+    assert len(g) >= 7 and tw.slot_ids(per, len(g) * tw.GEOM_BOXES)[0].shape == (
+        len(g) * tw.GEOM_BOXES,
+    )
+    w_ids, p_ids = tw.slot_ids(win), tw.slot_ids(per, len(g) * tw.GEOM_BOXES)
+    # each geom collides with its own boxes, and with no other geom's
+    ct, ca = per.geom_contype, per.geom_conaffinity
+    for i, gi in enumerate(g):
+        own = [bool(ct[gi] & ca[b] or ct[b] & ca[gi]) for b in p_ids[1]]
+        assert own == [j // tw.GEOM_BOXES == i for j in range(len(p_ids[1]))]
+    w_ext, c_ext = tw.geom_half_extent(per, g)
+    n_checked = 0
+    for spec in (NEW_TERRAIN[0], NEW_TERRAIN[1], NEW_TERRAIN[2], "0:1,-8:3:10,6:3:-10"):
+        pieces = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(spec)))
+        for qpos, qvel, ctrl in _states(robot, pol.params, spec, 4.0, every=25):
+            dw, dp = mujoco.MjData(win), mujoco.MjData(per)
+            for d in (dw, dp):
+                d.qpos[:], d.qvel[:], d.ctrl[:] = qpos, qvel, ctrl
+            _place(win, dw, tw.window(pieces, np.float64(qpos[0])), *w_ids)
+            mujoco.mj_kinematics(per, dp)
+            half = np.sum(np.abs(dp.geom_xmat[g].reshape(-1, 3, 3)[:, 0, :]) * w_ext, -1) + c_ext
+            boxes = tw.geom_boxes(pieces, dp.geom_xpos[g, 0], half)
+            assert bool(boxes[3])
+            _place(per, dp, boxes, *p_ids)
+            mujoco.mj_forward(win, dw)
+            mujoco.mj_forward(per, dp)
+            assert dw.ncon == dp.ncon
+            np.testing.assert_allclose(dp.qacc, dw.qacc, rtol=1e-6, atol=1e-6)
+            n_checked += dw.ncon > 0
+    assert n_checked > 20
+
+
+def test_per_geom_boxes_are_the_same_in_numpy_and_jax():
+    import jax.numpy as jnp
+
+    bp = terrain.stack_tracks(
+        [terrain.parse_track(s) for s in ("0:1,stairs:5:0.05:0.3,3:2:6", "rough:6:0.03:1")]
+    )
+    gx = np.array([[0.9, 1.2, 1.31, -0.2], [2.0, 2.1, 5.9, 0.0]])
+    half = np.array([[0.02, 0.15, 0.12, 0.3], [0.2, 0.02, 0.1, 0.05]])
+    want = tw.geom_boxes(tw.solid_pieces(bp), gx, half)
+    jbp = {k: jnp.asarray(v) for k, v in bp.items()}
+    got = tw.geom_boxes(tw.solid_pieces(jbp), jnp.asarray(gx), jnp.asarray(half))
+    for a, b in zip(want, got, strict=True):
+        np.testing.assert_allclose(np.asarray(b), a, atol=1e-5)
+    pos, quat, size, covered = want
+    assert pos.shape == (2, 4 * tw.GEOM_BOXES, 3) and covered.all()
+    # each geom's boxes are the solid pieces from the first that ends beyond its reach
+    # behind (x - half - GEOM_MARGIN_M) on, in order
+    pc = tw.solid_pieces(bp)
+    for r in range(2):
+        for j in range(4):
+            lo = gx[r, j] - half[r, j] - tw.GEOM_MARGIN_M
+            i0 = int(np.sum(pc["x1"][r, : pc["n"][r]] <= lo))
+            real = min(tw.GEOM_BOXES, int(pc["n"][r]) - i0)  # past the last piece: parked
+            got = pos[r, j * tw.GEOM_BOXES : (j + 1) * tw.GEOM_BOXES]
+            np.testing.assert_array_equal(got[:real], pc["pos"][r, i0 : i0 + real])
+            assert np.all(got[real:, 2] == tw.PARK_Z_M)
+
+
 def test_window_is_the_same_in_numpy_and_jax():
     import jax.numpy as jnp
 

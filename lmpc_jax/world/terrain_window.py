@@ -19,6 +19,18 @@ fields of mujoco.batch). A static model with all of a track's pieces compiled as
 boxes (`static_model`) is the reference the window must reproduce
 (tests/test_terrain_geometry.py).
 
+Two layouts of the same boxes. The *window* (MuJoCo C's): K = WINDOW_BOXES slots around
+the torso, every robot geom colliding with all of them (MuJoCo C only makes contacts that
+touch, so the pairs that do not are nearly free). The *per-geom* layout (MJX's,
+`geometry_model(robot, per_geom=GEOM_BOXES)`, `geom_boxes`): each robot geom that touches
+the terrain has GEOM_BOXES slots of its own on a collision bit of its own, the pieces
+under its reach along x (`geom_half_extent`) plus GEOM_MARGIN_M; MJX collides every
+allowed pair each substep and keeps a contact and constraint rows for each, so its cost
+follows the pairs: G x GEOM_BOXES instead of G x K. Where every geom's reach spans at
+most GEOM_BOXES pieces (pieces of 0.2 m and more for both robots), the two layouts give
+the same contacts (tests/test_terrain_geometry.py); shorter pieces leave a geom without
+the box of a piece under it.
+
 The boxes have zero friction: MuJoCo takes the larger friction of the two geoms, so every
 contact uses the robot geom's own friction (the feet's, which world.randomize scales).
 
@@ -53,6 +65,12 @@ SLOT_BODY = "terrain_box_{}"
 #: sphere) is not set: with the long boxes of flats the closest-by-sphere ranking drops
 #: real contacts (stairs: 2.2 % distance error at 8 and 16 pairs), so every robot geom
 #: is collided with every box (correct, but slow on CPU)
+#: the per-geom layout (MJX's, `geometry_model(..., per_geom=GEOM_BOXES)`): boxes per
+#: robot geom, the margin (m) beyond a geom's x-extent its boxes must reach (more than
+#: a body moves in a control step), and the first of the geoms' own collision bits
+GEOM_BOXES = 3
+GEOM_MARGIN_M = 0.05
+GEOM_BIT0 = 6
 #: half-sizes (m) the slots are compiled with: the largest box (a flat before or after)
 MAX_BOX_HALF_SIZE = (FLAT_M / 2 + 1.0, BOX_WIDTH_M / 2, BOX_THICKNESS_M / 2)
 
@@ -141,6 +159,60 @@ def window(pieces, torso_x, k: int = WINDOW_BOXES):
     return pos, quat, size, covered
 
 
+def geom_boxes(pieces, geom_x, half_extent, b: int = GEOM_BOXES):
+    """The boxes of the per-geom layout (`geometry_model(..., per_geom=b)`): for each of
+    G robot geoms at geom_x (..., G) (m) reaching half_extent (..., G) (m) along x
+    (`geom_half_extent`), the b solid pieces from the first one that ends beyond
+    geom_x - half_extent - GEOM_MARGIN_M: pos (..., G * b, 3), quat (..., G * b, 4),
+    size (..., G * b, 3), geom by geom; and `covered` (...): every geom's b pieces
+    reach GEOM_MARGIN_M beyond its extent ahead (else a piece under it has no box)."""
+    xp = namespace(pieces["x1"], geom_x)
+    x1, n = pieces["x1"], pieces["n"]
+    ok = xp.arange(x1.shape[-1]) < n[..., None]  # (..., P)
+    lo = geom_x - half_extent - GEOM_MARGIN_M  # (..., G)
+    behind = ok[..., None, :] & (x1[..., None, :] <= lo[..., None])  # (..., G, P)
+    i0 = xp.sum(behind.astype(xp.int32), axis=-1)  # (..., G)
+    idx = i0[..., None] + xp.arange(b)  # (..., G, b)
+    valid = idx < n[..., None, None]
+    idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
+    flat = xp.reshape(idx_c, idx_c.shape[:-2] + (-1,))  # (..., G b)
+
+    def take(a):  # (..., P, c) -> (..., G b, c)
+        i = xp.broadcast_to(flat[..., None], flat.shape + a.shape[-1:])
+        return xp.take_along_axis(a, i, axis=-2)
+
+    last = xp.take_along_axis(x1, idx_c[..., -1], axis=-1)  # (..., G): the last box's end
+    hi = geom_x + half_extent + GEOM_MARGIN_M
+    covered = xp.all((idx[..., -1] >= n[..., None] - 1) | (last >= hi), axis=-1)
+    valid = xp.reshape(valid, flat.shape)
+    pos, quat, size = take(pieces["pos"]), take(pieces["quat"]), take(pieces["size"])
+    parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
+    pos = xp.where(valid[..., None], pos, parked)
+    size = xp.where(valid[..., None], size, PARK_SIZE_M)
+    return pos, quat, size, covered
+
+
+def geom_half_extent(model, geoms):
+    """(w (G, 3), c (G,)): a robot geom's half-extent along world x is |R[0, :]| . w + c
+    for its world rotation R (geom_xmat): a sphere's radius, a capsule's radius plus its
+    axis' x reach, a box's corners; other shapes their bounding sphere (c = rbound)."""
+    import mujoco
+
+    w = np.zeros((len(geoms), 3))
+    c = np.zeros(len(geoms))
+    for i, g in enumerate(geoms):
+        t, size = model.geom_type[g], model.geom_size[g]
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            c[i] = size[0]
+        elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            w[i, 2], c[i] = size[1], size[0]
+        elif t == mujoco.mjtGeom.mjGEOM_BOX:
+            w[i] = size
+        else:
+            c[i] = model.geom_rbound[g]
+    return w, c
+
+
 def box_rbound_aabb(size, xp=np):
     """geom_rbound (...) and geom_aabb (..., 6) of boxes of half-sizes size (..., 3)."""
     rbound = xp.sqrt(xp.sum(size * size, axis=-1))
@@ -195,19 +267,42 @@ def _add_box(parent, name, pos, quat, size, rgba=(0.5, 0.55, 0.45, 1.0)):
     )
 
 
-def geometry_model(robot, k: int = WINDOW_BOXES):
+def geometry_model(robot, k: int = WINDOW_BOXES, per_geom: int = 0):
     """The robot's model with k terrain boxes on mocap bodies (SLOT_BODY) and every robot
-    body colliding with them; the robot's bodies, joints and geoms keep their ids."""
+    body colliding with them; the robot's bodies, joints and geoms keep their ids.
+
+    per_geom = b > 0: the per-geom layout instead (MJX's: its cost grows with the pairs
+    of geoms it collides, not with the contacts MuJoCo C finds): each of the G robot geoms
+    that touch the terrain (`terrain_geoms`) gets its own b boxes (slots g b ... g b + b
+    - 1, `geom_boxes`), on a collision bit of its own, and collides with those only; k is
+    then G b."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(robot.model_path())
     _collide_everything(spec, robot)
-    for j in range(k):
+    owners = [None] * k
+    if per_geom:
+        touching = [g for g in spec.geoms if int(g.contype) & TERRAIN_BIT]
+        if GEOM_BIT0 + len(touching) > 31:
+            raise ValueError(f"{len(touching)} geoms touch the terrain: too many collision bits")
+        owners = []
+        for i, g in enumerate(touching):
+            bit = 1 << (GEOM_BIT0 + i)
+            g.contype = int(g.contype) | bit
+            owners += [bit] * per_geom
+    for j, bit in enumerate(owners):
         body = spec.worldbody.add_body(name=SLOT_BODY.format(j), mocap=True, pos=[0, 0, PARK_Z_M])
         # compiled at the largest size a piece can have: the body's bounding volume
         # (bvh_aabb, MuJoCo's mid-phase) then holds every box the slot will carry
-        _add_box(body, f"terrain_box_{j}", [0, 0, 0], [1, 0, 0, 0], MAX_BOX_HALF_SIZE)
+        box = _add_box(body, f"terrain_box_{j}", [0, 0, 0], [1, 0, 0, 0], MAX_BOX_HALF_SIZE)
+        if bit is not None:
+            box.conaffinity = bit
     return spec.compile()
+
+
+def terrain_geoms(model):
+    """Ids (G,) of the robot geoms that collide with the terrain (TERRAIN_BIT), in order."""
+    return np.flatnonzero((model.geom_contype & TERRAIN_BIT) > 0)
 
 
 def static_model(robot, track: terrain.Track):
