@@ -109,7 +109,8 @@ class LmpcEnv:
 
     # -- physics ------------------------------------------------------------------
     def _place_window(self, m, d, track):
-        """(model, data) with the terrain boxes around the torso: poses and sizes."""
+        """(model, data) with the terrain boxes placed: poses and sizes (the window around
+        the torso, or each geom's own boxes under it)."""
         from lmpc_jax.world import terrain_window
 
         k = len(self.box_mocap)
@@ -118,8 +119,7 @@ class LmpcEnv:
             pos, quat, size, _ = terrain_window.window(pieces, d.xpos[self.torso_body, 0], k)
         else:  # each geom's own boxes, under its reach along x
             g = self.terrain_geoms
-            reach = jnp.abs(d.geom_xmat[g, 0, :])  # (G, 3): |R[0, :]|
-            half = jnp.sum(reach * self.extent_w, axis=-1) + self.extent_c
+            half = terrain_window.geom_reach(d.geom_xmat[g], self.extent_w, self.extent_c)
             b = k // len(g)
             pos, quat, size, _ = terrain_window.geom_boxes(pieces, d.geom_xpos[g, 0], half, b)
         rbound, aabb = terrain_window.box_rbound_aabb(size, jnp)

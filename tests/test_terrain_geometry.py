@@ -169,7 +169,7 @@ def test_per_geom_boxes_give_the_windows_contacts(name):
                 d.qpos[:], d.qvel[:], d.ctrl[:] = qpos, qvel, ctrl
             _place(win, dw, tw.window(pieces, np.float64(qpos[0])), *w_ids)
             mujoco.mj_kinematics(per, dp)
-            half = np.sum(np.abs(dp.geom_xmat[g].reshape(-1, 3, 3)[:, 0, :]) * w_ext, -1) + c_ext
+            half = tw.geom_reach(dp.geom_xmat[g], w_ext, c_ext)
             boxes = tw.geom_boxes(pieces, dp.geom_xpos[g, 0], half)
             assert bool(boxes[3])
             _place(per, dp, boxes, *p_ids)

@@ -213,6 +213,14 @@ def geom_half_extent(model, geoms):
     return w, c
 
 
+def geom_reach(geom_xmat, w, c):
+    """Half-extents (G,) (m) along world x of geoms with world rotations geom_xmat (G, 3,
+    3) or (G, 9) and `geom_half_extent`'s (w, c): |R[0, :]| . w + c."""
+    xp = namespace(geom_xmat)
+    row = xp.reshape(geom_xmat, (-1, 3, 3))[:, 0, :]
+    return xp.sum(xp.abs(row) * w, axis=-1) + c
+
+
 def box_rbound_aabb(size, xp=np):
     """geom_rbound (...) and geom_aabb (..., 6) of boxes of half-sizes size (..., 3)."""
     rbound = xp.sqrt(xp.sum(size * size, axis=-1))
