@@ -128,11 +128,38 @@ def first_piece(pieces, torso_x, k: int = WINDOW_BOXES):
     and `covered` (...): the window reaches REACH_M ahead of the torso."""
     xp = namespace(pieces["x1"], torso_x)
     x1, n = pieces["x1"], pieces["n"]
-    ok = xp.arange(x1.shape[-1]) < n[..., None]
-    behind = ok & (x1 <= (torso_x - REACH_M)[..., None])
-    i0 = xp.sum(behind.astype(xp.int32), axis=-1)
+    i0 = _first_beyond(pieces, (torso_x - REACH_M)[..., None])[..., 0]
     last = xp.take_along_axis(x1, xp.clip(i0 + k - 1, 0, x1.shape[-1] - 1)[..., None], -1)
     return i0, (i0 + k >= n) | (last[..., 0] >= torso_x + REACH_M)
+
+
+def _first_beyond(pieces, lo):
+    """Index (..., G) of the first solid piece that ends beyond lo (..., G) (m): the count
+    of solid pieces ending at or before it."""
+    xp = namespace(pieces["x1"], lo)
+    x1, n = pieces["x1"], pieces["n"]
+    ok = xp.arange(x1.shape[-1]) < n[..., None]  # (..., P)
+    behind = ok[..., None, :] & (x1[..., None, :] <= lo[..., None])  # (..., G, P)
+    return xp.sum(behind.astype(xp.int32), axis=-1)
+
+
+def _boxes_at(pieces, idx):
+    """pos (..., S, 3), quat (..., S, 4), size (..., S, 3) of the solid pieces idx (..., S)
+    (slots); slots past the last solid piece hold parked boxes."""
+    xp = namespace(pieces["x1"], idx)
+    x1, n = pieces["x1"], pieces["n"]
+    valid = idx < n[..., None]
+    idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
+
+    def take(a):  # (..., P, c) -> (..., S, c)
+        i = xp.broadcast_to(idx_c[..., None], idx_c.shape + a.shape[-1:])
+        return xp.take_along_axis(a, i, axis=-2)
+
+    pos, quat, size = take(pieces["pos"]), take(pieces["quat"]), take(pieces["size"])
+    parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
+    pos = xp.where(valid[..., None], pos, parked)
+    size = xp.where(valid[..., None], size, PARK_SIZE_M)
+    return pos, quat, size
 
 
 def window(pieces, torso_x, k: int = WINDOW_BOXES):
@@ -142,21 +169,8 @@ def window(pieces, torso_x, k: int = WINDOW_BOXES):
     Slot j holds solid piece i0 + j (`first_piece`); slots past the last solid piece hold
     parked boxes."""
     xp = namespace(pieces["x1"], torso_x)
-    x1, n = pieces["x1"], pieces["n"]
     i0, covered = first_piece(pieces, torso_x, k)
-    idx = i0[..., None] + xp.arange(k)
-    valid = idx < n[..., None]
-    idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
-
-    def take(a):  # (..., P, c) -> (..., k, c)
-        i = xp.broadcast_to(idx_c[..., None], idx_c.shape + a.shape[-1:])
-        return xp.take_along_axis(a, i, axis=-2)
-
-    pos, quat, size = take(pieces["pos"]), take(pieces["quat"]), take(pieces["size"])
-    parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
-    pos = xp.where(valid[..., None], pos, parked)
-    size = xp.where(valid[..., None], size, PARK_SIZE_M)
-    return pos, quat, size, covered
+    return (*_boxes_at(pieces, i0[..., None] + xp.arange(k)), covered)
 
 
 def geom_boxes(pieces, geom_x, half_extent, b: int = GEOM_BOXES):
@@ -168,28 +182,14 @@ def geom_boxes(pieces, geom_x, half_extent, b: int = GEOM_BOXES):
     reach GEOM_MARGIN_M beyond its extent ahead (else a piece under it has no box)."""
     xp = namespace(pieces["x1"], geom_x)
     x1, n = pieces["x1"], pieces["n"]
-    ok = xp.arange(x1.shape[-1]) < n[..., None]  # (..., P)
-    lo = geom_x - half_extent - GEOM_MARGIN_M  # (..., G)
-    behind = ok[..., None, :] & (x1[..., None, :] <= lo[..., None])  # (..., G, P)
-    i0 = xp.sum(behind.astype(xp.int32), axis=-1)  # (..., G)
+    i0 = _first_beyond(pieces, geom_x - half_extent - GEOM_MARGIN_M)  # (..., G)
     idx = i0[..., None] + xp.arange(b)  # (..., G, b)
-    valid = idx < n[..., None, None]
-    idx_c = xp.clip(idx, 0, x1.shape[-1] - 1)
-    flat = xp.reshape(idx_c, idx_c.shape[:-2] + (-1,))  # (..., G b)
-
-    def take(a):  # (..., P, c) -> (..., G b, c)
-        i = xp.broadcast_to(flat[..., None], flat.shape + a.shape[-1:])
-        return xp.take_along_axis(a, i, axis=-2)
-
-    last = xp.take_along_axis(x1, idx_c[..., -1], axis=-1)  # (..., G): the last box's end
+    # the last box's end (..., G) reaches the geom's extent ahead, or no piece is left
+    last = xp.take_along_axis(x1, xp.clip(idx[..., -1], 0, x1.shape[-1] - 1), axis=-1)
     hi = geom_x + half_extent + GEOM_MARGIN_M
     covered = xp.all((idx[..., -1] >= n[..., None] - 1) | (last >= hi), axis=-1)
-    valid = xp.reshape(valid, flat.shape)
-    pos, quat, size = take(pieces["pos"]), take(pieces["quat"]), take(pieces["size"])
-    parked = xp.asarray([0.0, 0.0, PARK_Z_M], dtype=pos.dtype)
-    pos = xp.where(valid[..., None], pos, parked)
-    size = xp.where(valid[..., None], size, PARK_SIZE_M)
-    return pos, quat, size, covered
+    flat = xp.reshape(idx, idx.shape[:-2] + (-1,))  # (..., G b), geom by geom
+    return (*_boxes_at(pieces, flat), covered)
 
 
 def geom_half_extent(model, geoms):
