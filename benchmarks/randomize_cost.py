@@ -18,6 +18,8 @@ import time
 
 import numpy as np
 
+from lmpc_jax.world.terrain_window import robot_bodies
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -46,7 +48,7 @@ def main(argv=None):
     worlds = {"track": trk, "joint_noise": rng.uniform(-0.01, 0.01, (R, eps.nu))}
     spec = randomize.load(a.preset)
     rngs = [np.random.default_rng([0, i, 2]) for i in range(R)]
-    rand = {**worlds, "rand": randomize.sample_numpy(spec, rngs, eps.dt, eps.model.nbody)}
+    rand = {**worlds, "rand": randomize.sample_numpy(spec, rngs, eps.dt, robot_bodies(eps.model))}
     eps.run(pb, worlds, 2, metrics=TRAINING)  # warm up the batch
     times = {"nominal": [], "randomised": []}
     steps = {}

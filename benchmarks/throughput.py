@@ -111,11 +111,12 @@ def bench_mjx(robot, n, seconds, terrain="patches", per_geom=None):
     from lmpc_jax.env import LmpcEnv
     from lmpc_jax.episode import mjx as episode
 
+    pb, worlds = _batch_inputs(robot, n)
     if terrain == "patches":
         env = LmpcEnv.create(robot)
-    else:
-        env = LmpcEnv.create_geometry(robot, per_geom=per_geom)
-    pb, worlds = jax.tree_util.tree_map(jnp.asarray, _batch_inputs(robot, n))
+    else:  # the boxes the track needs (per_geom None) or a layout given
+        env = LmpcEnv.create_geometry(robot, per_geom=per_geom, tracks=worlds["track"])
+    pb, worlds = jax.tree_util.tree_map(jnp.asarray, (pb, worlds))
     n_steps = int(round(seconds / env.dt))
     fn = jax.jit(lambda a, w: episode.batched(env, a, w, n_steps))
     jax.block_until_ready(fn(pb, worlds))

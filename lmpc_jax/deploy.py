@@ -74,8 +74,12 @@ class Runner:
         self.robot = robot
         self.params = {k: np.asarray(v, np.float64) for k, v in params.items()}
         self.episodes = Episodes(robot, model)
-        self.model = self.episodes.model
         self.dt = self.episodes.dt
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The episodes' model (a geometry model of their own grows to the tracks)."""
+        return self.episodes.model
 
     @classmethod
     def from_file(cls, path: str):

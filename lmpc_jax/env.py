@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from brax.envs.base import State
 
-from lmpc_jax import control
+from lmpc_jax import control, terrain
 from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, contact, randomize, sensors, start
 from lmpc_jax.world.pushes import MAX_PUSHES, push_rows_force
@@ -49,32 +49,65 @@ class LmpcEnv:
     terrain_geoms: np.ndarray | None = None
     extent_w: np.ndarray | None = None
     extent_c: np.ndarray | None = None
+    #: the per-geom layout's boxes of each geom (G,) (`terrain_window.geom_boxes`' b)
+    geom_box_counts: tuple | None = None
 
     @classmethod
-    def create_geometry(cls, robot, k: int | None = None, per_geom: int | None = None):
+    def create_geometry(
+        cls,
+        robot,
+        k: int | None = None,
+        per_geom=None,
+        tracks=None,
+        impl: str = "jax",
+    ):
         """The environment with the terrain as real geometry (world.terrain_window): every
-        body collides with the track's pieces as boxes. per_geom (default
-        terrain_window.GEOM_BOXES): each robot geom touching the terrain gets that many
-        boxes of its own, the pieces under it (MJX collides every pair of geoms it may,
-        each substep, so pairs are what cost); 0: a window of k boxes around the torso
-        (default WINDOW_BOXES) that every geom collides with, as MuJoCo C does. Both give
-        the contacts of the static model of the whole track (tests/test_terrain_geometry)."""
+        body collides with the track's pieces as boxes.
+
+        tracks: the tracks it will simulate (breakpoints, one track or stacked, or a list
+        of terrain.Track): the boxes are sized to cover their shortest pieces. per_geom
+        (default: as the tracks need, `terrain_window.per_geom_boxes`; without tracks
+        terrain_window.GEOM_BOXES, which covers pieces of about 0.2 m and more): each robot
+        geom touching the terrain gets boxes of its own, the pieces under it (MJX collides
+        every pair of geoms it may, each substep, so pairs are what cost); 0: a window of k
+        boxes around the torso that every geom collides with, as MuJoCo C does (default
+        `terrain_window.window_boxes` of the tracks, at least WINDOW_BOXES). Both give the
+        contacts of the static model of the whole track (tests/test_terrain_geometry)."""
         from lmpc_jax.world import terrain_window as tw
 
-        b = tw.GEOM_BOXES if per_geom is None else int(per_geom)
-        if b > 0:
-            model = tw.geometry_model(robot, per_geom=b)
-            g = tw.terrain_geoms(model)
-            k = len(g) * b
+        pieces = None
+        if tracks is not None:
+            if isinstance(tracks, (list, tuple)):
+                tracks = terrain.stack_tracks(list(tracks))
+            pieces = tw.solid_pieces({key: np.asarray(v) for key, v in tracks.items()})
+        if per_geom is None:
+            if pieces is None:
+                per_geom = tw.GEOM_BOXES
+            else:  # the geoms' extents, from a model with a box each
+                probe = tw.geometry_model(robot, per_geom=1)
+                per_geom = tw.per_geom_boxes(
+                    pieces, *tw.geom_half_extent(probe, tw.terrain_geoms(probe))
+                )
+        if np.any(np.asarray(per_geom) > 0):
+            model = tw.geometry_model(robot, per_geom=per_geom)
         else:
-            k = tw.WINDOW_BOXES if k is None else k
+            if k is None:
+                k = tw.WINDOW_BOXES if pieces is None else tw.window_boxes(pieces)
             model = tw.geometry_model(robot, k)
-        env = cls.create(robot, model)
-        mocap, geoms = tw.slot_ids(env.model, k)
+        env = cls.create(robot, model, impl=impl)
+        mocap, geoms = tw.slot_ids(env.model)
         env = dataclasses.replace(env, box_mocap=mocap, box_geoms=geoms)
-        if b > 0:
+        if tw.is_per_geom(env.model):
+            g = tw.terrain_geoms(env.model)
             w, c = tw.geom_half_extent(env.model, g)
-            env = dataclasses.replace(env, terrain_geoms=g, extent_w=w, extent_c=c)
+            counts = np.broadcast_to(np.asarray(per_geom, np.int64), (len(g),))
+            env = dataclasses.replace(
+                env,
+                terrain_geoms=g,
+                extent_w=w,
+                extent_c=c,
+                geom_box_counts=tuple(map(int, counts)),
+            )
         return env
 
     @classmethod
@@ -120,7 +153,7 @@ class LmpcEnv:
         else:  # each geom's own boxes, under its reach along x
             g = self.terrain_geoms
             half = terrain_window.geom_reach(d.geom_xmat[g], self.extent_w, self.extent_c)
-            b = k // len(g)
+            b = self.geom_box_counts
             pos, quat, size, _ = terrain_window.geom_boxes(pieces, d.geom_xpos[g, 0], half, b)
         rbound, aabb = terrain_window.box_rbound_aabb(size, jnp)
         g = self.box_geoms

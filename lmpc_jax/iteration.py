@@ -13,11 +13,13 @@ import functools
 
 
 def randomize_of(cfg: TrainConfig, env):
-    """(spec, control dt, number of bodies) of the run's randomised worlds, or None."""
+    """(spec, control dt, number of the robot's bodies: terrain slots left out) of the
+    run's randomised worlds, or None."""
     from lmpc_jax.world import randomize
+    from lmpc_jax.world.terrain_window import robot_bodies
 
     spec = randomize.load(cfg.randomize)
-    return (spec, env.dt, int(env.model.nbody)) if spec else None
+    return (spec, env.dt, robot_bodies(env.model)) if spec else None
 
 
 def make_iteration(env, cfg: TrainConfig, sample_worlds, floor, backend: str, cluster=None):

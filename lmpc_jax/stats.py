@@ -46,6 +46,7 @@ from lmpc_jax import terrain
 from lmpc_jax.evaluate import BACKENDS, EVAL_METRICS, check_seconds
 from lmpc_jax.world.pushes import MAX_PUSHES, push_rows
 from lmpc_jax.world.start import seeded_joint_noise
+from lmpc_jax.world.terrain_window import robot_bodies
 
 #: most episodes one evaluation runs
 MAX_EPISODES = 100_000
@@ -306,6 +307,17 @@ def _scenario(track, random_tracks, seconds):
     return track, None, len(track.segments)
 
 
+def episode_tracks(seed: int, indices, seconds: float, track=None, random_tracks=None) -> dict:
+    """Stacked track breakpoints (n, K+1) of the episodes `indices` of `seed`, padded to
+    the spec's segment count (`episode_worlds`' "track")."""
+    fixed, rt, k = _scenario(track, random_tracks, seconds)
+    tracks = [
+        fixed if rt is None else rt.sample(episode_rng(seed, int(i), STREAM_TRACK), seconds)
+        for i in indices
+    ]
+    return terrain.stack_tracks(tracks, k)
+
+
 def episode_worlds(
     nu: int,
     seed: int,
@@ -326,13 +338,9 @@ def episode_worlds(
     randomize: a validated spec (`world.randomize.load`): adds "rand", each episode's draw
     from its stream 2 (dt: control period, n_body: the model's bodies).
     """
-    fixed, rt, k = _scenario(track, random_tracks, seconds)
     idx = [int(i) for i in indices]
-    tracks = [
-        fixed if rt is None else rt.sample(episode_rng(seed, i, STREAM_TRACK), seconds) for i in idx
-    ]
     worlds = {
-        "track": terrain.stack_tracks(tracks, k),
+        "track": episode_tracks(seed, idx, seconds, track, random_tracks),
         "joint_noise": np.stack([episode_joint_noise(seed, i, nu) for i in idx]),
     }
     pushes = tuple(pushes)
@@ -423,7 +431,7 @@ def _run_cpu(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrai
             seconds,
             randomize=randomize,
             dt=eps.dt,
-            n_body=eps.model.nbody,
+            n_body=robot_bodies(eps.model),
             **world_kw,
         )
         p = {k: np.broadcast_to(v, (len(idx),) + v.shape) for k, v in p1.items()}
@@ -442,7 +450,13 @@ def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrai
     pushes = world_kw["pushes"]
     if len(pushes) > MAX_PUSHES:
         raise ValueError(f"the mjx backend takes at most {MAX_PUSHES} pushes, got {len(pushes)}")
-    env = LmpcEnv.create(robot) if terrain_mode == "patches" else LmpcEnv.create_geometry(robot)
+    if terrain_mode == "patches":
+        env = LmpcEnv.create(robot)
+    else:  # boxes enough for the shortest pieces of all the episodes' tracks
+        tracks = episode_tracks(
+            seed, range(n), seconds, world_kw.get("track"), world_kw.get("random_tracks")
+        )
+        env = LmpcEnv.create_geometry(robot, tracks=tracks)
     n_steps = max(1, int(round(seconds / env.dt)))
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params)
     run = jax.jit(
@@ -461,7 +475,7 @@ def _run_mjx(robot, params, n, seed, seconds, chunk, world_kw, randomize, terrai
             randomize=randomize,
             push_rows_n=MAX_PUSHES,
             dt=env.dt,
-            n_body=env.model.nbody,
+            n_body=robot_bodies(env.model),
             **world_kw,
         )
         out = jax.device_get(run(p, jax.tree_util.tree_map(jnp.asarray, w)))

@@ -227,6 +227,18 @@ def _json_path(path: str) -> str:
     return path if path.endswith(".json") else path + ".json"
 
 
+def training_env(robot, terrain: str, backend: str, pool, impl: str = "jax"):
+    """The environment a run trains in: support patches, or the tracks' real geometry
+    (world.terrain_window) with boxes enough for the pool's shortest pieces, in the
+    layout of the backend (MJX: per geom; MuJoCo C: the window around the torso)."""
+    from lmpc_jax.env import LmpcEnv
+
+    if terrain != "geometry":
+        return LmpcEnv.create(robot, impl=impl)
+    per_geom = None if backend == "mjx" else 0
+    return LmpcEnv.create_geometry(robot, per_geom=per_geom, tracks=pool, impl=impl)
+
+
 def train(cfg: TrainConfig, log=print):
     """Run (or resume) a training. Returns (final ARSState, path of the exported policy;
     None on processes other than 0 of a distributed run).
@@ -299,7 +311,6 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     import jax.numpy as jnp
 
     from lmpc_jax import ars, behaviours, checkpoint, policy_file, safeio, tracks
-    from lmpc_jax.env import LmpcEnv
     from lmpc_jax.robots import get_robot
     from lmpc_jax.world import sample as world_sample
 
@@ -317,10 +328,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         from lmpc_jax._mjx import resolve_impl
 
         impl = resolve_impl(cfg.mjx_impl)
-    env = LmpcEnv.create(robot, impl=impl)
-    if cfg.tracks.terrain == "geometry":  # the tracks' real geometry (world.terrain_window)
-        env = LmpcEnv.create_geometry(robot)
     pool = tracks.track_pool(cfg.tracks)
+    env = training_env(robot, cfg.tracks.terrain, backend, pool, impl)
     sample_worlds = world_sample.sampler(
         pool,
         cfg.tracks.start_range_m,

@@ -122,7 +122,8 @@ def _states(robot, params, spec, seconds, every=15):
     """(qpos, qvel, ctrl) rows along a walk on spec in the window model (MuJoCo C)."""
     from lmpc_jax.deploy import Runner
 
-    runner = Runner(robot, params, tw.geometry_model(robot))
+    pieces = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(spec)))
+    runner = Runner(robot, params, tw.geometry_model(robot, tw.window_boxes(pieces)))
     rows = []
 
     def watch(b):
@@ -139,38 +140,48 @@ def _place(model, data, boxes, mocap, geoms):
     model.geom_rbound[geoms], model.geom_aabb[geoms] = tw.box_rbound_aabb(size)
 
 
+#: pieces shorter than GEOM_BOXES covers: 6 cm treads, 8-12 cm bumps
+SHORT_PIECES = "0:1,stairs:6:0.03:0.06,0:0.5,10:0.1,-10:0.08,0:0.12,stairs:3:-0.03:0.12,0:10"
+
+
 @pytest.mark.parametrize("name", ["rabbit_slopes", "digit_slopes"])
 def test_per_geom_boxes_give_the_windows_contacts(name):
     """The per-geom layout (MJX's: each geom touching the terrain collides with its own
-    GEOM_BOXES pieces, `geom_boxes`) gives, in MuJoCo C, the contacts and accelerations of
-    the window layout (every geom against 16 boxes around the torso), at states along
-    walks over stairs, rough ground, bumps and cross-slopes; its boxes cover every geom."""
+    pieces, as many as the tracks need: `per_geom_boxes`, `geom_boxes`) gives, in MuJoCo
+    C, the contacts and accelerations of the window layout (every geom against the boxes
+    around the torso), at states along walks over stairs, rough ground, bumps,
+    cross-slopes and pieces of 6-12 cm; its boxes cover every geom."""
     pol = load_policy(f"policies/{name}.json")
     robot = robot_of(pol)
-    win = tw.geometry_model(robot)
-    per = tw.geometry_model(robot, per_geom=tw.GEOM_BOXES)
-    g = tw.terrain_geoms(per)
-    assert len(g) >= 7 and tw.slot_ids(per, len(g) * tw.GEOM_BOXES)[0].shape == (
-        len(g) * tw.GEOM_BOXES,
-    )
-    w_ids, p_ids = tw.slot_ids(win), tw.slot_ids(per, len(g) * tw.GEOM_BOXES)
+    specs = (*NEW_TERRAIN, "0:1,-8:3:10,6:3:-10", SHORT_PIECES)
+    all_pieces = tw.solid_pieces(terrain.stack_tracks([terrain.parse_track(s) for s in specs]))
+    win = tw.geometry_model(robot, tw.window_boxes(all_pieces))
+    probe = tw.geometry_model(robot, per_geom=1)
+    g = tw.terrain_geoms(probe)
+    counts = tw.per_geom_boxes(all_pieces, *tw.geom_half_extent(probe, g))
+    assert len(g) >= 7 and len(counts) == len(g) and max(counts) > tw.GEOM_BOXES
+    per = tw.geometry_model(robot, per_geom=counts)
+    assert tw.is_per_geom(per) and not tw.is_per_geom(win)
+    assert tw.slot_count(per) == sum(counts) and tw.robot_bodies(per) == tw.robot_bodies(win)
+    w_ids, p_ids = tw.slot_ids(win), tw.slot_ids(per)
     # each geom collides with its own boxes, and with no other geom's
     ct, ca = per.geom_contype, per.geom_conaffinity
+    owner = np.repeat(np.arange(len(g)), counts)
     for i, gi in enumerate(g):
         own = [bool(ct[gi] & ca[b] or ct[b] & ca[gi]) for b in p_ids[1]]
-        assert own == [j // tw.GEOM_BOXES == i for j in range(len(p_ids[1]))]
+        assert own == list(owner == i)
     w_ext, c_ext = tw.geom_half_extent(per, g)
-    n_checked = 0
-    for spec in (NEW_TERRAIN[0], NEW_TERRAIN[1], NEW_TERRAIN[2], "0:1,-8:3:10,6:3:-10"):
+    n_checked = n_short = 0
+    for spec in specs:
         pieces = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(spec)))
         for qpos, qvel, ctrl in _states(robot, pol.params, spec, 4.0, every=25):
             dw, dp = mujoco.MjData(win), mujoco.MjData(per)
             for d in (dw, dp):
                 d.qpos[:], d.qvel[:], d.ctrl[:] = qpos, qvel, ctrl
-            _place(win, dw, tw.window(pieces, np.float64(qpos[0])), *w_ids)
+            _place(win, dw, tw.window(pieces, np.float64(qpos[0]), tw.slot_count(win)), *w_ids)
             mujoco.mj_kinematics(per, dp)
             half = tw.geom_reach(dp.geom_xmat[g], w_ext, c_ext)
-            boxes = tw.geom_boxes(pieces, dp.geom_xpos[g, 0], half)
+            boxes = tw.geom_boxes(pieces, dp.geom_xpos[g, 0], half, counts)
             assert bool(boxes[3])
             _place(per, dp, boxes, *p_ids)
             mujoco.mj_forward(win, dw)
@@ -178,10 +189,52 @@ def test_per_geom_boxes_give_the_windows_contacts(name):
             assert dw.ncon == dp.ncon
             np.testing.assert_allclose(dp.qacc, dw.qacc, rtol=1e-6, atol=1e-6)
             n_checked += dw.ncon > 0
-    assert n_checked > 20
+            n_short += spec == SHORT_PIECES and dw.ncon > 0
+    assert n_checked > 20 and n_short > 3
 
 
-def test_per_geom_boxes_are_the_same_in_numpy_and_jax():
+def test_boxes_needed_covers_every_interval_and_no_fewer_do():
+    """`boxes_needed`: on tracks of short pieces (treads of 6 cm, bumps, rough ground) the
+    boxes from the first piece that ends beyond an interval's start reach its end for
+    every start (searched densely and just before each piece's end, the worst case); one
+    box fewer leaves some interval uncovered. `window_boxes` and `per_geom_boxes` are it."""
+    specs = (SHORT_PIECES, "rough:3:0.02:5", "0:1,10:3,0:2", "0:1,stairs:40:0.02:0.05,0:2")
+    for spec in specs:
+        pc = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(spec)))
+        ends = pc["x1"][: int(pc["n"])]
+        starts = np.concatenate([np.linspace(-2.0, ends[-2] + 1.0, 3001), ends - 1e-7])
+        for half in (0.021, 0.093, 0.307, 1.013):  # spans no sum of pieces matches
+            span = 2 * (half + tw.GEOM_MARGIN_M)
+            b = int(tw.boxes_needed(pc, [span])[0])
+            rows = {k: np.broadcast_to(v, (len(starts),) + np.shape(v)) for k, v in pc.items()}
+            gx = (starts + half + tw.GEOM_MARGIN_M)[:, None]
+            hx = np.full_like(gx, half)
+
+            def covered(n_boxes, rows=rows, gx=gx, hx=hx):
+                return tw.geom_boxes(rows, gx, hx, n_boxes)[3]
+
+            assert covered(b).all(), (spec, half, b)
+            if b > 2:
+                assert not covered(b - 1).all(), (spec, half, b)
+        assert tw.window_boxes(pc) >= tw.WINDOW_BOXES
+    # the window: every torso position is covered by window_boxes boxes
+    pc = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(specs[-1])))
+    k = tw.window_boxes(pc)
+    assert k > tw.WINDOW_BOXES
+    xs = np.linspace(-2.0, 4.0, 2001)
+    rows = {key: np.broadcast_to(v, xs.shape + np.shape(v)) for key, v in pc.items()}
+    assert tw.window(rows, xs, k)[3].all() and not tw.window(rows, xs, k - 1)[3].all()
+    # per_geom_boxes: a geom's reach in any pose is at most |w| + c
+    from lmpc_jax.robots import get_robot
+
+    probe = tw.geometry_model(get_robot("digit"), per_geom=1)
+    w, c = tw.geom_half_extent(probe, tw.terrain_geoms(probe))
+    spans = 2 * (np.linalg.norm(w, axis=1) + c + tw.GEOM_MARGIN_M)
+    assert tw.per_geom_boxes(pc, w, c) == tuple(tw.boxes_needed(pc, spans))
+
+
+@pytest.mark.parametrize("counts", [tw.GEOM_BOXES, (2, 4, 1, 3)])
+def test_per_geom_boxes_are_the_same_in_numpy_and_jax(counts):
     import jax.numpy as jnp
 
     bp = terrain.stack_tracks(
@@ -189,24 +242,31 @@ def test_per_geom_boxes_are_the_same_in_numpy_and_jax():
     )
     gx = np.array([[0.9, 1.2, 1.31, -0.2], [2.0, 2.1, 5.9, 0.0]])
     half = np.array([[0.02, 0.15, 0.12, 0.3], [0.2, 0.02, 0.1, 0.05]])
-    want = tw.geom_boxes(tw.solid_pieces(bp), gx, half)
+    want = tw.geom_boxes(tw.solid_pieces(bp), gx, half, counts)
     jbp = {k: jnp.asarray(v) for k, v in bp.items()}
-    got = tw.geom_boxes(tw.solid_pieces(jbp), jnp.asarray(gx), jnp.asarray(half))
+    got = tw.geom_boxes(tw.solid_pieces(jbp), jnp.asarray(gx), jnp.asarray(half), counts)
     for a, b in zip(want, got, strict=True):
         np.testing.assert_allclose(np.asarray(b), a, atol=1e-5)
     pos, quat, size, covered = want
-    assert pos.shape == (2, 4 * tw.GEOM_BOXES, 3) and covered.all()
+    b = np.broadcast_to(counts, (4,))
+    assert pos.shape == (2, int(b.sum()), 3)
     # each geom's boxes are the solid pieces from the first that ends beyond its reach
-    # behind (x - half - GEOM_MARGIN_M) on, in order
+    # behind (x - half - GEOM_MARGIN_M) on, in order; covered: its last reaches ahead
     pc = tw.solid_pieces(bp)
+    first = np.concatenate([[0], np.cumsum(b)])
     for r in range(2):
+        ok = True
         for j in range(4):
             lo = gx[r, j] - half[r, j] - tw.GEOM_MARGIN_M
             i0 = int(np.sum(pc["x1"][r, : pc["n"][r]] <= lo))
-            real = min(tw.GEOM_BOXES, int(pc["n"][r]) - i0)  # past the last piece: parked
-            got = pos[r, j * tw.GEOM_BOXES : (j + 1) * tw.GEOM_BOXES]
+            real = min(b[j], int(pc["n"][r]) - i0)  # past the last piece: parked
+            got = pos[r, first[j] : first[j + 1]]
             np.testing.assert_array_equal(got[:real], pc["pos"][r, i0 : i0 + real])
             assert np.all(got[real:, 2] == tw.PARK_Z_M)
+            last = i0 + b[j] - 1
+            hi = gx[r, j] + half[r, j] + tw.GEOM_MARGIN_M
+            ok &= bool(last >= pc["n"][r] - 1 or pc["x1"][r, last] >= hi)
+        assert bool(covered[r]) == ok
 
 
 def test_window_is_the_same_in_numpy_and_jax():
@@ -245,16 +305,103 @@ def test_episodes_take_the_terrain_of_their_model_and_configs_check_it():
         Episodes(rabbit, terrain="boxes")
     with pytest.raises(ValueError, match="terrain='boxes' is not allowed"):
         tracks.TrackConfig(terrain="boxes")
+    # MJX's per-geom layout is not MuJoCo C's: refused with one line
+    with pytest.raises(ValueError, match="per-geom box layout"):
+        Episodes(rabbit, tw.geometry_model(rabbit, per_geom=2))
+
+
+def test_training_envs_have_the_backends_layout_and_boxes_for_the_pools_pieces():
+    """A run on the real geometry trains in the window layout on MuJoCo C (its episodes
+    take the env's model) and in the per-geom layout in MJX, both with boxes enough for
+    the pool's shortest pieces (random tracks of 5-cm treads: more than the defaults)."""
+    from lmpc_jax import tracks
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.train import training_env
+
+    rabbit = get_robot("rabbit")
+    cfg = tracks.TrackConfig(
+        random_tracks="random:5:0.5:1:stairs=1:rise=0.02:run=0.05:steps=30",
+        random_count=3,
+        terrain="geometry",
+    )
+    pool = tracks.track_pool(cfg)
+    pieces = tw.solid_pieces(pool)
+    cpu = training_env(rabbit, "geometry", "mujoco", pool)
+    assert not tw.is_per_geom(cpu.model)
+    assert tw.slot_count(cpu.model) == tw.window_boxes(pieces) > tw.WINDOW_BOXES
+    eps = Episodes(rabbit, cpu.model)
+    assert eps.terrain == "geometry" and len(eps.box_mocap) == tw.slot_count(cpu.model)
+    mjx = training_env(rabbit, "geometry", "mjx", pool)
+    assert tw.is_per_geom(mjx.model)
+    want = tw.per_geom_boxes(pieces, mjx.extent_w, mjx.extent_c)
+    assert mjx.geom_box_counts == want and max(want) > tw.GEOM_BOXES
+    assert tw.slot_count(mjx.model) == sum(want) == len(mjx.box_mocap)
+    assert not tw.has_window(training_env(rabbit, "patches", "mujoco", pool).model)
+
+
+def test_episodes_grow_their_window_to_the_tracks():
+    """A geometry Episodes of its own model takes tracks whose pieces need more than
+    WINDOW_BOXES boxes (it rebuilds its window), and walks them as the static model of
+    the track; one given a model with too few slots refuses them with one line."""
+    pol = load_policy("policies/rabbit_slopes.json")
+    robot = robot_of(pol)
+    spec = "0:0.3,stairs:30:0.01:0.05,0:10"
+    track = terrain.parse_track(spec)
+    eps = Episodes(robot, terrain="geometry")
+    assert len(eps.box_mocap) == tw.WINDOW_BOXES
+    fell_w, dist_w = _walk(robot, pol.params, [track], 8.0, "geometry")
+    fell_s, dist_s = compare("policies/rabbit_slopes.json", [spec], 8.0)[2:]
+    _assert_agree([spec], fell_w, dist_w, fell_s, dist_s)
+    assert dist_s[0] > 2.0  # it walked over the stairs
+    small = Episodes(robot, tw.geometry_model(robot))
+    worlds = {"track": terrain.stack_tracks([track]), "joint_noise": np.zeros((1, small.nu))}
+    p = {k: np.asarray(v, np.float64)[None] for k, v in pol.params.items()}
+    with pytest.raises(ValueError, match=r"need a terrain window of \d+ boxes, the model has 16"):
+        small.run(p, worlds, 2, ("distance",))
+
+
+def test_randomised_worlds_do_not_depend_on_the_terrain_layout():
+    """A world's draw (`world.randomize`) covers the robot's bodies only: the same episode
+    in windows of 16 and 40 slots, under the moderate preset, is the same walk."""
+    from lmpc_jax.stats import episode_worlds
+    from lmpc_jax.world import randomize
+
+    pol = load_policy("policies/rabbit_slopes.json")
+    robot = robot_of(pol)
+    spec = randomize.load("moderate")
+    outs = []
+    for k in (tw.WINDOW_BOXES, 40):
+        eps = Episodes(robot, tw.geometry_model(robot, k))
+        assert tw.robot_bodies(eps.model) == robot.load_model().nbody
+        w = episode_worlds(
+            eps.nu,
+            9001,
+            [0, 1],
+            6.0,
+            track="0:1,8:3,0:5",
+            randomize=spec,
+            dt=eps.dt,
+            n_body=tw.robot_bodies(eps.model),
+        )
+        p = {
+            key: np.broadcast_to(np.asarray(v, np.float64), (2,) + np.shape(v))
+            for key, v in pol.params.items()
+        }
+        outs.append(eps.run(p, w, int(round(6.0 / eps.dt)), ("distance", "steps")))
+    np.testing.assert_array_equal(outs[0]["distance"], outs[1]["distance"])
+    assert np.max(outs[0]["distance"]) > 1.0 and not np.all(outs[0]["fell"])
 
 
 @pytest.mark.slow
 def test_mjx_window_matches_mujoco_c():
-    """The same window in MJX (LmpcEnv.create_geometry) walks as MuJoCo C does."""
+    """The same terrain in MJX (LmpcEnv.create_geometry: the per-geom layout, boxes sized
+    to the tracks, here 6 cm treads among them) walks as MuJoCo C does (the window)."""
     from lmpc_jax.experiments.acceptance import _walks_c, _walks_mjx
 
     pol = load_policy("policies/rabbit_nominal.json")
     robot = robot_of(pol)
-    tracks = [terrain.parse_track(s) for s in ("0:1,13:3,0:2", "0:0.5,stairs:5:0.03:0.3,0:5")]
+    specs = ("0:1,13:3,0:2", "0:0.5,stairs:5:0.03:0.3,0:5", "0:0.2,stairs:10:0.01:0.06,0:5")
+    tracks = [terrain.parse_track(s) for s in specs]
     c = _walks_c(robot, pol.params, tracks, 4.0, "geometry")
     j = _walks_mjx(robot, pol.params, tracks, 4.0, "geometry")
     for a, b in zip(c, j, strict=True):

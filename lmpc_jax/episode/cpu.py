@@ -22,7 +22,7 @@ from lmpc_jax.reward import reward_and_done
 from lmpc_jax.world import actuators, randomize, sensors, start, terrain_window
 from lmpc_jax.world.contact import HeightTable, PatchTable
 from lmpc_jax.world.pushes import push_rows_force
-from lmpc_jax.world.terrain_window import WindowTable, check_terrain, has_window
+from lmpc_jax.world.terrain_window import WINDOW_BOXES, WindowTable, check_terrain, has_window
 
 
 def body_id(model, name: str) -> int:
@@ -43,14 +43,27 @@ class Episodes:
         if terrain is None:  # the model's own: geometry if it carries a terrain window
             terrain = "geometry" if model is not None and has_window(model) else "patches"
         self.terrain = check_terrain(terrain)
+        #: the model is this object's own (built here): geometry grows its window to the
+        #: tracks it is given (`run`)
+        self._own_model = model is None
         if model is None:
             model = (
                 robot.load_model() if terrain == "patches" else terrain_window.geometry_model(robot)
             )
-        self.model = model
+        if self.terrain == "geometry" and terrain_window.is_per_geom(model):
+            raise ValueError(
+                "this geometry model has MJX's per-geom box layout; MuJoCo C episodes take the "
+                "window layout (world.terrain_window.geometry_model(robot), per_geom=0)"
+            )
         self.nthread = nthread
+        self._c = None  # the compiled C controller (controller="c"), built on first use
+        self._bind(model)
+
+    def _bind(self, model) -> None:
+        """Use `model`: its ids and nominal fields; a new batch on the next run."""
+        robot, m = self.robot, model
+        self.model = model
         self.dt = robot.control_dt(self.model)
-        m = self.model
         self.foot_sites = np.array(
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites]
         )
@@ -58,13 +71,29 @@ class Episodes:
         self.torso = body_id(m, robot.torso_body)
         self._batch = None
         self._views = {}  # live arrays of the batch's fields (`batch`)
-        self._c = None  # the compiled C controller (controller="c"), built on first use
         self._expanded = {}  # model fields made per-simulation: their nominal values
         self.nominal = randomize.nominal_arrays(self.model, robot)
         self._patch_slice = _as_slice(self.patch_mocap)
         self._foot_slice = _as_slice(self.foot_sites)
+        self.box_mocap = self.box_geoms = None  # the window's slots (terrain="geometry")
         if self.terrain == "geometry":
             self.box_mocap, self.box_geoms = terrain_window.slot_ids(m)
+
+    def _fit_window(self, track_bp) -> None:
+        """Geometry: enough window slots for the tracks' shortest pieces
+        (`terrain_window.window_boxes`); a model of this object's own is rebuilt with more,
+        a given one that has too few is refused with one line."""
+        if self.terrain != "geometry":
+            return
+        need = terrain_window.window_boxes(terrain_window.solid_pieces(track_bp))
+        if need <= len(self.box_mocap):
+            return
+        if not self._own_model:
+            raise ValueError(
+                f"these tracks' pieces need a terrain window of {need} boxes, the model has "
+                f"{len(self.box_mocap)} (terrain_window.geometry_model(robot, k={need}))"
+            )
+        self._bind(terrain_window.geometry_model(self.robot, need))
 
     @property
     def nu(self) -> int:
@@ -287,6 +316,7 @@ class Episodes:
             pushes = np.asarray(pushes, np.float64)
             if pushes.ndim != 3 or pushes.shape[0] != R or pushes.shape[2] != 4:
                 raise ValueError(f"pushes must be (R={R}, P, 4), got shape {pushes.shape}")
+        self._fit_window(tr)
         b = self.batch(R)
         self._nominal_model(b)
         rand = worlds.get("rand")
@@ -300,7 +330,11 @@ class Episodes:
         b.xfrc_applied[:] = 0.0
         b.qpos[:] = start.initial_qpos(robot, tr, noise, self.model.nq, self.nu)
         b.forward()
-        table = PatchTable(robot, tr) if self.terrain == "patches" else WindowTable(tr)
+        table = (
+            PatchTable(robot, tr)
+            if self.terrain == "patches"
+            else WindowTable(tr, terrain_window.slot_count(self.model) or WINDOW_BOXES)
+        )
         self._place_patches(b, table, None)
         b.forward()
         # the controller's state, with the fault fallback's memory (lmpc_jax.faults)

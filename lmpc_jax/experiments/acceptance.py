@@ -142,7 +142,7 @@ def _walks_mjx(robot, params, tracks, seconds, terrain_mode):
     from lmpc_jax.episode import mjx as episode
     from lmpc_jax.evaluate import EVAL_METRICS, mjx_worlds, summary
 
-    env = LmpcEnv.create_geometry(robot)
+    env = LmpcEnv.create_geometry(robot, tracks=list(tracks))
     n = len(tracks)
     w = mjx_worlds(tracks, [()] * n, [None] * n, env.nu)
     w = jax.tree_util.tree_map(jnp.asarray, w)

@@ -112,7 +112,8 @@ def sample(spec: dict, uniform, dt: float, n_body: int, xp):
     """One episode's draw (or a batch: `uniform(name, shape)` returns arrays of
     batch_shape + shape in [0, 1)). Angles in rad, rates in rad/s; delays as one-hot
     vectors over 0..max steps (static length); `noise_seed` (uint32) seeds the sensor
-    noise (`noise.normal`)."""
+    noise (`noise.normal`). n_body: the robot's bodies (`terrain_window.robot_bodies`),
+    so that a world's draw is the same whatever terrain layout the model carries."""
 
     def draw(key, shape=()):
         f = FACTORS[key]
@@ -187,8 +188,13 @@ def model_fields(model_arrays, draw, xp=None):
     model_arrays: `nominal_arrays(model, robot)`."""
     m = model_arrays
     xp = namespace(draw["motor_scale"]) if xp is None else xp
-    mass = m["body_mass"] * draw["mass_scale"]
-    inertia = m["body_inertia"] * draw["mass_scale"][..., None]
+    scale = draw["mass_scale"]  # the robot's bodies (terrain slots, after them: 1)
+    pad = m["body_mass"].shape[-1] - scale.shape[-1]
+    if pad > 0:
+        one = xp.ones(scale.shape[:-1] + (pad,), dtype=scale.dtype)
+        scale = xp.concatenate([scale, one], axis=-1)
+    mass = m["body_mass"] * scale
+    inertia = m["body_inertia"] * scale[..., None]
     com = xp.where(m["torso_mask"][:, None], draw["com_offset"][..., None, :], 0.0)
     ipos = m["body_ipos"] + com
     fr = xp.where(m["contact_mask"], draw["friction"][..., None], 1.0)

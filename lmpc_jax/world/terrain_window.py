@@ -19,17 +19,20 @@ fields of mujoco.batch). A static model with all of a track's pieces compiled as
 boxes (`static_model`) is the reference the window must reproduce
 (tests/test_terrain_geometry.py).
 
-Two layouts of the same boxes. The *window* (MuJoCo C's): K = WINDOW_BOXES slots around
-the torso, every robot geom colliding with all of them (MuJoCo C only makes contacts that
-touch, so the pairs that do not are nearly free). The *per-geom* layout (MJX's,
-`geometry_model(robot, per_geom=GEOM_BOXES)`, `geom_boxes`): each robot geom that touches
-the terrain has GEOM_BOXES slots of its own on a collision bit of its own, the pieces
-under its reach along x (`geom_half_extent`) plus GEOM_MARGIN_M; MJX collides every
-allowed pair each substep and keeps a contact and constraint rows for each, so its cost
-follows the pairs: G x GEOM_BOXES instead of G x K. Where every geom's reach spans at
-most GEOM_BOXES pieces (pieces of 0.2 m and more for both robots), the two layouts give
-the same contacts (tests/test_terrain_geometry.py); shorter pieces leave a geom without
-the box of a piece under it.
+Two layouts of the same boxes. The *window* (MuJoCo C's): K slots around the torso (at
+least WINDOW_BOXES; `window_boxes` of the tracks), every robot geom colliding with all of
+them (MuJoCo C only makes contacts that touch, so the pairs that do not are nearly free).
+The *per-geom* layout (MJX's, `geometry_model(robot, per_geom=b)`, `geom_boxes`): each
+robot geom that touches the terrain has b_g slots of its own on a collision bit of its
+own, the pieces under its reach along x (`geom_half_extent`) plus GEOM_MARGIN_M; MJX
+collides every allowed pair each substep and keeps a contact and constraint rows for each,
+so its cost follows the pairs: sum b_g instead of G x K. Both are sized from the tracks a
+model will simulate (`boxes_needed`: a geom's reach in any pose, the tracks' shortest
+pieces): 2 boxes per geom on tracks of long pieces, more on short treads, bumps and rough
+ground; then the two layouts give the same contacts (tests/test_terrain_geometry.py).
+Boxes too few for a track are refused in MuJoCo C (`WindowTable`); MJX cannot raise
+inside a compiled step, so its callers size the model from the tracks first
+(`LmpcEnv.create_geometry(robot, tracks=...)`).
 
 The boxes have zero friction: MuJoCo takes the larger friction of the two geoms, so every
 contact uses the robot geom's own friction (the feet's, which world.randomize scales).
@@ -44,7 +47,7 @@ import numpy as np
 from lmpc_jax import terrain
 from lmpc_jax._xp import namespace
 
-#: box slots of the window
+#: box slots of the window (at least; more where the pieces are short: `window_boxes`)
 WINDOW_BOXES = 16
 #: thickness of a terrain box (m): more than any stair rise
 BOX_THICKNESS_M = 0.5
@@ -65,9 +68,10 @@ SLOT_BODY = "terrain_box_{}"
 #: sphere) is not set: with the long boxes of flats the closest-by-sphere ranking drops
 #: real contacts (stairs: 2.2 % distance error at 8 and 16 pairs), so every robot geom
 #: is collided with every box (correct, but slow on CPU)
-#: the per-geom layout (MJX's, `geometry_model(..., per_geom=GEOM_BOXES)`): boxes per
-#: robot geom, the margin (m) beyond a geom's x-extent its boxes must reach (more than
-#: a body moves in a control step), and the first of the geoms' own collision bits
+#: the per-geom layout (MJX's, `geometry_model(..., per_geom=b)`): boxes per robot geom
+#: where no tracks size them (pieces of about 0.2 m and more), the margin (m) beyond a
+#: geom's x-extent its boxes must reach (more than a body moves in a control step), and
+#: the first of the geoms' own collision bits
 GEOM_BOXES = 3
 GEOM_MARGIN_M = 0.05
 GEOM_BIT0 = 6
@@ -173,23 +177,65 @@ def window(pieces, torso_x, k: int = WINDOW_BOXES):
     return (*_boxes_at(pieces, i0[..., None] + xp.arange(k)), covered)
 
 
-def geom_boxes(pieces, geom_x, half_extent, b: int = GEOM_BOXES):
+def geom_boxes(pieces, geom_x, half_extent, b=GEOM_BOXES):
     """The boxes of the per-geom layout (`geometry_model(..., per_geom=b)`): for each of
     G robot geoms at geom_x (..., G) (m) reaching half_extent (..., G) (m) along x
-    (`geom_half_extent`), the b solid pieces from the first one that ends beyond
-    geom_x - half_extent - GEOM_MARGIN_M: pos (..., G * b, 3), quat (..., G * b, 4),
-    size (..., G * b, 3), geom by geom; and `covered` (...): every geom's b pieces
-    reach GEOM_MARGIN_M beyond its extent ahead (else a piece under it has no box)."""
+    (`geom_half_extent`), its b_g solid pieces from the first one that ends beyond
+    geom_x - half_extent - GEOM_MARGIN_M (b: an int, the same for every geom, or G ints,
+    `per_geom_boxes`): pos (..., S, 3), quat (..., S, 4), size (..., S, 3) with S = sum
+    b_g, geom by geom; and `covered` (...): every geom's pieces reach GEOM_MARGIN_M beyond
+    its extent ahead (else a piece under it has no box)."""
     xp = namespace(pieces["x1"], geom_x)
     x1, n = pieces["x1"], pieces["n"]
+    n_geom = geom_x.shape[-1]
+    counts = np.broadcast_to(np.asarray(b, dtype=np.int64), (n_geom,))
+    b_max = int(counts.max())
     i0 = _first_beyond(pieces, geom_x - half_extent - GEOM_MARGIN_M)  # (..., G)
-    idx = i0[..., None] + xp.arange(b)  # (..., G, b)
-    # the last box's end (..., G) reaches the geom's extent ahead, or no piece is left
-    last = xp.take_along_axis(x1, xp.clip(idx[..., -1], 0, x1.shape[-1] - 1), axis=-1)
+    idx = i0[..., None] + xp.arange(b_max)  # (..., G, b_max)
+    flat = xp.reshape(idx, idx.shape[:-2] + (-1,))  # (..., G b_max), geom by geom
+    # each geom's last box (..., G) reaches the geom's extent ahead, or no piece is left
+    last_i = xp.take(flat, xp.asarray(np.arange(n_geom) * b_max + counts - 1), axis=-1)
+    last = xp.take_along_axis(x1, xp.clip(last_i, 0, x1.shape[-1] - 1), axis=-1)
     hi = geom_x + half_extent + GEOM_MARGIN_M
-    covered = xp.all((idx[..., -1] >= n[..., None] - 1) | (last >= hi), axis=-1)
-    flat = xp.reshape(idx, idx.shape[:-2] + (-1,))  # (..., G b), geom by geom
+    covered = xp.all((last_i >= n[..., None] - 1) | (last >= hi), axis=-1)
+    if np.any(counts != b_max):  # the slots geom by geom: b_g of each geom's b_max
+        keep = np.concatenate([g * b_max + np.arange(c) for g, c in enumerate(counts)])
+        flat = xp.take(flat, xp.asarray(keep), axis=-1)
     return (*_boxes_at(pieces, flat), covered)
+
+
+def boxes_needed(pieces, spans) -> np.ndarray:
+    """The fewest boxes (S,) that always cover an interval of each length spans (S,) (m)
+    along x on the tracks of `pieces` (`solid_pieces`, one track or a batch): boxes taken
+    from the first solid piece that ends beyond the interval's start must reach its end
+    (as `window` and `geom_boxes` take them). For an interval starting just before the
+    end e_i of piece i that is piece i up to the first piece ending at or beyond e_i +
+    span (or the last piece). At least 2."""
+    x1 = np.asarray(pieces["x1"], np.float64)
+    x1 = x1.reshape(-1, x1.shape[-1])
+    n = np.asarray(pieces["n"]).reshape(-1)
+    spans = np.atleast_1d(np.asarray(spans, np.float64))
+    need = np.full(spans.shape, 2, np.int64)
+    for ends, k in zip(x1, n, strict=True):
+        e = ends[: int(k)]
+        j = np.searchsorted(e, e[:, None] + spans[None, :], side="left")  # (k, S)
+        b = np.minimum(j, len(e) - 1) - np.arange(len(e))[:, None] + 1
+        need = np.maximum(need, b.max(axis=0))
+    return need
+
+
+def window_boxes(pieces) -> int:
+    """The window's slots (`geometry_model`'s k) that cover the tracks of `pieces`: at
+    least WINDOW_BOXES, more where the pieces are short (`boxes_needed` over 2 REACH_M)."""
+    return max(WINDOW_BOXES, int(boxes_needed(pieces, [2 * REACH_M])[0]))
+
+
+def per_geom_boxes(pieces, w, c) -> tuple[int, ...]:
+    """Boxes (G,) of each robot geom in the per-geom layout (`geometry_model`'s per_geom)
+    that cover the tracks of `pieces` in any pose: a geom of `geom_half_extent` (w, c)
+    reaches at most |w| + c along x, so its boxes must cover 2 (|w| + c + GEOM_MARGIN_M)."""
+    reach = np.linalg.norm(np.asarray(w, np.float64), axis=-1) + np.asarray(c, np.float64)
+    return tuple(int(v) for v in boxes_needed(pieces, 2 * (reach + GEOM_MARGIN_M)))
 
 
 def geom_half_extent(model, geoms):
@@ -275,29 +321,33 @@ def _add_box(parent, name, pos, quat, size, rgba=(0.5, 0.55, 0.45, 1.0)):
     )
 
 
-def geometry_model(robot, k: int = WINDOW_BOXES, per_geom: int = 0):
+def geometry_model(robot, k: int = WINDOW_BOXES, per_geom=0):
     """The robot's model with k terrain boxes on mocap bodies (SLOT_BODY) and every robot
-    body colliding with them; the robot's bodies, joints and geoms keep their ids.
+    body colliding with them; the robot's bodies, joints and geoms keep their ids (the
+    slots' bodies come after the robot's: `robot_bodies`).
 
-    per_geom = b > 0: the per-geom layout instead (MJX's: its cost grows with the pairs
-    of geoms it collides, not with the contacts MuJoCo C finds): each of the G robot geoms
-    that touch the terrain (`terrain_geoms`) gets its own b boxes (slots g b ... g b + b
-    - 1, `geom_boxes`), on a collision bit of its own, and collides with those only; k is
-    then G b."""
+    per_geom = b > 0 (an int, or G ints: `per_geom_boxes`): the per-geom layout instead
+    (MJX's: its cost grows with the pairs of geoms it collides, not with the contacts
+    MuJoCo C finds): each of the G robot geoms that touch the terrain (`terrain_geoms`)
+    gets its own b_g boxes (`geom_boxes`: geom by geom), on a collision bit of its own,
+    and collides with those only; k is then sum b_g."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(robot.model_path())
     _collide_everything(spec, robot)
     owners = [None] * k
-    if per_geom:
+    if np.any(np.asarray(per_geom) > 0):
         touching = [g for g in spec.geoms if int(g.contype) & TERRAIN_BIT]
         if GEOM_BIT0 + len(touching) > 31:
             raise ValueError(f"{len(touching)} geoms touch the terrain: too many collision bits")
+        counts = np.broadcast_to(np.asarray(per_geom, np.int64), (len(touching),))
+        if np.any(counts < 1):
+            raise ValueError(f"per_geom={per_geom!r}: every geom needs at least one box")
         owners = []
         for i, g in enumerate(touching):
             bit = 1 << (GEOM_BIT0 + i)
             g.contype = int(g.contype) | bit
-            owners += [bit] * per_geom
+            owners += [bit] * int(counts[i])
     for j, bit in enumerate(owners):
         body = spec.worldbody.add_body(name=SLOT_BODY.format(j), mocap=True, pos=[0, 0, PARK_Z_M])
         # compiled at the largest size a piece can have: the body's bounding volume
@@ -333,14 +383,44 @@ def has_window(model) -> bool:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(0)) >= 0
 
 
-def slot_ids(model, k: int = WINDOW_BOXES):
-    """(mocap ids (k,), geom ids (k,)) of the window's box slots in a geometry model."""
+def slot_count(model) -> int:
+    """How many terrain box slots a compiled model carries (0: none)."""
     import mujoco
 
+    k = 0
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(k)) >= 0:
+        k += 1
+    return k
+
+
+def robot_bodies(model) -> int:
+    """The robot's bodies (world included) in a model, the terrain slots' left out: the
+    bodies that `world.randomize` draws a mass scale for, the same in every layout."""
+    import mujoco
+
+    first = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(0))
+    return int(model.nbody) if first < 0 else int(first)
+
+
+def is_per_geom(model) -> bool:
+    """Whether a geometry model has the per-geom layout (each slot colliding with one
+    robot geom's own bit) rather than the window (every slot on TERRAIN_BIT)."""
+    if not has_window(model):
+        return False
+    _, geoms = slot_ids(model, 1)
+    return int(model.geom_conaffinity[geoms[0]]) != TERRAIN_BIT
+
+
+def slot_ids(model, k: int | None = None):
+    """(mocap ids (k,), geom ids (k,)) of the window's box slots in a geometry model
+    (k: all of them, `slot_count`)."""
+    import mujoco
+
+    k = slot_count(model) if k is None else k
     bodies = [
         mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SLOT_BODY.format(j)) for j in range(k)
     ]
-    if min(bodies) < 0:
+    if not bodies or min(bodies) < 0:
         raise ValueError(
             "the model has no terrain window (use world.terrain_window.geometry_model)"
         )
