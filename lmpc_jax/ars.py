@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +31,14 @@ from lmpc_jax import policy
 #: optax optimizers an ARS run can use (`ARSConfig.optimizer`): the update direction
 #: (the ARS estimate of the gradient of the return) is fed to them as a gradient
 OPTIMIZERS = ("sgd", "momentum", "adam")
+#: most antithetic directions of an iteration (`ARSConfig.n_directions`; the largest run of
+#: docs/scaling.md uses 1024)
+MAX_DIRECTIONS = 4096
+#: most tracks a direction is rolled out on (`ARSConfig.tracks_per_direction`)
+MAX_TRACKS_PER_DIRECTION = 256
+#: most episodes of one iteration, (2 n_directions + 1) x tracks_per_direction (the batch
+#: every iteration holds in memory at once)
+MAX_EPISODES_PER_ITERATION = 100_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,11 +46,12 @@ class ARSConfig:
     """Static ARS settings (shapes and lengths)."""
 
     n_directions: int = 16
-    """N, antithetic perturbation directions per iteration"""
+    """N, antithetic perturbation directions per iteration (1..4096; with T, at most 100000
+    episodes (2N + 1) x T per iteration)"""
     tracks_per_direction: int = 2
-    """tracks (each with its own start) every direction is rolled out on"""
+    """T, tracks (each with its own start) every direction is rolled out on (1..256)"""
     episode_seconds: float = 10.0
-    """episode length (s); 10 s = the paper's 10,000 steps of 1 ms"""
+    """episode length (s, at most 600); 10 s = the paper's 10,000 steps of 1 ms"""
     normalize_observations: bool = True
     """running mean/std normalisation of observations (ARS V2)"""
     preserve_policy: bool = True
@@ -57,14 +67,26 @@ class ARSConfig:
     seed stays symmetric and the gait cannot learn a turning bias"""
 
     def __post_init__(self):
-        if not isinstance(self.n_directions, int) or self.n_directions < 1:
-            raise ValueError(f"n_directions={self.n_directions!r} must be an integer >= 1")
-        if not isinstance(self.tracks_per_direction, int) or self.tracks_per_direction < 1:
+        # the messages name the fields as `lmpc train` does (ars.n_directions: the flag
+        # --ars.n-directions)
+        for name, hi in (
+            ("n_directions", MAX_DIRECTIONS),
+            ("tracks_per_direction", MAX_TRACKS_PER_DIRECTION),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
+                raise ValueError(f"ars.{name}={v!r} is not allowed; use an integer in [1, {hi}]")
+        episodes = (2 * self.n_directions + 1) * self.tracks_per_direction
+        if episodes > MAX_EPISODES_PER_ITERATION:
             raise ValueError(
-                f"tracks_per_direction={self.tracks_per_direction!r} must be an integer >= 1"
+                f"ars.n_directions={self.n_directions} with ars.tracks_per_direction="
+                f"{self.tracks_per_direction} is {episodes} episodes per iteration "
+                f"((2 x n_directions + 1) x tracks_per_direction); at most "
+                f"{MAX_EPISODES_PER_ITERATION} are allowed"
             )
-        if not (self.episode_seconds > 0 and self.episode_seconds <= 600):
-            raise ValueError(f"episode_seconds={self.episode_seconds!r} must be in (0, 600] s")
+        v = self.episode_seconds
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0 < v <= 600:
+            raise ValueError(f"ars.episode_seconds={v!r} is not allowed; use (0, 600] s")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(
                 f"optimizer={self.optimizer!r} is unknown; choose one of: {', '.join(OPTIMIZERS)}"

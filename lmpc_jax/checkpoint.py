@@ -54,14 +54,40 @@ def _errno_of(e: BaseException):
 
 @contextlib.contextmanager
 def _quiet_absl():
-    """Orbax logs warnings (e.g. a missing metadata file) through absl: not for users."""
+    """Orbax logs through absl what it then raises or works around (a missing metadata
+    file, "Failed to json parse Metadata file" for an empty one): not for users, whose
+    one line says what happened. Also keeps out of stderr the "Event loop is closed"
+    tracebacks that orbax's late async callbacks leave after a failed read
+    (`_drop_closed_loop_reports`)."""
+    _drop_closed_loop_reports()
     logger = logging.getLogger("absl")
     level = logger.level
-    logger.setLevel(logging.ERROR)
+    logger.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
         logger.setLevel(level)
+
+
+def _drop_closed_loop_reports() -> None:
+    """Install (once) a sys.unraisablehook that drops RuntimeError('Event loop is closed'),
+    which orbax's asyncio callbacks raise after a failed read (e.g. a step whose array
+    folder is gone) once their loop is closed: a traceback per array, long after the
+    one-line message. Everything else goes to the hook that was there."""
+    import sys
+
+    previous = sys.unraisablehook
+    if getattr(previous, "_lmpc_drops_closed_loop", False):
+        return
+
+    def hook(unraisable):
+        e = unraisable.exc_value
+        if isinstance(e, RuntimeError) and str(e) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook._lmpc_drops_closed_loop = True
+    sys.unraisablehook = hook
 
 
 def _manager(directory: str, max_to_keep: int = 3):
@@ -128,11 +154,12 @@ def steps(directory: str) -> list[int]:
     """The checkpoint steps in `directory`, oldest first (none if it does not exist)."""
     if not os.path.isdir(directory):
         return []
-    mgr = _manager(directory)
-    try:
-        return sorted(int(s) for s in mgr.all_steps())
-    finally:
-        mgr.close()
+    with _quiet_absl():
+        mgr = _manager(directory)
+        try:
+            return sorted(int(s) for s in mgr.all_steps())
+        finally:
+            mgr.close()
 
 
 def latest_step(directory: str):
@@ -187,8 +214,11 @@ def _mismatch(stored: dict, expected: dict) -> str | None:
     return None
 
 
-def set_aside(directory: str, step: int, log=print) -> str | None:
-    """Rename step `step` of `directory` to '<step>.damaged-<time>'; returns the new path."""
+def set_aside(
+    directory: str, step: int, log=print, why: str | None = None, using: int | None = None
+) -> str | None:
+    """Rename step `step` of `directory` to '<step>.damaged-<time>'; returns the new path.
+    The one line logged says why (`why`) and which step is used instead (`using`)."""
     src = os.path.join(directory, str(step))
     if not os.path.isdir(src):
         return None
@@ -198,7 +228,9 @@ def set_aside(directory: str, step: int, log=print) -> str | None:
         dst = f"{src}.damaged-{time.strftime('%Y%m%d-%H%M%S')}-{n}"
         n += 1
     os.rename(src, dst)
-    log(f"warning: set the damaged checkpoint step {step} aside as {dst}")
+    because = f" ({why})" if why else ""
+    instead = f"; using step {using}" if using is not None else ""
+    log(f"warning: set the damaged checkpoint step {step} aside as {dst}{because}{instead}")
     return dst
 
 
@@ -209,18 +241,43 @@ def restore(directory: str, template, log=print, set_aside_damaged: bool = False
     Returns (state, step), or (None, None) if there is no checkpoint. Damaged steps are
     skipped with a one-line message in favour of an older readable one (and then renamed
     aside with `set_aside_damaged`); if none is readable, CheckpointError. A step that
-    does not fit `template` raises CheckpointMismatchError.
+    does not fit `template` raises CheckpointMismatchError. The one line per damaged step
+    comes once the step used instead is known.
     """
-    import orbax.checkpoint as ocp
-
-    from lmpc_jax.ars import ARSState
-
     if not os.path.isdir(directory):
         return None, None
     abstract = jax.tree_util.tree_map(
         lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), _tree(template)
     )
     expected = _leaves(abstract)
+    with _quiet_absl():
+        restored, damaged = _newest_readable(directory, abstract, expected)
+    if restored is None:
+        if damaged:  # none readable: nothing is set aside (it may be our reader, not them)
+            step, why = damaged[0]
+            older = f"; {len(damaged) - 1} older step(s) damaged too" if len(damaged) > 1 else ""
+            raise CheckpointError(
+                f"no checkpoint in {directory} is readable (newest, step {step}: {why}{older}); "
+                "move that folder away to start the run again from the seed",
+                exit_code=2,
+            )
+        return None, None
+    good = restored[1]  # said once it is known, so that no line promises a step that fails
+    for step, why in damaged:
+        if set_aside_damaged:  # the newer steps that could not be read: out of the way
+            set_aside(directory, step, log, why=why, using=good)
+        else:
+            log(f"checkpoint step {step} in {directory} is damaged: {why}; using step {good}")
+    return restored
+
+
+def _newest_readable(directory, abstract, expected):
+    """((state, step) of the newest readable step or None, [(step, why) of each newer
+    damaged step]); CheckpointMismatchError for a step that does not fit."""
+    import orbax.checkpoint as ocp
+
+    from lmpc_jax.ars import ARSState
+
     mgr = _manager(directory)
     damaged = []
     try:
@@ -258,10 +315,6 @@ def restore(directory: str, template, log=print, set_aside_damaged: bool = False
                         why = "it holds non-finite values"
             if why is not None:
                 damaged.append((step, why))
-                log(
-                    f"checkpoint step {step} in {directory} is damaged: {why}; "
-                    "using the previous one"
-                )
                 continue
             state = ARSState(
                 params=tree["params"],
@@ -277,16 +330,4 @@ def restore(directory: str, template, log=print, set_aside_damaged: bool = False
             restored = None
     finally:
         mgr.close()
-    if restored is None:
-        if damaged:  # none readable: nothing is set aside (it may be our reader, not them)
-            step, why = damaged[0]
-            raise CheckpointError(
-                f"no checkpoint in {directory} is readable (newest, step {step}: {why}); "
-                "move that folder away to start the run again from the seed",
-                exit_code=2,
-            )
-        return None, None
-    if set_aside_damaged:  # the newer steps that could not be read: out of the way
-        for step, _ in damaged:
-            set_aside(directory, step, log)
-    return restored
+    return restored, damaged

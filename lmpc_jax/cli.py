@@ -14,7 +14,7 @@ Errors end with one line on stderr, never a traceback, and one exit code scheme:
   2    bad input: malformed specs, out-of-range numbers, missing, invalid or unwritable
        files and folders, unknown robots, a run folder in use by another training
   3    the environment lacks something: an optional dependency (matplotlib, Pillow,
-       imageio-ffmpeg), a display or OpenGL, disk space
+       imageio-ffmpeg), a display or OpenGL, a working C compiler, disk space
   130  interrupted (Ctrl-C)
 """
 
@@ -58,8 +58,8 @@ def run_evaluate(cfg: Evaluate):
             result = evaluate(
                 robot, pol.params, track, seconds, cfg.backend, pushes, cfg.seed, cfg.controller
             )
-        except NoCompilerError as e:
-            raise BadInputError(f"--controller c: {e}") from None
+        except NoCompilerError as e:  # no (working) C compiler: exit 3
+            raise safeio.EnvironmentUnavailableError(f"--controller c: {e}") from None
     else:
         from lmpc_jax.stats import evaluate_many
 
@@ -102,15 +102,21 @@ def run_export(cfg: Export):
         meta, what = {"iterations": int(step), "run_dir": source}, f"iteration {step} of {source}"
     # the name never picks where files go: '../../evil' or '/abs' stay inside policies/
     file_name = policy_file.safe_name(name)
+    # an --out the user gave was checked (Export.validate): its folder exists; the default
+    # one is policies/ (made if missing). Write errors name --out and its path, not a
+    # temporary file.
+    option = "--out" if cfg.out is not None else "default --out"
     if cfg.format == "c":
         from lmpc_jax import codegen_c
 
-        out = cfg.out or os.path.join("policies", f"{file_name}_c")
-        header, src = codegen_c.write(out, robot, params, name=name)
+        out = cfg.out if cfg.out is not None else os.path.join("policies", f"{file_name}_c")
+        with safeio.writing(option, out):
+            header, src = codegen_c.write(out, robot, params, name=name)
         print(f"exported {what} as C99 to {header} and {src}")
         return 0
-    out = cfg.out or os.path.join("policies", f"{file_name}.json")
-    path, npz = policy_file.save_policy(out, robot, params, name=name, meta=meta)
+    out = cfg.out if cfg.out is not None else os.path.join("policies", f"{file_name}.json")
+    with safeio.writing(option, out):
+        path, npz = policy_file.save_policy(out, robot, params, name=name, meta=meta)
     print(f"exported {what} to {path} and {npz}")
     return 0
 

@@ -14,16 +14,21 @@
 A field `run_dir` is the flag `--run-dir`; a nested dataclass prefixes its fields with its
 name (`--ars.pushes.fx-n`). Types: str, int, float, Literal[...] (choices), bool (`--flag`
 sets True, `--no-flag` False, `--flag=false` too), `X | None` (a value or `None`),
-tuple[X, X] (exactly that many values), tuple[X, ...] (one or more; repeating the flag adds
-more). `positional()`, `repeated()` (one value per `--flag`) and `remainder()` (every later
-token, verbatim) mark fields; for classes you do not own, `Command(cls, prog, meta={"robot":
-{"positional": True, "required": True, "choices": ROBOTS, "metavar": "ROBOT"}})` does.
+tuple[X, X] (exactly that many values), tuple[X, ...] (one or more, all after one flag:
+`--run-ups 0.5 1.5`; giving such a flag twice is refused, as whether the second adds to the
+first or replaces it would be a guess; a scalar or tuple[X, X] flag given twice takes the
+last). Numbers are plain ASCII decimal (`1_0`, `١` and `1e400` are refused; integers within
++-(2**63 - 1)). `positional()`, `repeated()` (one value per `--flag`, every occurrence adds
+one) and `remainder()` (every later token, verbatim) mark fields; for classes you do not
+own, `Command(cls, prog, meta={"robot": {"positional": True, "required": True, "choices":
+ROBOTS, "metavar": "ROBOT"}})` does.
 `--help` shows each field's type, default and docstring (the string literal under it).
 
 A value may start with '-' (`--track -10:10`, `--seed -1`); only `-h` and tokens starting
 with `--` end an option's values (`--name=--odd` passes one anyway). Bad input exits 2 with
-one line on stderr; then the dataclass's own checks (`__post_init__`, `validate()`) run and
-a ValueError from them ends the same way.
+one line on stderr, naming the option and its value as typed (cut to 40 characters); then
+the dataclass's own checks (`__post_init__`, `validate()`) run and a ValueError from them
+ends the same way.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from lmpc_jax.clikit_fields import (
     positional,
     remainder,
     repeated,
+    show,
 )
 
 __all__ = ["Command", "UsageError", "docs", "positional", "remainder", "repeated"]
@@ -81,6 +87,9 @@ class Command:
         if any(o.remainder for o in self.positionals[:-1]):
             raise TypeError(f"{cls.__name__}: remainder() must be the last positional field")
         self.flags: dict[str, tuple[Opt, bool]] = {}
+        # (Opt, token, OutOfRangeError) of the numbers of the last parse_args too large for
+        # any option: `build` checks the config with their stand-ins, then refuses them
+        self.out_of_range: list = []
         for o in self.opts:
             if not o.positional:
                 self.flags[o.flag] = (o, False)
@@ -108,6 +117,7 @@ class Command:
     def parse_args(self, argv: list[str]) -> dict[tuple[str, ...], typing.Any]:
         """The values on the command line, {field path: value}; UsageError if malformed."""
         values: dict = {}
+        self.out_of_range = []
         k, i, only_positional, last = 0, 0, False, None
         while i < len(argv):
             tok = argv[i]
@@ -123,13 +133,13 @@ class Command:
                 last, n = self._option(tok, argv, i, values)
                 i += n
             elif not only_positional and tok[:1] == "-" and tok != "-" and not _NUMBER.match(tok):
-                raise UsageError(f"unknown option {tok}{self._suggest(tok)}")
+                raise UsageError(f"unknown option {show(tok, quote=False)}{self._suggest(tok)}")
             elif k < len(self.positionals):
                 o = self.positionals[k]
-                values[o.path] = o.convert([tok])
+                values[o.path] = o.convert([tok], self.out_of_range)
                 k, last = k + 1, None
             else:
-                raise UsageError(f"unexpected argument {tok!r}{self._why_stray(last)}")
+                raise UsageError(f"unexpected argument {show(tok)}{self._why_stray(last)}")
         return values
 
     def _option(self, tok, argv, i, values):
@@ -150,7 +160,13 @@ class Command:
             if not toks:
                 raise UsageError(f"{o.flag} needs a value ({o.metavar})")
             raise UsageError(f"{o.flag} takes {o.need} values ({o.metavar}), got {len(toks)}")
-        value = o.convert(toks)
+        if o.many and o.path in values:
+            one = o.metavar.split(" [")[0]
+            raise UsageError(
+                f"{o.flag} is given twice; give all its values after one {o.flag} "
+                f"({o.flag} {one} {one} ...)"
+            )
+        value = o.convert(toks, self.out_of_range)
         old = values.get(o.path)
         if o.accumulate and isinstance(old, tuple) and value is not None:
             value = old + value
@@ -161,7 +177,7 @@ class Command:
         key = name.replace("_", "-")
         if key in self.flags:
             return self.flags[key]
-        raise UsageError(f"unknown option {name}{self._suggest(key)}")
+        raise UsageError(f"unknown option {show(name, quote=False)}{self._suggest(key)}")
 
     def _suggest(self, name: str) -> str:
         close = difflib.get_close_matches(name, [*self.flags, "--help"], n=1, cutoff=0.7)
@@ -201,8 +217,20 @@ class Command:
             if callable(validate):
                 validate()
         except ValueError as e:
-            raise UsageError(first_line(e)) from None
+            raise UsageError(self._as_typed(first_line(e))) from None
+        for o, tok, e in self.out_of_range:  # the config takes the stand-in: refuse it
+            raise UsageError(f"{o.flag} {show(tok)} {e}")
         return cfg
+
+    def _as_typed(self, message: str) -> str:
+        """A check's message with the stand-in of an out-of-range number as the user typed
+        it: '--seed 9223372036854775808 must be ...' -> '--seed 99999... must be ...'."""
+        for _, tok, e in self.out_of_range:
+            v = e.stand_in
+            for text in dict.fromkeys((repr(v), str(v), f"{v:g}")):
+                if text in message:
+                    return message.replace(text, show(tok, quote=False))
+        return message
 
     def _help_default(self, default, values):
         if not callable(default):

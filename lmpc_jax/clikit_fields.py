@@ -6,6 +6,9 @@ import ast
 import dataclasses
 import functools
 import inspect
+import math
+import re
+import sys
 import textwrap
 import types
 import typing
@@ -17,6 +20,18 @@ _TRUE, _FALSE = ("true", "yes", "1", "on"), ("false", "no", "0", "off")
 
 class UsageError(Exception):
     """Bad command-line input; its message is the one line the user sees."""
+
+
+class OutOfRangeError(UsageError):
+    """A number too large for any option (|n| >= 2**63, or a float beyond +-1.8e308).
+
+    `stand_in` is the nearest value the parser can hold (+-2**63, +-float max): the config
+    is checked with it, so that the field's own check can say the allowed range, and its
+    message then shows the number as typed (`Command.build`)."""
+
+    def __init__(self, message: str, stand_in):
+        super().__init__(message)
+        self.stand_in = stand_in
 
 
 def positional(default=MISSING, *, metavar: str | None = None, choices=None):
@@ -75,18 +90,48 @@ def docs(cls) -> tuple[str, dict[str, str]]:
 # ---- values -------------------------------------------------------------------------------
 
 
+#: numbers on the command line: plain ASCII decimal (int() and float() also take '1_0',
+#: other scripts' digits ('١', '５') and more; the track and push specs refuse them too)
+_INT_TEXT = re.compile(r"[ \t]*[-+]?[0-9]+[ \t]*", re.ASCII)
+_FLOAT_TEXT = re.compile(
+    r"[ \t]*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|inf|infinity|nan)[ \t]*",
+    re.ASCII | re.IGNORECASE,
+)
+#: integers of every option are within +-(INT_LIMIT - 1); seeds and counts are far smaller
+INT_LIMIT = 2**63
+#: longest part of a value an error message shows
+SHOW_CHARS = 40
+
+
+def show(tok: str, quote: bool = True) -> str:
+    """`tok` for an error message: quoted (repr), cut to SHOW_CHARS characters."""
+    tok = str(tok)
+    if len(tok) <= SHOW_CHARS:
+        return repr(tok) if quote else tok.strip()
+    head = repr(tok[:SHOW_CHARS]) if quote else tok[:SHOW_CHARS]
+    return f"{head}... ({len(tok)} characters)"
+
+
 def _conv_int(tok):
-    try:
-        return int(tok)
-    except ValueError:
-        raise UsageError("is not an integer") from None
+    if not _INT_TEXT.fullmatch(tok):
+        raise UsageError("is not an integer (plain ASCII digits, e.g. 12 or -3)")
+    digits = tok.strip().lstrip("+-").lstrip("0")
+    value = int(tok) if len(digits) <= 19 else None  # (int() refuses 4300+ digits)
+    if value is None or abs(value) >= INT_LIMIT:
+        sign = -1 if tok.strip().startswith("-") else 1
+        msg = "is out of range: integers are within +-(2**63 - 1)"
+        raise OutOfRangeError(msg, sign * INT_LIMIT)
+    return value
 
 
 def _conv_float(tok):
-    try:
-        return float(tok)
-    except ValueError:
-        raise UsageError("is not a number") from None
+    if not _FLOAT_TEXT.fullmatch(tok):
+        raise UsageError("is not a number (plain ASCII decimal, e.g. 2.5 or -1e-3)")
+    value = float(tok)
+    if math.isinf(value) and "inf" not in tok.lower():  # '1e400': not a float, nor inf
+        stand_in = math.copysign(sys.float_info.max, value)
+        raise OutOfRangeError("is out of range: numbers are within +-1.8e308 (or inf)", stand_in)
+    return value
 
 
 def _conv_bool(tok):
@@ -136,7 +181,8 @@ class Opt:
     repeated: bool = False
     remainder: bool = False
     is_tuple: bool = False
-    accumulate: bool = False  # tuple[X, ...]: a repeated flag adds values
+    accumulate: bool = False  # repeated(): every occurrence adds its value
+    many: bool = False  # tuple[X, ...]: any number of values after one flag
     choices: tuple = ()
 
     @property
@@ -144,16 +190,25 @@ class Opt:
         head, _, name = self.flag.rpartition(".")
         return f"{head}.no-{name}" if head else "--no-" + self.flag[2:]
 
-    def convert(self, toks: list[str]):
+    def convert(self, toks: list[str], out_of_range: list | None = None):
+        """The value of the tokens; UsageError naming the flag and the token (cut short).
+        A number out of range for any option (`OutOfRangeError`) becomes its stand-in where
+        `out_of_range` is a list, which gets (Opt, token, error), else is refused."""
         if self.optional and toks == ["None"]:
             return None
         vals = []
         for i, tok in enumerate(toks):
             try:
                 vals.append(self.convs[min(i, len(self.convs) - 1)](tok))
+            except OutOfRangeError as e:
+                if out_of_range is None:
+                    raise UsageError(f"{self.flag} {show(tok)} {e}") from None
+                out_of_range.append((self, tok, e))
+                vals.append(e.stand_in)
             except UsageError as e:
+                what, paren, hint = str(e).partition(" (")  # 'or None' before the hint
                 alt = " or None" if self.optional else ""
-                raise UsageError(f"{self.flag} {tok!r} {e}{alt}") from None
+                raise UsageError(f"{self.flag} {show(tok)} {what}{alt}{paren}{hint}") from None
         return tuple(vals) if self.is_tuple else vals[0]
 
 
@@ -180,7 +235,8 @@ def _read_type(o: Opt, tp, choices, where: str) -> None:
         if len(args) == 2 and args[1] is Ellipsis:
             conv, mv = _choices_conv(choices) if choices else _scalar(args[0], where)
             o.convs, o.metavar = (conv,), mv if o.repeated else f"{mv} [{mv} ...]"
-            o.take, o.accumulate = (1 if o.repeated else float("inf")), True
+            o.take = 1 if o.repeated else float("inf")
+            o.accumulate, o.many = o.repeated, not o.repeated
         else:
             pairs = [_scalar(a, where) for a in args]
             o.convs, o.need = tuple(c for c, _ in pairs), len(args)
@@ -260,4 +316,4 @@ def conv_bool_flag(o: Opt, tok: str) -> bool:
     try:
         return _conv_bool(tok)
     except UsageError as e:
-        raise UsageError(f"{o.flag} {tok!r} {e}; or use {o.flag} / {o.negation}") from None
+        raise UsageError(f"{o.flag} {show(tok)} {e}; or use {o.flag} / {o.negation}") from None

@@ -139,7 +139,8 @@ class Render(_Episode):
     seconds: float = 10.0
     """simulated time (s)"""
     out: str
-    """video file: .mp4 or .gif"""
+    """video file: .mp4 or .gif, in a folder that exists (not a folder); it appears only
+    when complete (an interrupted render leaves no partial file)"""
     fps: float = 25.0
     """frames per second"""
     width: int = 640
@@ -167,9 +168,25 @@ class Export:
     format: Literal["json", "c"] = "json"
     """json: policies/<name>.json (+ .npz); c: a C99 header and source in the folder --out"""
     out: str | None = None
-    """output path (json; None: policies/<name>.json) or folder (c; None: policies/<name>_c)"""
+    """json: the .json file to write ('.json' added if missing; its .npz twin beside it;
+    not a folder, not ending in '/'), c: the folder of lmpc_controller.h and .c (made if
+    missing); either way in a folder that exists (None: policies/<name>.json or
+    policies/<name>_c, policies/ made if missing)"""
     name: str | None = None
     """policy name (None: the run folder's name, or the policy's)"""
+
+    def validate(self):
+        if self.out is not None:
+            check_export_out(self.out, self.format, self.default_name())
+
+    def default_name(self) -> str:
+        """The file name the policy most likely gets (for suggestions in messages)."""
+        import os
+
+        from lmpc_jax.policy_file import safe_name
+
+        base = os.path.basename(os.path.normpath(self.run_dir or "policy"))
+        return safe_name(self.name or os.path.splitext(base)[0])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -179,7 +196,14 @@ class Plot:
     run_dir: str = clikit.positional(metavar="RUN_DIR")
     """a training run folder"""
     out: str | None = None
-    """PNG path (None: RUN_DIR/curves.png)"""
+    """the .png file to write (not a folder, not ending in '/'; in a folder that exists;
+    None: RUN_DIR/curves.png)"""
+
+    def validate(self):
+        if self.out is not None:
+            from lmpc_jax.plots import check_out
+
+            check_out(self.out)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -190,6 +214,42 @@ class Experiment:
     """the experiment"""
     args: tuple[str, ...] = clikit.remainder(metavar="OPTIONS")
     """the experiment's own options (`lmpc experiment NAME --help` lists them)"""
+
+
+def json_out_path(out: str) -> str:
+    """The .json file `lmpc export --out OUT` writes ('.json' added if missing)."""
+    return out if out.endswith(".json") else out + ".json"
+
+
+def check_export_out(out: str, fmt: str, name: str = "policy") -> None:
+    """ValueError (one line naming --out, the path and what is allowed) unless `lmpc
+    export --format FMT --out OUT` can write there; creates nothing. json: a file (and its
+    .npz twin) in a folder that exists; c: a folder that exists or can be made in one
+    that exists."""
+    import os
+
+    from lmpc_jax import safeio
+
+    if fmt != "c":
+        safeio.check_output_file(out, "--out", (), f"{name}.json")
+        path = json_out_path(out)
+        for p in (path, path[: -len(".json")] + ".npz"):
+            safeio.check_output_file(p, "--out", (), f"{name}.json")
+        return
+    from lmpc_jax.codegen.emit_c import HEADER_NAME, SOURCE_NAME
+
+    if not out.strip():
+        raise ValueError(f"--out is empty; give the folder for the C files (e.g. {name}_c)")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(
+            f"--out {out!r} is a file; --format c writes a folder ({HEADER_NAME} and "
+            f"{SOURCE_NAME}): give a folder path (e.g. {name}_c)"
+        )
+    safeio.check_existing_folder(os.path.dirname(os.path.normpath(out)) or ".", f"--out {out!r}:")
+    safeio.check_writable_folder(out, "--out")
+    if os.path.isdir(out):
+        for file in (HEADER_NAME, SOURCE_NAME):
+            safeio.check_writable_file(os.path.join(out, file), "--out")
 
 
 def check_control_steps(policy_path: str, seconds: float) -> None:

@@ -2,33 +2,30 @@
 
 from __future__ import annotations
 
-import json
+import math
 import os
 
+from lmpc_jax.runlog import read_metrics
 
-def read_metrics(run_dir: str) -> list[dict]:
-    path = os.path.join(run_dir, "metrics.jsonl")
-    if not os.path.isdir(run_dir):
-        raise FileNotFoundError(f"run folder {run_dir!r} does not exist")
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{run_dir!r} has no metrics.jsonl (is it a training run?)")
-    if not os.path.isfile(path):
-        raise ValueError(f"{path!r} is not a regular file")
-    rows = []
-    with open(path) as f:
-        for line in f:
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-    if not rows:
-        raise ValueError(f"{path!r} holds no iterations yet")
-    return rows
+
+def check_out(out: str, what: str = "--out") -> str:
+    """ValueError (one line) unless `out` is a .png file path that can be written in a
+    folder that exists (not empty, not a folder, not ending in '/'); creates nothing."""
+    from lmpc_jax.safeio import check_output_file
+
+    return check_output_file(out, what, (".png",), "curves.png")
 
 
 def plot_run(run_dir: str, out: str | None = None) -> str:
-    """Write the training curves of `run_dir` as a PNG; returns its path."""
+    """Write the training curves of `run_dir` as a PNG (`out`, default RUN_DIR/curves.png);
+    returns its path. Its errors are one line naming --out and the path."""
     rows = read_metrics(run_dir)
+    what = "--out" if out is not None else "default --out"
+    if out is None:
+        out = os.path.join(run_dir, "curves.png")
+        if os.path.isdir(out):
+            raise ValueError(f"{what} {out!r} is a folder; give --out FILE.png")
+    check_out(out, what)
     try:
         import matplotlib
 
@@ -60,7 +57,7 @@ def plot_run(run_dir: str, out: str | None = None) -> str:
         for col, x in enumerate((it, wall)):
             ax = axes[row, col]
             for key, name in series:
-                ax.plot(x, [r[key] for r in rows], label=name)
+                ax.plot(x, [r.get(key, math.nan) for r in rows], label=name)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
             if row == 0:
@@ -69,7 +66,6 @@ def plot_run(run_dir: str, out: str | None = None) -> str:
     axes[-1, 1].set_xlabel("wall time (min)")
     fig.suptitle(f"ARS training: {os.path.basename(os.path.normpath(run_dir))}")
     fig.tight_layout()
-    out = out or os.path.join(run_dir, "curves.png")
     import io
 
     from lmpc_jax.safeio import atomic_write
@@ -77,5 +73,5 @@ def plot_run(run_dir: str, out: str | None = None) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, dpi=110, format="png")
     plt.close(fig)
-    atomic_write(out, buf.getvalue(), fsync=False)
+    atomic_write(out, buf.getvalue(), fsync=False, what=what)
     return out

@@ -1,8 +1,9 @@
 """The exported policy format: JSON (self-describing) plus a .npz of named arrays.
 
 Never pickled. `load_policy` validates everything (format version, robot, shapes, finite
-values, controller constants) and raises `PolicyFileError` with one clear line otherwise.
-numpy only.
+values, controller constants, and the fields that describe the robot: each gait and joint
+field, the units and the physical gains must be this lmpc-jax's own, since a file cannot
+change them) and raises `PolicyFileError` with one clear line otherwise. numpy only.
 
 The policy, in the orientation stored here (rows: actions, columns: observations):
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import io
 import json
 import math
@@ -259,25 +261,7 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
         raise PolicyFileError(f"{source}: action scale must be > 0, got {params['scale']}")
     if np.any(params["low"] > params["high"]):
         raise PolicyFileError(f"{source}: action low {params['low']} exceeds high {params['high']}")
-    gait = doc.get("gait", {})
-    if not isinstance(gait, dict):
-        raise PolicyFileError(f"{source}: 'gait' must be an object")
-    expected = {
-        "frequency_hz": robot.gait.frequency,
-        "hip_height_m": robot.gait.hip_height,
-        "swing_height_m": robot.gait.swing_height,
-    }
-    for key, val in expected.items():
-        got = gait.get(key)
-        if (
-            isinstance(got, bool)
-            or not isinstance(got, (int, float))
-            or not math.isclose(got, val, rel_tol=1e-9)
-        ):
-            raise PolicyFileError(
-                f"{source}: gait {key}={got!r} differs from this lmpc-jax's "
-                f"{robot_name} gait ({val!r})"
-            )
+    _check_descriptive(doc, robot_name, params, source)
     name = doc.get("name", "")
     if not isinstance(name, str):
         raise PolicyFileError(f"{source}: 'name' must be a string, got {name!r:.40}")
@@ -291,6 +275,122 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
         meta=meta,
         controller=_controller(doc, robot, version, source),
     )
+
+
+#: the gait fields every file carries (checked since format version 1); the other fields of
+#: the descriptive sections are checked where a file has them
+REQUIRED_GAIT = ("frequency_hz", "hip_height_m", "swing_height_m")
+
+
+@functools.cache
+def _reference(robot_name: str) -> dict:
+    """What this lmpc-jax writes about robot `robot_name` (`to_document` of its registered
+    description): the sections that describe the robot, not the policy ('gait', 'joints')
+    and the units of its observations and actions, as plain JSON values."""
+    from lmpc_jax import policy
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot(robot_name)
+    doc = to_document(robot, policy.seed_params(robot), "reference")
+    ref = {
+        "gait": doc["gait"],
+        "joints": doc["joints"],
+        "observation": {"units": doc["observation"]["units"]},
+        "action": {"units": doc["action"]["units"]},
+    }
+    return json.loads(json.dumps(ref))
+
+
+def _same(got, want) -> bool:
+    """True if the JSON value `got` is `want`: numbers within the tolerance of the gait
+    checks (an integer `want`, e.g. n_substeps, exactly), strings, lists and objects
+    element by element; never a bool for a number."""
+    if want is None or isinstance(want, (bool, str)):
+        return type(got) is type(want) and got == want
+    if isinstance(want, (int, float)):
+        if isinstance(got, bool) or not isinstance(got, (int, float)):
+            return False
+        if isinstance(want, int):
+            return got == want
+        try:
+            return math.isclose(got, want, rel_tol=1e-9)
+        except OverflowError:  # an integer of hundreds of digits
+            return False
+    if isinstance(want, list):
+        return isinstance(got, list) and len(got) == len(want) and all(map(_same, got, want))
+    if isinstance(want, dict):
+        return (
+            isinstance(got, dict)
+            and got.keys() == want.keys()
+            and all(_same(got[k], want[k]) for k in want)
+        )
+    return got == want
+
+
+def _brief(value, limit: int = 80) -> str:
+    """repr(value), at most `limit` characters (an error message stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _check_descriptive(doc, robot_name, params, source):
+    """Every field a document carries about its robot is this lmpc-jax's value for the
+    robot (`_reference`), or PolicyFileError naming the field, the file's value and the
+    robot's: a file records the constants its policy was made with, it cannot change
+    them (the simulation and the generated C use the robot's own). Also: the physical
+    gains are those of the file's arrays, and the free-text fields are strings."""
+    from lmpc_jax.policy import physical_gains
+
+    ref = _reference(robot_name)
+    sections = {"gait": doc.get("gait", {})}
+    if "joints" in doc:
+        sections["joints"] = doc["joints"]
+    for section, fields in sections.items():
+        if not isinstance(fields, dict):
+            raise PolicyFileError(f"{source}: {section!r} must be an object")
+        known = ref[section]
+        unknown = sorted(str(k) for k in fields if k not in known)
+        if unknown:
+            raise PolicyFileError(
+                f"{source}: {section} field(s) {_brief(unknown)} are unknown for robot "
+                f"{robot_name!r}; known: {', '.join(known)}"
+            )
+        for key, want in known.items():
+            if key not in fields and not (section == "gait" and key in REQUIRED_GAIT):
+                continue
+            got = fields.get(key)
+            if not _same(got, want):
+                raise PolicyFileError(
+                    f"{source}: {section} {key}={_brief(got)} differs from this lmpc-jax's "
+                    f"{robot_name} {section} ({_brief(want)}): a policy file cannot change "
+                    "the robot's constants"
+                )
+    for section in ("observation", "action"):
+        want = ref[section]["units"]
+        if "units" in doc[section] and not _same(doc[section]["units"], want):
+            raise PolicyFileError(
+                f"{source}: {section} units {_brief(doc[section]['units'])} do not match "
+                f"robot {robot_name!r}: {_brief(want)}"
+            )
+    pol = doc["policy"]
+    if "physical_gains" in pol:
+        m, n = params["M"].shape
+        got = _array(doc, pol, "physical_gains", (m, n), source)
+        with np.errstate(all="ignore"):  # (a tiny std: infinite gains, refused below)
+            want = physical_gains(params)
+            tol = 1e-9 * np.abs(want) + 1e-12 * (1.0 + float(np.max(np.abs(want))))
+            bad = ~(np.abs(got - want) <= tol)
+        if np.any(bad):
+            i, j = (int(x) for x in np.argwhere(bad)[0])
+            raise PolicyFileError(
+                f"{source}: policy physical_gains[{i}][{j}]={float(got[i, j])!r} differs "
+                f"from scale * M / std of the file's own arrays ({float(want[i, j])!r})"
+            )
+    for where, key in ((doc, "created"), (doc, "lmpc_jax_version"), (pol, "orientation")):
+        if key in where and not isinstance(where[key], str):
+            raise PolicyFileError(
+                f"{source}: {key!r} must be a string, got {_brief(where[key], 40)}"
+            )
 
 
 def _controller(doc, robot, version, source):

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -31,9 +30,13 @@ from lmpc_jax.glbackend import (  # noqa: F401  (re-exported)
     RenderUnavailableError,
     choose_gl_backend,
 )
-from lmpc_jax.video import find_ffmpeg, open_writer  # noqa: F401
+from lmpc_jax.video import (  # noqa: F401  (re-exported)
+    VIDEO_EXTENSIONS,
+    find_ffmpeg,
+    open_writer,
+    write_video,
+)
 
-VIDEO_EXTENSIONS = (".mp4", ".gif")
 MAX_SIZE = 4096  # pixels; MuJoCo's offscreen buffer is sized to the request
 #: pushes are drawn with this length per newton (m/N), capped at PUSH_ARROW_MAX (m)
 PUSH_ARROW_M_PER_N = 0.02
@@ -283,13 +286,13 @@ class FrameRenderer:
 
 
 def _check_out(path: str) -> str:
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in VIDEO_EXTENSIONS:
-        raise ValueError(f"--out {path!r} must end with {' or '.join(VIDEO_EXTENSIONS)}")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise ValueError(f"--out folder {folder!r} does not exist")
-    return ext
+    """The extension of the video file `path` (.mp4 or .gif); ValueError (one line) unless
+    it can be written in a folder that exists (not empty, not a folder, not ending in
+    '/'). Creates nothing."""
+    from lmpc_jax.safeio import check_output_file
+
+    check_output_file(path, "--out", VIDEO_EXTENSIONS, "walk.mp4")
+    return os.path.splitext(path)[1].lower()
 
 
 def render_video(
@@ -305,45 +308,43 @@ def render_video(
     joint_noise=None,
 ) -> dict:
     """Render the CPU runtime's episode to `out` (.mp4 or .gif). Returns a summary: the
-    path, frames, backend and the episode's metrics. joint_noise: as in `Runner.run`."""
+    path, frames, backend and the episode's metrics. joint_noise: as in `Runner.run`.
+
+    `out` is checked, and its temporary file made (`video.write_video`), before the
+    episode is simulated; the video appears under `out` only when it is complete."""
     from lmpc_jax import terrain
 
-    ext = _check_out(out)
+    _check_out(out)
     if not (1.0 <= float(fps) <= 120.0):
         raise ValueError(f"--fps {fps!r} must be in [1, 120]")
     if isinstance(track, str):
         track = terrain.parse_track(track)
-    backend = choose_gl_backend()
-    model = render_model(robot, track, width, height)
-    fr = FrameRenderer(robot, model, track, pushes, width, height)
-    ep = record_episode(robot, params, track, seconds, pushes, fps, model, joint_noise)
-    writer = open_writer(out, ext, width, height, fps)
-    n = 0
-    try:
-        for i in range(len(ep.t)):
-            writer.write(fr.sample(ep, i))
-            n += 1
-        if ep.result.fell:  # hold the last picture for a second, saying so
-            still = fr.sample(ep, len(ep.t) - 1, f"fell at {ep.result.time_s:.2f} s")
-            for _ in range(int(round(fps))):
-                writer.write(still)
-                n += 1
-    finally:
-        writer.close()
-        fr.close()
-    return {"out": out, "frames": n, "fps": fps, "gl": backend, **ep.result.summary()}
+    done = {}
+
+    def frames():
+        # runs when write_video asks for the first frame: after its temporary file is made
+        done["gl"] = choose_gl_backend()
+        model = render_model(robot, track, width, height)
+        fr = FrameRenderer(robot, model, track, pushes, width, height)
+        try:
+            ep = record_episode(robot, params, track, seconds, pushes, fps, model, joint_noise)
+            done["result"] = ep.result
+            for i in range(len(ep.t)):
+                yield fr.sample(ep, i)
+            if ep.result.fell:  # hold the last picture for a second, saying so
+                still = fr.sample(ep, len(ep.t) - 1, f"fell at {ep.result.time_s:.2f} s")
+                for _ in range(int(round(fps))):
+                    yield still
+        finally:
+            fr.close()
+
+    n = write_video(out, frames(), width, height, fps)
+    return {"out": out, "frames": n, "fps": fps, "gl": done["gl"], **done["result"].summary()}
 
 
 # ---------------------------------------------------------------------------------------
 # Interactive viewer
 # ---------------------------------------------------------------------------------------
-
-
-def has_display() -> bool:
-    """Whether a desktop session is reachable (X11 or Wayland; always on macOS/Windows)."""
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class _ViewerClosedError(Exception):
@@ -357,12 +358,9 @@ def view(robot, params, track, seconds: float, pushes=(), realtime: float = 1.0)
     times wall-clock speed. Returns the episode's metrics (up to closing the window).
     """
     from lmpc_jax import terrain
+    from lmpc_jax.glbackend import check_window_system
 
-    if not has_display():
-        raise RenderUnavailableError(
-            "lmpc view needs a desktop (no DISPLAY or WAYLAND_DISPLAY is set); on a headless "
-            "machine use: lmpc render POLICY.json --track SPEC --out walk.mp4"
-        )
+    check_window_system()  # a desktop set and reachable, else one line (exit 3)
     if os.environ.get("MUJOCO_GL", "").lower() in HEADLESS_BACKENDS:
         raise RenderUnavailableError(
             f"lmpc view needs a window, but MUJOCO_GL={os.environ['MUJOCO_GL']} is headless; "

@@ -11,25 +11,157 @@ if TYPE_CHECKING:
 import csv
 import io
 import json
+import math
 import os
+import sys
+import time
+
+#: the fields of every row of metrics.jsonl (lmpc train writes more: all numbers)
+ROW_KEYS = ("iteration", "wall_s")
+#: fields a row needs when it has the key: the slope curriculum's limit is widened on the
+#: logged share of perturbed rollouts that fell (`curriculum.next_limit`)
+NEEDED_WITH = {"slope_limit_deg": ("falls_perturbed",)}
+#: the largest metrics.jsonl read (bytes): some 500 000 iterations
+MAX_METRICS_BYTES = 16 * 2**24
+#: what a line of metrics.jsonl must be (the end of the error messages)
+ROW_FORMAT = "each line is a JSON object of numbers with 'iteration' and 'wall_s'"
+
+
+class MetricsFileError(ValueError):
+    """A metrics.jsonl that cannot be used (one line naming the file, the line and what is
+    wrong): bad input, exit 2."""
+
+
+def _brief(value, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def row_problem(row) -> str | None:
+    """What is wrong with a parsed line of metrics.jsonl, or None: a JSON object whose
+    values are numbers (NaN allowed for the metrics), with an iteration (a whole number
+    >= 1) and wall_s (seconds, finite and >= 0)."""
+    if not isinstance(row, dict):
+        kind = {list: "an array", str: "a string", type(None): "null", bool: "a boolean"}
+        return f"is {kind.get(type(row), 'a number')}, not a JSON object"
+    need = [*ROW_KEYS, *(k for key, ks in NEEDED_WITH.items() if key in row for k in ks)]
+    missing = [k for k in dict.fromkeys(need) if k not in row]
+    if missing:
+        return f"lacks {', '.join(map(repr, missing))}"
+    for key, value in row.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{key!r} is {_brief(value)}, not a number"
+        try:
+            float(value)
+        except OverflowError:
+            return f"{key!r} is {_brief(value)}, beyond the range of a float"
+    it, wall = row["iteration"], row["wall_s"]
+    if not isinstance(it, int) or it < 1:
+        return f"'iteration' is {_brief(it)}, not a whole number >= 1"
+    if not (math.isfinite(wall) and wall >= 0):
+        return f"'wall_s' is {_brief(wall)}, not a finite number of seconds >= 0"
+    return None
+
+
+def parse_metrics(data: bytes) -> tuple[list[dict], list[tuple[int, str]]]:
+    """(rows, problems) of the bytes of a metrics.jsonl: the valid rows in order, and
+    (line number, what is wrong) of each other non-empty line. A last line without its
+    newline that is not JSON is a row being written (or cut short by a killed run): it is
+    left out, not a problem."""
+    rows, problems = [], []
+    lines = data.split(b"\n")
+    for no, raw in enumerate(lines, 1):
+        if not raw.strip():
+            continue
+        torn = no == len(lines)
+        try:
+            row = json.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError:
+            problems.append((no, "is not UTF-8 text"))
+            continue
+        except json.JSONDecodeError as e:
+            if not torn:
+                problems.append((no, f"is not valid JSON ({e.msg} at column {e.colno})"))
+            continue
+        except (ValueError, RecursionError) as e:  # a huge integer, deep nesting
+            problems.append((no, f"is not a valid JSON row ({type(e).__name__})"))
+            continue
+        why = row_problem(row)
+        if why is None:
+            rows.append(row)
+        else:
+            problems.append((no, why))
+    return rows, problems
+
+
+def _problem_line(path: str, problems) -> str:
+    """'metrics file PATH line N WHAT' of the first problem (and how many more)."""
+    no, why = problems[0]
+    more = f" (and {len(problems) - 1} more line(s))" if len(problems) > 1 else ""
+    return f"metrics file {path!r} line {no} {why}{more}"
+
+
+def read_metrics_file(path: str) -> tuple[list[dict], list[tuple[int, str]]]:
+    """`parse_metrics` of the file `path` (a regular file of at most MAX_METRICS_BYTES,
+    else MetricsFileError)."""
+    from lmpc_jax.safeio import read_bytes
+
+    data = read_bytes(path, "metrics file", MetricsFileError, MAX_METRICS_BYTES)
+    return parse_metrics(data)
+
+
+def read_metrics(run_dir: str) -> list[dict]:
+    """The rows of RUN_DIR/metrics.jsonl, each checked (`row_problem`): a damaged line is
+    MetricsFileError naming the file, the line and what is wrong (one line, exit 2)."""
+    path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.isdir(run_dir):
+        raise MetricsFileError(f"run folder {run_dir!r} does not exist")
+    if not os.path.exists(path):
+        raise MetricsFileError(f"{run_dir!r} has no metrics.jsonl (is it a training run?)")
+    rows, problems = read_metrics_file(path)
+    if problems:
+        raise MetricsFileError(f"{_problem_line(path, problems)}; {ROW_FORMAT}")
+    if not rows:
+        raise MetricsFileError(f"{path!r} holds no iterations yet")
+    return rows
+
+
+def set_aside(path: str) -> str:
+    """Rename `path` to '<path>.damaged-<time>' (a free name); returns the new path."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    dst, n = f"{path}.damaged-{stamp}", 1
+    while os.path.exists(dst):
+        dst, n = f"{path}.damaged-{stamp}-{n}", n + 1
+    os.rename(path, dst)
+    return dst
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
 
 
 class MetricsLog:
-    """Append-only JSONL + CSV metrics; on resume, rows past the checkpoint are dropped."""
+    """Append-only JSONL + CSV metrics; on resume, rows past the checkpoint are dropped.
 
-    def __init__(self, run_dir: str, resume_from: int | None):
+    A resumed run's metrics.jsonl with damaged lines (`parse_metrics`) is set aside as
+    'metrics.jsonl.damaged-<time>', as a damaged checkpoint is, with one warning line
+    (`log`); the run goes on with the file's valid rows."""
+
+    def __init__(self, run_dir: str, resume_from: int | None, log=_stderr):
         self.jsonl = os.path.join(run_dir, "metrics.jsonl")
         self.csv = os.path.join(run_dir, "metrics.csv")
         rows = []
         if resume_from is not None and os.path.exists(self.jsonl):
-            with open(self.jsonl) as f:
-                for line in f:
-                    try:
-                        row = json.loads(line)
-                    except json.JSONDecodeError:
-                        break  # a torn last line from a killed run
-                    if row.get("iteration", 0) <= resume_from:
-                        rows.append(row)
+            found, problems = read_metrics_file(self.jsonl)
+            if problems:
+                aside = set_aside(self.jsonl)
+                kept = sum(r["iteration"] <= resume_from for r in found)
+                log(
+                    f"warning: {_problem_line(self.jsonl, problems)}: set it "
+                    f"aside as {aside}; the resumed run keeps its {kept} valid row(s) up "
+                    f"to iteration {resume_from}"
+                )
+            rows = [r for r in found if r["iteration"] <= resume_from]
         self.rows = rows
         self._rewrite()
 

@@ -4,6 +4,12 @@
     doc = read_json(path, "config", error=ValueError)              # + JSON, nesting, UTF-8
     atomic_write(path, text)        # tmp file in the same folder + os.replace; no tmp left
     check_writable_file(path, "--export")  # before a long job: the path can be written
+    check_output_file(path, "--out", (".png",), "curves.png")  # a file the user named
+    with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
+    with writing("--out", path): ...  # OSErrors as one line naming the option and the path
+
+Files written through a temporary file get the mode a plain open() would give: an
+existing file's own mode, else 0o666 less the umask (not mkstemp's 0o600).
 
 The exit-code scheme of every `lmpc` command (also in `lmpc --help` and the README):
 2 bad input (including a path that cannot be written, a run folder in use), 3 the
@@ -124,23 +130,122 @@ def read_json(path, what: str = "file", error=ValueError, limit: int = MAX_FILE_
     return parse_json(text, f"{what} {os.fspath(path)!r}", error)
 
 
-def atomic_write(path, data: str | bytes, fsync: bool = True) -> str:
+def _read_umask() -> int:
+    """The process's umask, without changing it where the OS tells it (Linux >= 4.7);
+    elsewhere set and restored at once (another thread creating a file meanwhile would
+    get the mode 0o666 & ~0o022, as under the usual umask)."""
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The permission bits a plain open(path, "w") gives a new file: 0o666 less the umask."""
+    return 0o666 & ~_read_umask()
+
+
+def _mode_for(path: str) -> int:
+    """The mode `path` should have after a rewrite: its own if it is a regular file (as
+    open() keeps it), else a new file's."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return new_file_mode()
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else new_file_mode()
+
+
+class WriteError(OSError):
+    """Writing a path the user gave failed: str() is one line naming the option and the
+    path (never a temporary file); errno is the cause's (a full disk stays exit 3)."""
+
+    def __init__(self, message: str, code: int | None = None):
+        super().__init__(message)
+        self.errno = code
+
+
+def write_error(e: OSError, what: str | None, path) -> OSError:
+    """`e` as one line about the user's `path`: WriteError("WHAT PATH: cannot write there
+    (REASON)") when `what` names an option, else an OSError of e's kind with filename
+    `path` (no temporary file's name)."""
+    path = os.fspath(path)
+    if isinstance(e, WriteError) or e.errno is None:
+        return e
+    if what is None:
+        return type(e)(e.errno, e.strerror or os.strerror(e.errno), path)
+    reason = e.strerror or os.strerror(e.errno)
+    return WriteError(f"{what} {path!r}: cannot write there ({reason})", e.errno)
+
+
+@contextlib.contextmanager
+def writing(what: str | None, path):
+    """Inside, an OSError becomes `write_error(e, what, path)`."""
+    try:
+        yield
+    except OSError as e:
+        err = write_error(e, what, path)
+        if err is e:
+            raise
+        raise err from None
+
+
+def _temp_for(path: str) -> tuple[int, str]:
+    folder = os.path.dirname(os.path.abspath(path))
+    return tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+
+
+def _unlink_quietly(path: str) -> None:
+    with contextlib.suppress(OSError):
+        os.unlink(path)
+
+
+@contextlib.contextmanager
+def atomic_output(path, what: str | None = None):
+    """The path of a new empty temporary file in `path`'s folder (made now: a real check
+    that the folder takes files); when the block ends without an exception it gets the
+    mode of `_mode_for(path)` and is renamed to `path`, else it is removed (Ctrl-C
+    included) and `path` is untouched. Only the making, chmod and rename are reported
+    through `write_error(e, what, path)`: the block's own errors pass unchanged."""
+    path = os.fspath(path)
+    with writing(what, path):
+        fd, tmp = _temp_for(path)
+        os.close(fd)
+    try:
+        yield tmp
+        with writing(what, path):
+            os.chmod(tmp, _mode_for(path))
+            os.replace(tmp, path)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+
+
+def atomic_write(path, data: str | bytes, fsync: bool = True, what: str | None = None) -> str:
     """Write `data` to `path` through a temporary file in the same folder and os.replace:
     readers see the old or the new file, never a part; the temporary file is removed
-    whatever happens (KeyboardInterrupt included)."""
+    whatever happens (KeyboardInterrupt included). The file gets the mode open() would
+    give it (`_mode_for`). An OSError names `path`, not the temporary file; with `what`
+    (an option, "--out"), it is a WriteError naming both."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    with writing(what, path):
+        fd, tmp = _temp_for(path)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode("utf-8") if isinstance(data, str) else data)
-            f.flush()
-            if fsync:
-                os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with writing(what, path):
+            with os.fdopen(fd, "wb") as f:
+                f.write(data.encode("utf-8") if isinstance(data, str) else data)
+                f.flush()
+                if fsync:
+                    os.fsync(f.fileno())
+            os.chmod(tmp, _mode_for(path))
+            os.replace(tmp, path)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        _unlink_quietly(tmp)
         raise
     return path
 
@@ -173,8 +278,50 @@ def check_writable_file(path, what: str) -> None:
     if os.path.isdir(path):
         raise ValueError(f"{what} {path!r} is a folder; give a file path")
     if os.path.exists(path) and not os.path.isfile(path):
-        raise ValueError(f"{what} {path!r} is not a regular file")
+        raise ValueError(f"{what} {path!r} is not a regular file (a device, pipe or socket)")
     check_writable_folder(os.path.dirname(os.path.abspath(path)), f"{what}'s folder of")
+
+
+def check_output_file(path, what: str, suffixes=(), example: str | None = None) -> str:
+    """Raise ValueError (one line naming `what`, the path and what is allowed) unless
+    `path` names a file that can be written in a folder that exists: not empty, not
+    ending in a path separator, not a folder, with one of `suffixes` (lower case, e.g.
+    (".png",); () for any), not a device or pipe. `example`: a file name suggested for a
+    folder. Creates nothing; returns `path`."""
+    path = os.fspath(path)
+    name = example or "out" + (suffixes[0] if suffixes else "")
+    if not path.strip():
+        raise ValueError(f"{what} is empty; give a file path (e.g. {name})")
+    seps = tuple(s for s in (os.sep, os.altsep) if s)
+    if path.endswith(seps):
+        raise ValueError(
+            f"{what} {path!r} ends with {path[-1]!r}: give a file path, not a folder "
+            f"(e.g. {os.path.join(path, name)})"
+        )
+    if os.path.isdir(path):
+        raise ValueError(
+            f"{what} {path!r} is a folder; give a file path (e.g. {os.path.join(path, name)})"
+        )
+    ext = os.path.splitext(path)[1].lower()
+    if suffixes and ext not in suffixes:
+        raise ValueError(
+            f"{what} {path!r} must end with {' or '.join(suffixes)}"
+            + (f", not {ext}" if ext else "")
+        )
+    check_existing_folder(os.path.dirname(path) or ".", f"{what} {path!r}:")
+    check_writable_file(path, what)
+    return path
+
+
+def check_existing_folder(folder, what: str) -> None:
+    """Raise ValueError (one line) unless `folder` exists and is a folder (an output's
+    parent is not made for it)."""
+    folder = os.fspath(folder)
+    if os.path.isdir(folder):
+        return
+    if os.path.exists(folder):
+        raise ValueError(f"{what} {folder!r} is a file, not a folder")
+    raise ValueError(f"{what} folder {folder!r} does not exist (create it first)")
 
 
 def exit_code(e: BaseException) -> int:

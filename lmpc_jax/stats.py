@@ -63,7 +63,8 @@ STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
 
 _SPEC_HELP = (
     "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...] with "
-    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, 0 < min <= max; keys: stairs=P, rough=P "
+    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, {terrain.MIN_SEGMENT_M:g} <= min <= max; keys: "
+    "stairs=P, rough=P "
     "(shares of stairs / rough segments, P >= 0, sum <= 1), roll=DEG (cross-slopes of slope "
     f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rise up to M <= "
     f"{terrain.MAX_RISE_M:g}), run=M (tread), steps=N (1..{terrain.MAX_STEPS}), amp=M "
@@ -127,7 +128,7 @@ class RandomTracks:
         if not (
             ok
             and 0.0 <= self.slope_max_deg <= terrain.MAX_SLOPE_DEG
-            and 0.0 < self.seg_min_m <= self.seg_max_m
+            and terrain.MIN_SEGMENT_M <= self.seg_min_m <= self.seg_max_m
             and self.stairs_share >= 0.0
             and self.rough_share >= 0.0
             and self.stairs_share + self.rough_share <= 1.0

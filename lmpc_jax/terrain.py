@@ -41,6 +41,10 @@ MAX_STEPS = 100
 MAX_ROUGH_M = 0.1
 #: horizontal length of one rough-ground facet (m)
 ROUGH_FACET_M = 0.25
+#: shortest slope segment of a track spec (m, along the slope; `parse_track`). Tracks made
+#: in code may have shorter pieces (random tracks' last segment is cut to the length limit;
+#: breakpoints are padded with zero-length segments)
+MIN_SEGMENT_M = 0.01
 #: how far before a track's beginning (m) the robot may start (--start-x)
 MAX_START_BEFORE_M = 20.0
 #: largest total length of a track's segments (m).
@@ -249,32 +253,55 @@ def parse_track(spec: str) -> Track:
         raise TrackSpecError(
             f"a track has at most {MAX_SEGMENTS} segments, got {spec.count(',') + 1}"
         )
+
+    def typed(text: str) -> str:  # a number as typed, cut for the message
+        return text if len(text) <= 40 else f"{text[:40]}... ({len(text)} characters)"
+
     segments, rolls = [], []
     for i, part in enumerate(spec.split(",")):
         where = f"track segment {i} {part[:40]!r}"
         m = _SEG_RE.match(part)
         if m is not None:
-            s, L = float(m.group(1)), float(m.group(2))
-            if abs(s) == RISER_DEG:
+            s_txt, l_txt, r_txt = m.group(1), m.group(2), m.group(3)
+            s, L = float(s_txt), float(l_txt)
+            r = float(r_txt) if r_txt is not None else 0.0
+            if not (math.isfinite(s) and abs(s) <= MAX_SLOPE_DEG):  # risers too (90)
                 raise TrackSpecError(
-                    f"{where}: slope {s:g} deg is not allowed; use a finite slope within "
-                    f"+-{MAX_SLOPE_DEG:g} deg (vertical steps: 'stairs:n:rise_m:run_m')"
+                    f"{where}: slope {typed(s_txt)} deg is not allowed; use a finite slope "
+                    f"within +-{MAX_SLOPE_DEG:g} deg (vertical steps: 'stairs:n:rise_m:run_m')"
+                )
+            if not (math.isfinite(L) and MIN_SEGMENT_M <= L <= MAX_TRACK_LENGTH_M):
+                raise TrackSpecError(
+                    f"{where}: length {typed(l_txt)} m is not allowed; use "
+                    f"{MIN_SEGMENT_M:g}..{MAX_TRACK_LENGTH_M:g} m"
+                )
+            if not (math.isfinite(r) and abs(r) <= MAX_ROLL_DEG):
+                raise TrackSpecError(
+                    f"{where}: roll {typed(r_txt)} deg is not allowed; use a finite roll "
+                    f"within +-{MAX_ROLL_DEG:g} deg"
                 )
             segments.append((s, L))
-            rolls.append(float(m.group(3)) if m.group(3) is not None else 0.0)
+            rolls.append(r)
             continue
         m = _STAIRS_RE.match(part)
         if m is not None:
-            n = int(m.group(1))
-            if n > MAX_STEPS:
-                raise TrackSpecError(f"{where}: {n} steps is not allowed; use 1..{MAX_STEPS}")
+            n_txt = m.group(1).lstrip("+").lstrip("0") or "0"
+            if len(n_txt) > 3 or int(n_txt) > MAX_STEPS:  # (int() refuses 4300+ digits)
+                raise TrackSpecError(
+                    f"{where}: {typed(m.group(1))} steps is not allowed; use 1..{MAX_STEPS}"
+                )
+            n = int(n_txt)
             new = stairs_segments(n, float(m.group(2)), float(m.group(3)), where)
         else:
             m = _ROUGH_RE.match(part)
             if m is None:
                 raise TrackSpecError(f"{where} is malformed; {TRACK_HELP}")
-            seed = int(m.group(3)) if len(m.group(3)) <= 19 else 2**63
-            new = rough_segments(float(m.group(1)), float(m.group(2)), seed, where)
+            seed_txt = m.group(3).lstrip("+").lstrip("0") or "0"
+            if len(seed_txt) > 19 or int(seed_txt) >= 2**63:  # as typed, not 2**63
+                raise TrackSpecError(
+                    f"{where}: seed {typed(m.group(3))} is not allowed; use 0..2^63-1"
+                )
+            new = rough_segments(float(m.group(1)), float(m.group(2)), int(seed_txt), where)
         segments += new
         rolls += [0.0] * len(new)
         if len(segments) > MAX_PIECES:

@@ -46,8 +46,14 @@ class TrackConfig:
     geometry (the tracks' real pieces as boxes, every body colliding: world.terrain_window)"""
 
     def __post_init__(self):
+        # limits no real use reaches (the recipes: 3 slopes x 2 orders x 4 variants)
+        max_slopes, max_variants, max_pool = 100, 1000, 10_000
         if self.terrain not in ("patches", "geometry"):
             raise ValueError(f"terrain={self.terrain!r} is not allowed; use patches or geometry")
+        if len(self.slopes_deg) > max_slopes:
+            raise ValueError(
+                f"tracks.slopes_deg has {len(self.slopes_deg)} values; at most {max_slopes}"
+            )
         for s in self.slopes_deg:
             if not np.isfinite(s) or not 0 <= abs(s) <= terrain.MAX_SLOPE_DEG:
                 raise ValueError(
@@ -55,20 +61,61 @@ class TrackConfig:
                 )
         if not self.slopes_deg and not self.include_flat:
             raise ValueError("training needs at least one slope in slopes_deg or include_flat=True")
+        lo_m = terrain.MIN_SEGMENT_M
+        r = self.run_up_m
+        if not (isinstance(r, (int, float, np.number)) and np.isfinite(r) and r >= lo_m):
+            raise ValueError(
+                f"tracks.run_up_m={r!r} is not allowed; use a finite length >= {lo_m:g} m"
+            )
         for name in ("slope_length_m", "plateau_length_m"):
             lo, hi = getattr(self, name)
-            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
-                raise ValueError(f"{name}={(lo, hi)!r} must be 0 < low <= high (m)")
-        if self.variants < 1:
-            raise ValueError(f"variants={self.variants!r} must be >= 1")
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo_m <= lo <= hi):
+                raise ValueError(
+                    f"tracks.{name}={(lo, hi)!r} is not allowed; use finite "
+                    f"{lo_m:g} <= low <= high m"
+                )
+        longest = r + 2 * self.slope_length_m[1] + self.plateau_length_m[1] + 20.0
+        if longest > terrain.MAX_TRACK_LENGTH_M:
+            raise ValueError(
+                f"training tracks of up to {longest:g} m (run_up_m + 2 x slope_length_m high "
+                f"+ plateau_length_m high + 20 m of flat) exceed the maximum track length of "
+                f"{terrain.MAX_TRACK_LENGTH_M:g} m"
+            )
+        lo, hi = self.start_range_m
+        first, last = -terrain.MAX_START_BEFORE_M, terrain.MAX_TRACK_LENGTH_M
+        if not (np.isfinite(lo) and np.isfinite(hi) and first <= lo <= hi <= last):
+            raise ValueError(
+                f"tracks.start_range_m={(lo, hi)!r} is not allowed; use finite "
+                f"{first:g} <= low <= high <= {last:g} m (from the run-up's beginning)"
+            )
+        v = self.variants
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= max_variants:
+            raise ValueError(
+                f"tracks.variants={v!r} is not allowed; use an integer in [1, {max_variants}]"
+            )
+        v = self.seed
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
+            raise ValueError(f"tracks.seed={v!r} is not allowed; use an integer in [0, 2**32)")
+        pool = 2 * len(self.slopes_deg) * self.variants + int(self.include_flat)
         if self.random_tracks is not None:
             from lmpc_jax.stats import parse_random_tracks
 
             parse_random_tracks(self.random_tracks)
-            if not isinstance(self.random_count, int) or not 1 <= self.random_count <= 1000:
-                raise ValueError(f"random_count={self.random_count!r} must be in [1, 1000]")
+            n = self.random_count
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1000:
+                raise ValueError(
+                    f"tracks.random_count={n!r} is not allowed; use an integer in [1, 1000]"
+                )
             if not 1.0 <= self.random_cover_s <= 600.0:
-                raise ValueError(f"random_cover_s={self.random_cover_s!r} must be in [1, 600] s")
+                raise ValueError(
+                    f"tracks.random_cover_s={self.random_cover_s!r} is not allowed; use [1, 600] s"
+                )
+            pool += self.random_count
+        if pool > max_pool:
+            raise ValueError(
+                f"the training pool would hold {pool} tracks (2 x {len(self.slopes_deg)} "
+                f"slopes x {self.variants} variants + flat + random_count); at most {max_pool}"
+            )
 
 
 N_SEGMENTS = 5  # run-up, slope, plateau, slope, flat

@@ -6,6 +6,7 @@ row per iteration), checkpoints/ (orbax), policy.json/.npz (the exported policy)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -29,6 +30,17 @@ from lmpc_jax.runlog import MetricsLog, summary, validation_check  # noqa: F401
 from lmpc_jax.tracks import TrackConfig
 from lmpc_jax.world.sample import WorldConfig
 
+#: most ARS iterations of a run (--iterations; also the largest --checkpoint-every)
+MAX_ITERATIONS = 10**7
+#: most seed rollouts of the observation statistics (--warmup-rollouts: one batch)
+MAX_WARMUP_ROLLOUTS = 100_000
+
+
+def _check_int(name: str, v, lo: int, hi: int) -> None:
+    """ValueError (one line) unless v is an integer in [lo, hi]."""
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"{name}={v!r} is not allowed; use an integer in [{lo}, {hi}]")
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -37,7 +49,7 @@ class TrainConfig:
     robot: str = "rabbit"
     """robot to train: rabbit"""
     iterations: int = 40
-    """ARS iterations"""
+    """ARS iterations (0..10**7)"""
     lr: float = 0.03
     """ARS learning rate (beta)"""
     noise: float = 0.04
@@ -65,7 +77,7 @@ class TrainConfig:
     run_dir: str = "runs/rabbit_slopes"
     """folder of this run (config, metrics, checkpoints, exported policy)"""
     checkpoint_every: int = 5
-    """iterations between checkpoints (the last one is always saved)"""
+    """iterations between checkpoints (1..10**7; the last one is always saved)"""
     resume: bool = False
     """continue the run in run_dir from its newest checkpoint"""
     export: str | None = None
@@ -75,7 +87,7 @@ class TrainConfig:
     worlds (random tracks up to the steepest training slope, the run's randomisation, the
     TUNE seed of lmpc_jax.protocol); 0: none"""
     warmup_rollouts: int = 16
-    """seed rollouts that initialise the observation statistics"""
+    """seed rollouts that initialise the observation statistics (1..100000)"""
     progress: bool = True
     """show a progress bar"""
     mjx_impl: str = "auto"
@@ -100,8 +112,7 @@ class TrainConfig:
                 f"ars.mirror_symmetric: robot {robot.name!r} has no left-right mirror "
                 "(a planar robot has nothing to mirror); drop the flag"
             )
-        if not isinstance(self.iterations, int) or self.iterations < 0:
-            raise ValueError(f"iterations={self.iterations!r} must be an integer >= 0")
+        _check_int("iterations", self.iterations, 0, MAX_ITERATIONS)
         for name in ("lr", "noise"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 10):
@@ -114,8 +125,7 @@ class TrainConfig:
             raise ValueError(f"--seed {self.seed!r} must be an integer in [0, 2**32) (seed)")
         if not (0 < self.top_frac <= 1):
             raise ValueError(f"top_frac={self.top_frac!r} must be in (0, 1]")
-        if self.checkpoint_every < 1:
-            raise ValueError(f"checkpoint_every={self.checkpoint_every!r} must be >= 1")
+        _check_int("checkpoint_every", self.checkpoint_every, 1, MAX_ITERATIONS)
         from lmpc_jax.episode import BACKENDS
 
         if self.backend not in BACKENDS:
@@ -125,8 +135,7 @@ class TrainConfig:
         v = self.validation_episodes
         if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= 10000:
             raise ValueError(f"validation_episodes={v!r} must be an integer in [0, 10000]")
-        if self.warmup_rollouts < 1:
-            raise ValueError(f"warmup_rollouts={self.warmup_rollouts!r} must be >= 1")
+        _check_int("warmup_rollouts", self.warmup_rollouts, 1, MAX_WARMUP_ROLLOUTS)
         from lmpc_jax._mjx import IMPLS
 
         if self.mjx_impl not in IMPLS:
@@ -184,8 +193,8 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise ValueError(f"--run-dir {run_dir!r} is a file, not a folder")
     safeio.check_writable_folder(run_dir, "--run-dir")
-    if cfg.export:
-        safeio.check_writable_file(_json_path(cfg.export), "--export")
+    if cfg.export is not None:
+        check_export(cfg.export)
     if cfg.tensorboard:
         import importlib.util
 
@@ -220,6 +229,32 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
                 f"cannot be resumed with {cfg.ars.optimizer}"
             )
     return existing
+
+
+def check_export(export) -> str:
+    """The .json path --export writes (`_json_path`), or ValueError (one line): an empty
+    path, one ending in a path separator, or a folder is refused before training (its
+    missing parent folders are made at the end, as `policy_file.save_policy` does)."""
+    from lmpc_jax import safeio
+
+    raw = str(export)
+    seps = tuple(s for s in (os.sep, os.altsep) if s)
+    if not raw.strip():
+        raise ValueError("--export is empty; give a file path (e.g. policies/my_policy.json)")
+    if raw.endswith(seps) or os.path.isdir(raw) or os.path.isdir(_json_path(raw)):
+        raise ValueError(
+            f"--export {raw!r} is a folder; give a file path "
+            f"(e.g. {os.path.join(raw, 'my_policy.json')})"
+        )
+    path = _json_path(raw)
+    parent = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(parent):  # the folders to be made must be makeable
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise ValueError(f"--export {raw!r}: {parent!r} is a file, not a folder")
+    if os.path.isdir(os.path.dirname(path) or "."):
+        safeio.check_writable_file(path, "--export")
+    return path
 
 
 def _json_path(path: str) -> str:
@@ -266,6 +301,7 @@ def train(cfg: TrainConfig, log=print):
         )
     main = cluster is None or cluster.is_main
     lock, error = None, None
+    made = main and not os.path.exists(cfg.run_dir)  # removed again if the run writes nothing
     try:
         if main:
             try:
@@ -289,6 +325,10 @@ def train(cfg: TrainConfig, log=print):
     finally:
         if lock is not None:
             lock.release()
+        if made and os.path.isdir(cfg.run_dir) and not os.listdir(cfg.run_dir):
+            # a run that stopped before writing anything leaves no empty folder
+            with contextlib.suppress(OSError):
+                os.rmdir(cfg.run_dir)
 
 
 def _make_run_dir(run_dir: str) -> None:

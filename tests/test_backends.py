@@ -48,6 +48,7 @@ def test_cpu_and_mjx_rollouts_agree(batch):
     np.testing.assert_array_equal(np.asarray(j["steps"]), c["steps"])
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_a_calibrating_controller_runs_alike_in_both_backends(batch):
     """The controller's online calibration (Rabbit's stand before the walk, the bias
     reading and the speed integrator) runs in the MJX step as in MuJoCo C's control_step:
@@ -165,6 +166,7 @@ def test_sharded_iteration_matches_one_device(tmp_path):
     assert not np.allclose(m1, policy.seed_params(ROBOT)["M"], atol=1e-3)  # it did update
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_pushes_act_the_same_in_both_backends(batch):
     """A push (t0, fx, fy, dur) carried by the world acts in MJX and MuJoCo C alike,
     and it changes the episode (a strong backward push slows the robot down)."""

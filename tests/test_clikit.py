@@ -64,7 +64,7 @@ OUTER = clikit.Command(_Outer, prog="outer")
 def test_parser_reads_nested_flags_tuples_none_and_negative_values():
     cfg = OUTER.parse(
         ["x.json", "--count", "-2", "--limit", "None", "--inner.gain=2.5"]
-        + ["--inner.span", "-1", "1e3", "--names", "b", "-c", "--names", "d", "--mode", "slow"]
+        + ["--inner.span", "-1", "1e3", "--names", "b", "-c", "d", "--mode", "slow"]
         + ["--flag", "--inner.no-on", "--inner.sub.level", "-7", "--push", "p", "--push=-q"]
     )
     assert cfg.path == "x.json" and cfg.count == -2 and cfg.limit is None

@@ -416,7 +416,7 @@ def test_cli_evaluate_controller_c_without_a_compiler(tmp_path):
         "evaluate", os.path.join(POLICIES, "rabbit_seed.json"), "--track", "0:1", "--seconds",
         "1", "--controller", "c", env=env,
     )  # fmt: skip
-    assert r.returncode == 2
+    assert r.returncode == 3  # the environment lacks something
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "no C compiler found" in lines[0]
 

@@ -18,6 +18,7 @@ def env():
     return LmpcEnv.create(ROBOT)
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_batched_rollout_has_no_nan(env):
     pool = tracks.track_pool(tracks.TrackConfig())
     n = 6
@@ -33,6 +34,7 @@ def test_batched_rollout_has_no_nan(env):
     assert np.all(np.asarray(out["steps"]) > 0)
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_env_step_is_pure(env):
     bp = jax.tree_util.tree_map(jnp.asarray, terrain.breakpoints(terrain.parse_track("0:5")))
     st = env.reset(jax.random.PRNGKey(0), bp)
@@ -57,6 +59,7 @@ def test_seed_walks_flat_ground_in_both_backends():
     assert abs(d_c - d_j) / d_c < 0.10
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_mjx_and_mujoco_agree_on_a_slope():
     p = policy.seed_params(ROBOT)
     spec = "0:1,7:3,0:2,-7:3,0:3"

@@ -94,6 +94,7 @@ def test_refused_trainings_do_not_touch_the_run(tmp_path, capsys):
     assert cli.main(["export", str(run), "--out", str(tmp_path / "out.json")]) == 0
 
 
+@pytest.mark.slow  # MJX compiles: 30-40 s (the default suite's budget)
 def test_damaged_newest_checkpoint_is_set_aside_and_the_resume_is_bit_identical(tmp_path):
     run = tmp_path / "run"
     assert train(run, "--iterations", "4").returncode == 0
@@ -218,7 +219,7 @@ def test_full_disk_is_exit_3_naming_the_path(tmp_path, seed_file, monkeypatch, c
     code = cli.main(["export", seed_file, "--out", str(tmp_path / "x.json")])
     err = capsys.readouterr().err
     assert code == 3 and err.count("\n") == 1, err
-    assert "no space left on device writing" in err and "x." in err
+    assert "no space left on device" in err.lower() and "x." in err and "--out" in err
 
 
 @pytest.mark.parametrize(

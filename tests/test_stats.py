@@ -196,7 +196,7 @@ def test_cli_prints_one_json_line_with_the_statistics(seed_file):
     "args, needle",
     [
         (["--tracks", "random:x:1:2", "--episodes", "2"], "--tracks 'random:x:1:2': expected"),
-        (["--tracks", "random:10:3:1", "--episodes", "2"], "0 < min <= max"),
+        (["--tracks", "random:10:3:1", "--episodes", "2"], "0.01 <= min <= max"),
         (["--track", "0:2", "--episodes", "0"], "--episodes 0 must be an integer in [1, 100000]"),
         (["--track", "0:2", "--episodes", "100001"], "--episodes 100001"),
         (["--track", "0:2", "--tracks", "random:5:1:2", "--episodes", "2"], "mutually exclusive"),

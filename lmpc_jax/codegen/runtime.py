@@ -20,6 +20,7 @@ import tempfile
 import numpy as np
 
 from lmpc_jax.codegen import emit_c
+from lmpc_jax.safeio import EnvironmentUnavailableError
 
 #: C99, warnings as errors: the generated file must be clean under a strict compiler.
 #: No -ffast-math (isfinite and NaN tests must work), no fused multiply-adds: the
@@ -27,31 +28,87 @@ from lmpc_jax.codegen import emit_c
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror")
 
 
-class NoCompilerError(RuntimeError):
-    """No C compiler on this machine."""
+#: the longest a compilation may take (s)
+COMPILE_TIMEOUT_S = 600.0
+
+
+class NoCompilerError(EnvironmentUnavailableError):
+    """No working C compiler on this machine: the environment lacks something (exit 3
+    under `safeio.exit_code`), not a bug and not bad input."""
+
+
+class CompileError(NoCompilerError):
+    """The C compiler failed on the generated source (or could not be run): str() is one
+    line with the compiler's first error line; `command` and `output` keep the rest."""
+
+    def __init__(self, msg: str, command=(), output: str = ""):
+        super().__init__(msg)
+        self.command = tuple(command)
+        self.output = output
 
 
 def find_compiler() -> str | None:
-    """The system C compiler ($CC, cc, gcc or clang), or None."""
-    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cand and shutil.which(cand):
+    """The system C compiler, or None: $CC when it is set (and then only $CC, as make
+    does: a $CC that is not found is no compiler), else cc, gcc or clang."""
+    given = os.environ.get("CC", "").strip()
+    if given:
+        return shutil.which(given)
+    for cand in ("cc", "gcc", "clang"):
+        if shutil.which(cand):
             return shutil.which(cand)
     return None
 
 
+def _no_compiler_message() -> str:
+    given = os.environ.get("CC", "").strip()
+    if given:
+        return (
+            f"no C compiler found: $CC={given!r} is not an executable program; set $CC to "
+            "a C99 compiler (or unset it to use cc, gcc or clang) or use --controller numpy"
+        )
+    return (
+        "no C compiler found (tried $CC, cc, gcc, clang): install one (Debian: "
+        "apt-get install gcc) or use --controller numpy"
+    )
+
+
+def first_error_line(output: str, limit: int = 200) -> str:
+    """The line of a compiler's output that says what went wrong: the first that
+    mentions an error, else the first non-empty one ('' if none), at most `limit` chars."""
+    lines = [ln.strip() for ln in output.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    line = (errors or lines or [""])[0]
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
 def compile_shared(src_dir: str, out_path: str, extra=()) -> str:
-    """Compile DIR/lmpc_controller.c into a shared library (for ctypes); returns its path."""
+    """Compile DIR/lmpc_controller.c into a shared library (for ctypes); returns its path.
+
+    NoCompilerError if there is no compiler; CompileError (a NoCompilerError) if it
+    cannot be run, fails or takes longer than COMPILE_TIMEOUT_S: one line naming the
+    compiler, with its first error line."""
     cc = find_compiler()
     if cc is None:
-        raise NoCompilerError(
-            "no C compiler found (tried $CC, cc, gcc, clang): install one (Debian: "
-            "apt-get install gcc) or use --controller numpy"
-        )
+        raise NoCompilerError(_no_compiler_message())
     cmd = [cc, *CFLAGS, "-fPIC", "-shared", "-o", out_path]
     cmd += [os.path.join(src_dir, emit_c.SOURCE_NAME), *extra, "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    fix = "set $CC to a working C99 compiler or use --controller numpy"
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise CompileError(
+            f"the C compiler {cc} did not finish within {COMPILE_TIMEOUT_S:g} s; {fix}", cmd
+        ) from None
+    except OSError as e:
+        raise CompileError(
+            f"the C compiler {cc} cannot be run ({e.strerror or type(e).__name__}); {fix}", cmd
+        ) from None
     if r.returncode != 0:
-        raise RuntimeError(f"compiling the generated C failed: {' '.join(cmd)}\n{r.stderr}")
+        output = (r.stderr or "") + (r.stdout or "")
+        why = first_error_line(output) or f"exit status {r.returncode}, no message"
+        raise CompileError(
+            f"the C compiler {cc} failed on the generated controller: {why}; {fix}", cmd, output
+        )
     return out_path
 
 

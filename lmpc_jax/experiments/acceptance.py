@@ -111,8 +111,10 @@ def _walks_c(robot, params, tracks, seconds, terrain_mode, controller="numpy"):
     n_steps = max(1, int(round(seconds / eps.dt)))
     try:
         out = eps.run(p, worlds, n_steps, EVAL_METRICS, controller=controller)
-    except NoCompilerError as e:
-        raise ValueError(f"--controller c: {e}") from None
+    except NoCompilerError as e:  # the environment lacks a (working) C compiler: exit 3
+        from lmpc_jax.safeio import EnvironmentUnavailableError
+
+        raise EnvironmentUnavailableError(f"--controller c: {e}") from None
     keys = ("fell", "steps")
     return [
         summary(

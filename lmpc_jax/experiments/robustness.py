@@ -99,7 +99,7 @@ class RobustnessConfig:
     factors: tuple[str, ...] | None = None
     """factors swept (see FACTORS); None: all that apply to the robot"""
     grid: tuple[str, ...] = ()
-    """FACTOR=V1,V2,...: replaces a factor's values (repeatable)"""
+    """FACTOR=V1,V2,...: replaces a factor's values (several after one --grid)"""
     presets: tuple[str, ...] = DEFAULT_PRESETS
     """randomisation presets (or spec files) evaluated on the random tracks"""
     checks: tuple[str, ...] | None = None

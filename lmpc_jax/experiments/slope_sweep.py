@@ -32,6 +32,13 @@ import numpy as np
 from lmpc_jax.experiments._common import load_policy_or_seed, read_json
 from lmpc_jax.robots import ROBOTS
 
+#: most slopes of a sweep ((slope_max - slope_min) / slope_step + 1; the default is 41)
+MAX_SLOPES = 1000
+#: most run-ups (walks per slope)
+MAX_RUN_UPS = 100
+#: most walks of a sweep (slopes x run-ups; the default is 123)
+MAX_WALKS = 10_000
+
 
 def seconds_for(cfg) -> float:
     """The walk length of a sweep (s): cfg.seconds, or the robot's default."""
@@ -51,12 +58,14 @@ class SlopeSweepConfig:
     slope_max: float | None = None
     """highest slope (deg); None: the robot's (20)"""
     slope_step: float | None = None
-    """step between slopes (deg); None: the robot's (1)"""
+    """step between slopes (deg; at most 1000 slopes); None: the robot's (1)"""
     run_ups: tuple[float, ...] | None = None
-    """flat run-up lengths before the slope, one walk each (m); 0: start on the slope;
-    None: the robot's (0.5, 1.5, 3 m)"""
+    """flat run-up lengths before the slope, one walk each (m: 0, or 0.01..100; at most 100
+    of them, and 10000 walks in all); 0: start on the slope; None: the robot's (0.5, 1.5,
+    3 m)"""
     slope_length_m: float | None = None
-    """length of the sloped segment (m, along the slope); None: the robot's (5 m)"""
+    """length of the sloped segment (m, along the slope, 0.01..500); None: the robot's
+    (5 m)"""
     seconds: float | None = None
     """length of each walk (s); None: the robot's own (20 s Rabbit; 40 s Digit, whose slower
     gait needs them to get past the end of the slope)"""
@@ -89,7 +98,7 @@ class SlopeSweepConfig:
 
     def validate(self):
         from lmpc_jax.evaluate import BACKENDS, check_seconds
-        from lmpc_jax.terrain import MAX_SLOPE_DEG
+        from lmpc_jax.terrain import MAX_SLOPE_DEG, MIN_SEGMENT_M
 
         c = self.resolved()  # also checks the robot's name
         if c.policy is not None:
@@ -102,10 +111,31 @@ class SlopeSweepConfig:
             raise ValueError(f"slope_min={c.slope_min!r} exceeds slope_max={c.slope_max!r}")
         if not math.isfinite(c.slope_step) or c.slope_step <= 0:
             raise ValueError(f"slope_step={c.slope_step!r} must be a number > 0 deg")
-        if not c.run_ups or any(not math.isfinite(r) or not 0 <= r <= 100 for r in c.run_ups):
-            raise ValueError(f"run_ups={c.run_ups!r} must be numbers in [0, 100] m")
-        if not math.isfinite(c.slope_length_m) or not 0 < c.slope_length_m <= 500:
-            raise ValueError(f"slope_length_m={c.slope_length_m!r} must be in (0, 500] m")
+        n = n_slopes(c.slope_min, c.slope_max, c.slope_step)
+        if n > MAX_SLOPES:
+            raise ValueError(
+                f"slope_step={c.slope_step!r} makes {n:.3g} slopes from {c.slope_min:g} to "
+                f"{c.slope_max:g} deg; at most {MAX_SLOPES} are allowed (a step of at least "
+                f"{(c.slope_max - c.slope_min) / (MAX_SLOPES - 1):.4g} deg)"
+            )
+        if not c.run_ups or len(c.run_ups) > MAX_RUN_UPS:
+            raise ValueError(
+                f"run_ups has {len(c.run_ups or ())} values; give 1..{MAX_RUN_UPS} of them"
+            )
+        for r in c.run_ups:
+            if not (r == 0 or MIN_SEGMENT_M <= r <= 100):  # (nan, inf: not in the range)
+                raise ValueError(
+                    f"run_ups: {r!r} m is not allowed; use 0 (start on the slope) or "
+                    f"{MIN_SEGMENT_M:g}..100 m"
+                )
+        if n * len(c.run_ups) > MAX_WALKS:
+            raise ValueError(
+                f"{n:.0f} slopes x {len(c.run_ups)} run-ups is {n * len(c.run_ups):.0f} walks; "
+                f"at most {MAX_WALKS} are allowed (a larger slope_step or fewer run_ups)"
+            )
+        L = c.slope_length_m
+        if not (math.isfinite(L) and MIN_SEGMENT_M <= L <= 500):
+            raise ValueError(f"slope_length_m={L!r} is not allowed; use {MIN_SEGMENT_M:g}..500 m")
         check_seconds(c.seconds)
         if c.terrain not in ("patches", "geometry"):
             raise ValueError(f"terrain {c.terrain!r} is not allowed; use patches or geometry")
@@ -118,8 +148,17 @@ class SlopeSweepConfig:
         """The slopes walked (deg), slope_min to slope_max by slope_step."""
         if None in (self.slope_min, self.slope_max, self.slope_step):
             return self.resolved().slopes()
-        n = int(math.floor((self.slope_max - self.slope_min) / self.slope_step + 1e-9)) + 1
-        return [round(self.slope_min + k * self.slope_step, 6) for k in range(n)]
+        n = n_slopes(self.slope_min, self.slope_max, self.slope_step)
+        if n > MAX_SLOPES:  # (validate() says so in one line)
+            raise ValueError(f"slope_step={self.slope_step!r}: more than {MAX_SLOPES} slopes")
+        return [round(self.slope_min + k * self.slope_step, 6) for k in range(int(n))]
+
+
+def n_slopes(lo: float, hi: float, step: float) -> float:
+    """How many slopes lo, lo + step, ... up to hi are (a float: inf or huge for a tiny
+    step, which is counted before any list is made)."""
+    k = (hi - lo) / step + 1e-9
+    return float(math.floor(k) + 1) if math.isfinite(k) else math.inf
 
 
 def track_spec(slope: float, run_up: float, length: float) -> str:

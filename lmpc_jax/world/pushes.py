@@ -59,7 +59,8 @@ _NUMBER_RE = re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$", re.ASCII
 
 
 def parse_push(spec: str) -> Push:
-    """Parse ``"t=2.0,fx=10,fy=0,dur=0.25"``; t is required, the rest default to 0, 0, 0.25."""
+    """Parse ``"t=2.0,fx=10,fy=0,dur=0.25"``; t is required, the rest default to 0, 0, 0.25;
+    fx and fy may not both be 0 (a push without force never acts)."""
     if not isinstance(spec, str) or not spec.strip():
         raise PushSpecError(
             f"push spec {spec!r} is empty; expected e.g. 't=2.0,fx=10,fy=0,dur=0.25'"
@@ -78,12 +79,17 @@ def parse_push(spec: str) -> Push:
         if key not in _KEYS:
             raise PushSpecError(f"push key {key!r} is unknown; allowed: t, fx, fy, dur")
         if key in values:
-            raise PushSpecError(f"push key {key!r} given twice in {spec!r}")
+            raise PushSpecError(f"push key {key!r} given twice in {spec[:60]!r}")
         if not _NUMBER_RE.match(val):  # ASCII decimal only (float() also takes '١', '1_0')
             raise PushSpecError(f"push {key}={val[:40]!r} is not a number")
         values[key] = float(val)
     if "t" not in values:
-        raise PushSpecError(f"push spec {spec!r} needs a start time t=...")
+        raise PushSpecError(f"push spec {spec[:60]!r} needs a start time t=...")
+    if values.get("fx", 0.0) == 0.0 and values.get("fy", 0.0) == 0.0:
+        raise PushSpecError(
+            f"push spec {spec[:60]!r} has no force (fx and fy are 0): it would never act; "
+            f"give fx=N and/or fy=N, nonzero, within +-{MAX_PUSH_N:g} N"
+        )
     return Push(**values)
 
 
