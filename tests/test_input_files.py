@@ -409,6 +409,19 @@ def test_a_failing_compiler_is_a_compile_error_with_its_first_error_line(tmp_pat
     assert safeio.exit_code(e.value) == safeio.EXIT_ENVIRONMENT
 
 
+def test_a_failing_compiler_makes_auto_the_numpy_controller(broken_cc):
+    """controller="auto" (CPU training's C-in-the-loop option) falls back to numpy when the
+    compiler found does not work, as when there is none; "c" says why it cannot."""
+    from lmpc_jax import control
+    from lmpc_jax.episode.cpu import Episodes
+    from lmpc_jax.robots import get_robot
+
+    eps = Episodes(get_robot("rabbit"))
+    assert eps.controller_fn("auto") is control.control_step
+    with pytest.raises(runtime.CompileError):
+        eps.controller_fn("c")
+
+
 def test_a_compiler_that_cannot_run_or_is_not_there(tmp_path, monkeypatch):
     junk = tmp_path / "junkcc"
     junk.write_text("not a program")

@@ -275,7 +275,12 @@ class Episodes:
             if controller == "auto" and runtime.find_compiler() is None:
                 return control.control_step
             if self._c is None:
-                self._c = runtime.build_for_robot(self.robot, self.model)
+                try:
+                    self._c = runtime.build_for_robot(self.robot, self.model)
+                except runtime.NoCompilerError:  # a compiler that fails: "auto" is numpy
+                    if controller == "c":
+                        raise
+                    return control.control_step
             return self._c
         if isinstance(controller, str):
             raise ValueError(f"controller {controller!r} is unknown; choose numpy, c or auto")
@@ -297,7 +302,7 @@ class Episodes:
 
         controller: None or "numpy" (`control.control_step`), "c" (the generated C
         controller, compiled once per robot: `lmpc_jax.codegen`; NoCompilerError without
-        a C compiler), "auto" ("c" when a compiler is found, else "numpy": the same
+        a C compiler), "auto" ("c" when a compiler is found and works, else "numpy": the same
         results to rounding), or a callable with control_step's signature and return
         value, batched over R (one with `step_with_gains` also gives the gain scale);
         watch(batch): called before every physics substep; on_step(k, record): called
