@@ -352,3 +352,31 @@ def test_random_track_segments_are_at_least_the_minimum_length():
     parse_random_tracks(f"random:10:{terrain.MIN_SEGMENT_M}:1")
     with pytest.raises(RandomTrackSpecError, match=r"0\.01 <= min <= max"):
         parse_random_tracks("random:5:1e-9:1e-9")
+
+
+def test_experiment_result_prefixes_are_checked_before_any_walk(tmp_path):
+    """An experiment's --out is a path prefix (OUT.json, .md, .png): empty, a folder, one
+    ending in a separator or one under a file is refused by its config, before the walks
+    (an hour-long robustness run used to fail only when it saved)."""
+    from lmpc_jax.experiments._common import check_results_prefix
+    from lmpc_jax.experiments.push_recovery import PushRecoveryConfig
+    from lmpc_jax.experiments.robustness import RobustnessConfig
+
+    (tmp_path / "d").mkdir()
+    (tmp_path / "f").write_text("x")
+    for bad, why in (
+        ("", "is empty"),
+        (str(tmp_path / "d"), "is a folder"),
+        (str(tmp_path / "d") + "/", "is a folder"),
+        (str(tmp_path / "f" / "x"), "is a file, not a folder"),
+    ):
+        with pytest.raises(ValueError, match=why):
+            check_results_prefix(bad)
+        for cfg in (SlopeSweepConfig(out=bad), PushRecoveryConfig(out=bad)):
+            with pytest.raises(ValueError, match=why):
+                cfg.validate()
+        with pytest.raises(ValueError, match=why):
+            RobustnessConfig(out=bad, seed=9001).validate()
+    check_results_prefix(None)
+    check_results_prefix(str(tmp_path / "new" / "run"))  # its folders are made when saving
+    assert not (tmp_path / "new").exists()

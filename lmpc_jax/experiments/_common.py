@@ -6,6 +6,43 @@ import json
 import os
 
 
+def check_results_prefix(out, what: str = "--out") -> None:
+    """ValueError (one line) unless `out` (None: the experiment's default) can prefix an
+    experiment's result files (OUT.json, OUT.md, OUT.png): not empty, not a folder or a
+    path ending in a separator, not under a file. Checked before any walk, so a long run
+    is not lost at its end; creates nothing."""
+    if out is None:
+        return
+    raw = str(out)
+    if not raw.strip():
+        raise ValueError(f"{what} is empty; give a path prefix (e.g. results/my_run)")
+    seps = tuple(c for c in (os.sep, os.altsep) if c)
+    if raw.endswith(seps) or os.path.isdir(raw):
+        raise ValueError(
+            f"{what} {raw!r} is a folder; give a path prefix in it (e.g. "
+            f"{os.path.join(raw, 'my_run')}): the results are PREFIX.json, .md and .png"
+        )
+    parent = os.path.dirname(os.path.abspath(raw))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise ValueError(f"{what} {raw!r}: {parent!r} is a file, not a folder")
+
+
+def write_json(path: str, doc, indent: int = 2) -> None:
+    """`doc` as JSON at `path`, written atomically (readers never see a part)."""
+    from lmpc_jax.safeio import atomic_write
+
+    atomic_write(path, json.dumps(doc, indent=indent), fsync=False)
+
+
+def write_text(path: str, text: str) -> None:
+    """`text` at `path`, written atomically."""
+    from lmpc_jax.safeio import atomic_write
+
+    atomic_write(path, text, fsync=False)
+
+
 def read_json(path: str):
     """The JSON document at `path`, or None when there is no such file."""
     if not os.path.exists(path):

@@ -53,8 +53,10 @@ class BehavioursConfig:
     def validate(self):
         from lmpc_jax import behaviours
         from lmpc_jax.evaluate import BACKENDS, check_seconds
+        from lmpc_jax.experiments._common import check_results_prefix
         from lmpc_jax.robots import get_robot
 
+        check_results_prefix(self.results, "--results")
         robot = get_robot(self.robot)
         if not self.behaviours:
             raise ValueError("behaviours is empty; give at least one of backward, in_place")
@@ -190,8 +192,9 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
             log(json.dumps(row))
     out = cfg.results or os.path.join("results", f"behaviours_{robot.name}")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    with open(out + ".json", "w") as f:
-        json.dump({"command": command_line(cfg), "rows": rows}, f, indent=2)
+    from lmpc_jax.experiments._common import write_json
+
+    write_json(out + ".json", {"command": command_line(cfg), "rows": rows}, indent=2)
     present.write(read_json(out + ".json"), out, robot.name)
     log(f"wrote {out}.json and {out}.md")
     return rows

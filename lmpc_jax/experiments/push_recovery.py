@@ -37,7 +37,12 @@ import sys
 
 import numpy as np
 
-from lmpc_jax.experiments._common import load_policy_or_seed, read_json
+from lmpc_jax.experiments._common import (
+    check_results_prefix,
+    load_policy_or_seed,
+    read_json,
+    write_json,
+)
 from lmpc_jax.experiments._push_sweep import (  # noqa: F401  (the sweep's API, re-exported)
     DIRECTIONS,
     default_directions,
@@ -93,6 +98,7 @@ class PushRecoveryConfig:
         from lmpc_jax.robots import get_robot
         from lmpc_jax.world.pushes import MAX_PUSH_N
 
+        check_results_prefix(self.out)
         get_robot(self.robot)
         if self.policy is not None:
             load_policy_or_seed(self.robot, self.policy)
@@ -293,8 +299,7 @@ def run(cfg: PushRecoveryConfig, log=print) -> dict:
         "paper_tests": tests,
         "sweep": sw,
     }
-    with open(out + ".json", "w") as f:
-        json.dump(doc, f, indent=2)
+    write_json(out + ".json", doc, indent=2)
     files = [out + ".json", *present.write(read_json(out + ".json"), out)]
     log("wrote " + ", ".join(files))
     return doc

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from lmpc_jax.experiments._common import is_planar
+from lmpc_jax.experiments._common import is_planar, write_text
 from lmpc_jax.robots import ROBOTS
 
 
@@ -332,8 +332,10 @@ def compute(cfg: ReportConfig, log=print) -> dict:
             os.path.join(cfg.out_dir, f"fig3_slopes_{r}.png"),
             os.path.join(cfg.out_dir, f"fig4_pushes_{r}.png"),
         ] + ([os.path.join(cfg.out_dir, f"behaviours_{r}.png")] if facts["behaviours"] else [])
-        with open(os.path.join(cfg.out_dir, f"report_traces_{r}.json"), "w") as f:
-            json.dump(traces, f, separators=(",", ":"))
+        write_text(
+            os.path.join(cfg.out_dir, f"report_traces_{r}.json"),
+            json.dumps(traces, separators=(",", ":")),
+        )
         all_facts[r] = facts
         log(f"{r}: walked the report's walks ({time.time() - t0:.0f} s)")
     doc = {
@@ -343,8 +345,7 @@ def compute(cfg: ReportConfig, log=print) -> dict:
         "all": bool(cfg.all),
         "wall_s": round(time.time() - t0, 1),
     }
-    with open(os.path.join(cfg.out_dir, "report.json"), "w") as f:
-        json.dump(doc, f, indent=2, default=float)
+    write_text(os.path.join(cfg.out_dir, "report.json"), json.dumps(doc, indent=2, default=float))
     return doc
 
 

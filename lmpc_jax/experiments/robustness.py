@@ -40,13 +40,12 @@ Redraw: `python -m experiments.present --experiments robustness --robots <robot>
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import sys
 import time
 
 from lmpc_jax import protocol
-from lmpc_jax.experiments._common import read_json
+from lmpc_jax.experiments._common import check_results_prefix, read_json, write_json
 from lmpc_jax.experiments._robustness_plan import (  # noqa: F401  (re-exported)
     DEFAULT_TRACKS,
     FACTOR_NAMES,
@@ -119,6 +118,7 @@ class RobustnessConfig:
         from lmpc_jax.robots import get_robot
         from lmpc_jax.world.randomize import load
 
+        check_results_prefix(self.out)
         robot = get_robot(self.robot)
         stats.check_episodes(self.episodes)
         stats.check_seed(self.seed)
@@ -374,8 +374,7 @@ def run(cfg: RobustnessConfig, log=print) -> dict | None:
         "episodes_run": done,
         "wall_s": round(time.time() - t0, 1),
     }
-    with open(out + ".json", "w") as f:
-        json.dump(doc, f, indent=1)
+    write_json(out + ".json", doc, indent=1)
     from lmpc_jax.experiments.present import robustness as present
 
     files = present.write(read_json(out + ".json"), out)

@@ -21,7 +21,6 @@ file alone. Redraw them without simulating:
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import sys
@@ -29,7 +28,12 @@ import time
 
 import numpy as np
 
-from lmpc_jax.experiments._common import load_policy_or_seed, read_json
+from lmpc_jax.experiments._common import (
+    check_results_prefix,
+    load_policy_or_seed,
+    read_json,
+    write_json,
+)
 from lmpc_jax.robots import ROBOTS
 
 #: most slopes of a sweep ((slope_max - slope_min) / slope_step + 1; the default is 41)
@@ -100,6 +104,7 @@ class SlopeSweepConfig:
         from lmpc_jax.evaluate import BACKENDS, check_seconds
         from lmpc_jax.terrain import MAX_SLOPE_DEG, MIN_SEGMENT_M
 
+        check_results_prefix(self.out)
         c = self.resolved()  # also checks the robot's name
         if c.policy is not None:
             load_policy_or_seed(c.robot, c.policy)
@@ -293,8 +298,7 @@ def run(cfg: SlopeSweepConfig, log=print) -> dict:
         "config": dataclasses.asdict(cfg),
         **res,
     }
-    with open(out + ".json", "w") as f:
-        json.dump(doc, f, indent=2)
+    write_json(out + ".json", doc, indent=2)
     files = present.write(read_json(out + ".json"), out)
     log(f"wrote {out}.json, " + ", ".join(files))
     return doc

@@ -8,6 +8,8 @@ Reads `<out>.json` written by `lmpc_jax.experiments.behaviours` (its "rows") and
 
 from __future__ import annotations
 
+from lmpc_jax.experiments._common import write_text
+
 
 def markdown(rows) -> str:
     head = (
@@ -30,6 +32,5 @@ def write(doc: dict, out: str, robot_name: str | None = None) -> list[str]:
     `lmpc_jax.experiments.behaviours.run`: command, rows). Returns the paths."""
     rows = doc["rows"]
     name = robot_name or doc.get("robot") or (rows[0]["robot"] if rows else "?")
-    with open(out + ".md", "w") as f:
-        f.write(f"# Behaviours ({name})\n\n`{doc['command']}`\n\n{markdown(rows)}")
+    write_text(out + ".md", f"# Behaviours ({name})\n\n`{doc['command']}`\n\n{markdown(rows)}")
     return [out + ".md"]

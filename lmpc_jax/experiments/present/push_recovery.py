@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from lmpc_jax.experiments._common import write_text
 from lmpc_jax.experiments.present import pyplot
 
 
@@ -121,8 +122,7 @@ def write(doc: dict, out: str) -> list[str]:
     """`<out>.md` (and `<out>_heatmap.png` when the sweep ran) from the saved results
     `doc` (the JSON of `lmpc_jax.experiments.push_recovery.run`). Returns the paths."""
     tests, sw = doc.get("paper_tests") or [], doc.get("sweep")
-    with open(out + ".md", "w") as f:
-        f.write(markdown(doc["robot"], doc["policy"], tests, sw, doc["command"]))
+    write_text(out + ".md", markdown(doc["robot"], doc["policy"], tests, sw, doc["command"]))
     files = [out + ".md"]
     if sw:
         files.append(heatmap(sw, out + "_heatmap.png", f"{doc['robot']}: {doc['policy']}"))

@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from lmpc_jax.experiments._common import is_planar, read_json
+from lmpc_jax.experiments._common import is_planar, read_json, write_text
 from lmpc_jax.experiments.present import report_figures
 from lmpc_jax.experiments.present.push_recovery import num
 
@@ -259,8 +259,7 @@ def write_readme(out_dir, robots, all_facts: dict, missing: dict, wall, what: st
     if wall is not None:
         lines += [f"This run ({what}) took {wall:.0f} s.", ""]
     path = os.path.join(out_dir, "README.md")
-    with open(path, "w") as f:
-        f.write("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path
 
 

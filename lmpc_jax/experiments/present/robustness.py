@@ -10,6 +10,7 @@ per policy; and a panel of bars for the nominal condition and the presets); no s
 
 from __future__ import annotations
 
+from lmpc_jax.experiments._common import write_text
 from lmpc_jax.experiments.present import pyplot
 
 COLOURS = ("tab:gray", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:red")
@@ -134,6 +135,5 @@ def plot(doc: dict, path: str) -> str:
 def write(doc: dict, out: str) -> list[str]:
     """`<out>.md` and `<out>.png` from the saved results `doc` (the JSON of
     `lmpc_jax.experiments.robustness.run`). Returns the paths."""
-    with open(out + ".md", "w") as f:
-        f.write(markdown(doc))
+    write_text(out + ".md", markdown(doc))
     return [out + ".md", plot(doc, out + ".png")]

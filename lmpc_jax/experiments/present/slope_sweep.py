@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lmpc_jax.experiments._common import write_text
 from lmpc_jax.experiments.present import pyplot
 
 PAPER_RANGE_DEG = (-15.0, 20.0)  #: the paper's zero-shot range
@@ -82,6 +83,7 @@ def plot(res, path: str, title: str) -> str:
 def write(doc: dict, out: str) -> list[str]:
     """`<out>.md` and `<out>.png` from the saved results `doc` (the JSON of
     `lmpc_jax.experiments.slope_sweep.run`). Returns the paths."""
-    with open(out + ".md", "w") as f:
-        f.write(markdown(doc["robot"], doc["policy"], doc["config"], doc, doc["command"]))
+    write_text(
+        out + ".md", markdown(doc["robot"], doc["policy"], doc["config"], doc, doc["command"])
+    )
     return [out + ".md", plot(doc, out + ".png", f"{doc['robot']}: {doc['policy']}")]
