@@ -19,6 +19,7 @@ JAX_VERSION = tuple(int(p) for p in jax.__version__.split(".")[:2])
     raises=AttributeError,
     strict=False,
 )
+@pytest.mark.slow  # 16-35 s (the default suite's budget); .ci/run runs it
 def test_brax_ppo_trains_a_few_steps_on_our_env():
     from brax.training.agents.ppo import train as ppo
 

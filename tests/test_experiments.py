@@ -218,6 +218,7 @@ def _report_policies(tmp_path):
     return pdir
 
 
+@pytest.mark.slow  # 16-35 s (the default suite's budget); .ci/run runs it
 def test_report_writes_its_files(tmp_path, monkeypatch):
     pdir = _report_policies(tmp_path)
     out = tmp_path / "results"

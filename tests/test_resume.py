@@ -7,6 +7,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from lmpc_jax.policy_file import load_policy
 
@@ -43,6 +44,7 @@ def _train(run_dir, *extra):
     ]
 
 
+@pytest.mark.slow  # 16-35 s (the default suite's budget); .ci/run runs it
 def test_sigkill_then_resume_is_bit_identical(tmp_path):
     ref = subprocess.run(_train(tmp_path / "ref"), capture_output=True, text=True, timeout=300)
     assert ref.returncode == 0, ref.stderr[-2000:]
@@ -84,6 +86,7 @@ def test_existing_run_needs_resume(tmp_path):
     assert r2.returncode == 2 and "--resume" in r2.stderr
 
 
+@pytest.mark.slow  # 16-35 s (the default suite's budget); .ci/run runs it
 def test_train_a_backward_behaviour(tmp_path):
     import json
 
