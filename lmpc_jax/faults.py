@@ -50,6 +50,7 @@ LIMITS = {
     "vx": 20.0,  # m/s
     "vy": 20.0,
     "stairs": 1.0,  # 1: a stair edge perceived, 0: none
+    "uneven": 1.0,  # 1: uneven ground perceived, 0: none
 }
 _SUFFIX_LIMITS = (
     ("_rate", 50.0),  # rad/s: gyro full scale (about 2900 deg/s)

@@ -571,6 +571,35 @@ def risers_near(track_bp, x, window: float):
     return xp.where(xp.any(near, axis=-1), 1.0, 0.0) + 0.0 * x
 
 
+def kinks_near(track_bp, x, window: float, min_change: float):
+    """1.0 where the track's slope or cross-slope changes by at least `min_change` (rad)
+    at a breakpoint within `window` (m) of x along x, ahead or behind, or where a segment
+    within `window` has a cross-slope of at least `min_change`, else 0.0; shaped like x
+    (..., as for `height`). What a terrain sensor that maps the ground around the robot
+    reads as "uneven ground": bumps, rough ground, stairs (a riser is a change of pi/2),
+    the junctions of slopes and cross-slopes; 0 on a long uniform slope without
+    cross-slope, and on flat ground, away from their ends. The flats before and after the
+    track are level (no roll)."""
+    xp, x, xk, _ = _breakpoints_for(track_bp, x)
+    sl = track_bp["slope"]
+    zero = xp.zeros_like(sl[..., :1])
+    change = xp.abs(xp.concatenate([sl, zero], -1) - xp.concatenate([zero, sl], -1))
+    if "roll" in track_bp:
+        r = track_bp["roll"]
+        d_roll = xp.abs(xp.concatenate([r, zero], -1) - xp.concatenate([zero, r], -1))
+        change = xp.maximum(change, d_roll)
+    extra = x.ndim - (sl.ndim - 1)
+    change = change.reshape(change.shape[:-1] + (1,) * extra + change.shape[-1:])
+    u = x[..., None]
+    near = xp.any((change >= min_change) & (xp.abs(xk - u) <= window), axis=-1)
+    if "roll" in track_bp:  # a segment with a cross-slope overlapping the window
+        r = xp.abs(track_bp["roll"])
+        r = r.reshape(r.shape[:-1] + (1,) * extra + r.shape[-1:])
+        over = (xk[..., 1:] >= u - window) & (xk[..., :-1] <= u + window)
+        near = near | xp.any((r >= min_change) & over, axis=-1)
+    return xp.where(near, 1.0, 0.0) + 0.0 * x
+
+
 def add_track_visual(
     spec,
     track: Track,

@@ -430,3 +430,73 @@ def test_terrain_reading_over_a_kink():
     assert sensors.foot_contacts(ROBOT, bp, feet).all()
     # 2 cm above the plane is not
     assert not sensors.foot_contacts(ROBOT, bp, feet + [0, 0, 0.02]).any()
+
+
+def test_uneven_placement_adds_to_the_velocity_placement_only_on_uneven_ground():
+    """DigitController.uneven_placement: with the uneven-ground sensor reading 1 the swing
+    foot lands a further uneven_placement x velocity ahead (on top of stair_placement
+    where both are seen); reading 0 (or the constant off), the same floats as without it."""
+    action = np.asarray(ROBOT.nominal_action)
+    phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing
+    q = np.zeros(12)
+    q[[2, 3, 8, 9]] = [-0.4, 0.6, -0.4, 0.6]
+    on = dataclasses.replace(C, uneven_placement=0.04, stair_placement=0.06)
+    s = _standing_sensors(q, vx=0.5)
+    assert float(s["uneven"]) == 0.0
+    ref = C.joint_targets(action, phase, s)
+    np.testing.assert_array_equal(on.joint_targets(action, phase, s), ref)  # both 0
+    seen = {**s, "uneven": np.asarray(1.0)}
+    off = dataclasses.replace(C, uneven_placement=0.0)
+    np.testing.assert_array_equal(
+        off.joint_targets(action, phase, seen), off.joint_targets(action, phase, s)
+    )
+    x0 = digit.leg_fk(ref[6], ref[8], ref[9], ref[7])[0]
+    for extra, sensed in ((0.04, seen), (0.10, {**seen, "stairs": np.asarray(1.0)})):
+        t = on.joint_targets(action, phase, sensed)
+        np.testing.assert_array_equal(t[:6], ref[:6])  # the stance leg
+        x1 = digit.leg_fk(t[6], t[8], t[9], t[7])[0]
+        assert x1 - x0 == pytest.approx(0.5 * extra, abs=1e-9)
+
+
+def test_uneven_sensor_reads_slope_changes_and_cross_slopes_near_the_torso():
+    """terrain.kinks_near (Digit's "uneven" sensor): 1 where the slope or cross-slope
+    changes by at least the threshold within the window of x, or a segment there has a
+    cross-slope of at least it; 0 on flat ground and away from a long slope's ends; the
+    same in numpy and JAX; Digit's terrain reading carries it."""
+    import math
+
+    import jax.numpy as jnp
+
+    th = math.radians(3.0)
+    bp = terrain.breakpoints(terrain.parse_track("0:2,15:3,0:1,2:3"))
+    # kinks at x = 2.0 (0 -> 15), 2 + 3 cos 15 = 4.898 (15 -> 0), 5.898 (0 -> 2: below
+    # the threshold), 8.896 (2 -> flat after the track: below it); window 0.5 m
+    x = np.asarray([0.0, 1.49, 1.51, 2.49, 2.51, 4.39, 4.41, 5.39, 5.41, 7.0, 9.0, 20.0])
+    want = [0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 0, 0]
+    np.testing.assert_array_equal(terrain.kinks_near(bp, x, 0.5, th), want)
+    jb = {k: jnp.asarray(v) for k, v in bp.items()}
+    got = terrain.kinks_near(jb, jnp.asarray(x), 0.5, th)
+    np.testing.assert_array_equal(np.asarray(got), want)
+    # a batch of two tracks, x per track and per foot (B, 2)
+    both = terrain.stack_tracks([terrain.parse_track(t) for t in ("0:2,15:3", "0:10")])
+    xb = np.asarray([[1.6, 3.0], [1.6, 3.0]])
+    np.testing.assert_array_equal(terrain.kinks_near(both, xb, 0.5, th), [[1, 0], [0, 0]])
+    # stairs: a riser is a change of pi/2
+    st = terrain.breakpoints(terrain.parse_track("0:2,stairs:2:0.04:0.3,0:3"))
+    np.testing.assert_array_equal(terrain.kinks_near(st, np.asarray([1.4, 1.6]), 0.5, th), [0, 1])
+    # cross-slopes: a segment rolled by 2 deg reads 0 away from its ends, by 5 deg 1
+    for roll, seen in ((2.0, 0.0), (5.0, 1.0)):
+        rb = terrain.breakpoints(terrain.parse_track(f"0:2,0:6:{roll:g}"))
+        assert float(terrain.kinks_near(rb, np.asarray(5.0), 0.5, th)) == seen
+        assert float(terrain.kinks_near(rb, np.asarray(2.2), 0.5, th)) == seen
+        assert float(terrain.kinks_near(rb, np.asarray(0.5), 0.5, th)) == 0.0
+    # Digit's terrain reading: the window and threshold of the robot
+    qpos = np.zeros(19)
+    qpos[3] = 1.0
+    w = digit.UNEVEN_WINDOW
+    for tx, seen in ((2.0 - 0.9 * w, 1.0), (2.0 - 1.1 * w, 0.0), (3.5, 0.0)):
+        qpos[0] = tx
+        r = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), np.zeros((2, 3)))
+        assert float(r["uneven"]) == seen
+        s = digit.sensors(qpos, np.zeros(18), np.array([True, True]), terrain=r)
+        assert float(s["uneven"]) == seen

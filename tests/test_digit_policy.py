@@ -49,6 +49,36 @@ def test_walks_at_a_useful_pace(params):
         assert (x[i1] - x[i0]) / (t[i1] - t[i0]) > (0.5 if slope == 0.0 else 0.35)
 
 
+@pytest.mark.slow  # three 20 s walks (about 25 s): .ci/run runs it
+def test_the_robust_digit_slopes_walks_at_a_useful_pace_with_its_torso_within_3_deg():
+    """Issue 14's pace and torso figures with the shipped robust policy
+    (policies/digit_slopes.json, its own controller constants, in-sample tracks): at
+    least 0.5 m/s on flat ground and 0.35 m/s up and down 15 deg (as
+    test_walks_at_a_useful_pace measures it), the torso within +-3 deg of pitch and
+    roll after the first second; its uneven-ground placement is off on these smooth
+    stretches (the sensor reads 0 there)."""
+    import numpy as np
+
+    from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
+
+    pol = load_policy(shipped_policies()["digit_slopes"])
+    robot = robot_of(pol)
+    assert robot.controller.uneven_placement > 0.0 and robot.uneven_window > 0.0
+    for slope in (0.0, 15.0, -15.0):
+        track = "0:30" if slope == 0.0 else f"0:1,{slope:g}:6,0:5"
+        r = Runner(robot, pol.params).run(track, 20.0, record=True)
+        assert not r.fell, track
+        x, t = np.asarray(r.trace["x"]), np.asarray(r.trace["t"])
+        end = 1.0 + (5.0 if slope == 0.0 else 6.0 * np.cos(np.radians(slope)))
+        i0, i1 = np.argmax(x >= 1.0), np.argmax(x >= end)
+        assert i1 > i0, f"did not get past the {slope:g} deg slope in 20 s"
+        assert (x[i1] - x[i0]) / (t[i1] - t[i0]) > (0.5 if slope == 0.0 else 0.35), track
+        after = t > 1.0
+        for key in ("pitch", "roll"):
+            peak = np.degrees(np.abs(np.asarray(r.trace[key])[after])).max()
+            assert peak < 3.0, (track, key, peak)
+
+
 @pytest.mark.slow  # compiles Digit's MJX episode (about 30 s quiet): .ci/run runs it
 def test_recovers_the_issues_pushes_in_both_backends(params):
     runner = Runner(ROBOT, params)
@@ -94,10 +124,11 @@ def test_digit_slopes_incline_lead_climbs_20_deg_and_changes_nothing_below_16_de
 
 def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
     """policies/digit_slopes.json on 10 steps of 4 cm x 30 cm, every body colliding with
-    the track's real pieces (held-out seed): two walks climb past the stairs' end (4 m)
-    and two walk down them. With the old reading of the plane under a sole across a riser
-    (the chord from the lower tread to the edge, `terrain.support_plane`) both fall on
-    the way up (before 3 m)."""
+    the track's real pieces (held-out seeds): four walks climb past the stairs' end (4 m)
+    and four walk down them. With the old reading of the plane under a sole across a
+    riser (the chord from the lower tread to the edge, `terrain.support_plane`) most of
+    the same walks up fall on the stairs (3 of the 4 since the tenth revision's faster
+    gait; both of 2 before it)."""
     from lmpc_jax import stats
     from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
 
@@ -108,7 +139,7 @@ def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
     def run(spec):
         track = terrain.parse_track(spec)
         return stats.run_episodes(
-            robot, pol.params, 2, 9001, 16.0, track=track, terrain_mode="geometry"
+            robot, pol.params, 4, 9001, 16.0, track=track, terrain_mode="geometry"
         )
 
     for spec in ("0:1,stairs:10:0.04:0.3,0:3", "0:1,stairs:10:-0.04:0.3,0:3"):
@@ -119,4 +150,5 @@ def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
         terrain, "tread_pitch", lambda bp, x, h=0.0: terrain.support_plane(bp, x, h)[2]
     )
     old = run("0:1,stairs:10:0.04:0.3,0:3")
-    assert old["fell"].all() and (old["distance_m"] < 3.0).all(), old["distance_m"]
+    fell = old["fell"] & (old["distance_m"] < 3.0)
+    assert fell.sum() >= 3, (old["fell"], old["distance_m"])

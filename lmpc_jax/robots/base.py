@@ -213,6 +213,12 @@ class RobotSpec:
     #: track) within this distance of the torso along x, ahead or behind, reads as
     #: sensor "stairs" = 1 (`terrain.risers_near`); 0: no stair detection (no such sensor)
     stair_window: float = 0.0
+    #: uneven-ground detection of the terrain perception: a slope or cross-slope change
+    #: of at least uneven_min_change (rad) at a point of the track within uneven_window
+    #: (m) of the torso along x reads as sensor "uneven" = 1 (`terrain.kinks_near`);
+    #: 0: no such sensor
+    uneven_window: float = 0.0
+    uneven_min_change: float = 0.0
     #: optional left-right mirror of the policy's spaces: (obs signs (n,), action
     #: permutation (m,), action signs (m,)). Mirroring the robot maps observation i to
     #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric

@@ -52,6 +52,10 @@ FOOT_HALF_LENGTH = 0.12  #: half-length of the box foot's sole (mjcf/digit.xml),
 TERRAIN_WINDOW = 0.15
 #: the terrain sensor's stair detection: a riser within this far of the torso along x (m)
 STAIR_WINDOW = 1.0
+#: the terrain sensor's uneven-ground detection: a slope or cross-slope change of at
+#: least UNEVEN_MIN_CHANGE (rad) within UNEVEN_WINDOW of the torso along x (m)
+UNEVEN_WINDOW = 1.0
+UNEVEN_MIN_CHANGE = math.radians(3.0)
 JOINTS_PER_LEG = 6  #: hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll
 ANKLES = np.array([4, 5, 10, 11])
 
@@ -61,7 +65,9 @@ def sensors(qpos, qvel, contact, terrain=None):
     the torso frame, as MuJoCo's free joint gives them), joint encoders (q (rad), qd
     (rad/s), (..., 12) each), contact switches (bool, (..., 2)) and the terrain reading
     (support plane under the torso and under each foot, rad; stairs: 1.0 where the
-    terrain sensor sees a stair edge within STAIR_WINDOW of the torso, else 0.0). Nothing
+    terrain sensor sees a stair edge within STAIR_WINDOW of the torso, else 0.0; uneven:
+    1.0 where it sees the slope or cross-slope change by UNEVEN_MIN_CHANGE or more within
+    UNEVEN_WINDOW, else 0.0). Nothing
     else: the base's position and linear velocity (qpos[0:3], qvel[0:3]) are not read."""
     xp = namespace(qpos, qvel)
     roll, pitch, yaw = quat_to_rpy(qpos[..., 3:7])
@@ -91,6 +97,7 @@ def sensors(qpos, qvel, contact, terrain=None):
         "foot_pitch": terrain["foot_pitch"],
         "foot_roll": terrain["foot_roll"],
         "stairs": terrain["stairs"] if "stairs" in terrain else xp.zeros_like(roll),
+        "uneven": terrain["uneven"] if "uneven" in terrain else xp.zeros_like(roll),
     }
 
 
@@ -256,6 +263,8 @@ DIGIT = RobotSpec(
     foot_half_length=FOOT_HALF_LENGTH,
     terrain_window=TERRAIN_WINDOW,
     stair_window=STAIR_WINDOW,
+    uneven_window=UNEVEN_WINDOW,
+    uneven_min_change=UNEVEN_MIN_CHANGE,
     # left <-> right: roll, yaw, their rates and the support roll change sign; the legs
     # swap, and each leg's steering and y-shift change sign
     mirror=(

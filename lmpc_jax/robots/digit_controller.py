@@ -83,6 +83,11 @@ class DigitController(Controller):
     #: = 1): each step down a riser turns its drop into forward speed, which the flat
     #: ground's placement does not brake. 0 = off
     stair_placement: float = 0.0
+    #: added to velocity_placement (s) where the terrain sensor sees uneven ground
+    #: (s["uneven"] = 1: a slope change near the torso, `terrain.kinks_near`): a longer
+    #: placement slows the walk over bumps, rough ground and slope junctions, which a
+    #: pace set for smooth ground trips on. 0 = off
+    uneven_placement: float = 0.0
     #: width (leg phase) of the ramps between the stance and swing settings
     ramp: float = 0.08
     #: share of the measured torso roll and pitch the ankle targets compensate (1: the feet
@@ -177,6 +182,7 @@ class DigitController(Controller):
             "incline_lead": (0.0, 0.5, "in [0, 0.5] m/rad"),
             "incline_from": (0.0, 0.61, "in [0, 0.61] rad (35 deg)"),
             "stair_placement": (0.0, 0.3, "in [0, 0.3] s"),
+            "uneven_placement": (0.0, 0.3, "in [0, 0.3] s"),
         }
         self.check_ranges(ranges)
 
@@ -405,6 +411,8 @@ class DigitController(Controller):
         placement = self.velocity_placement
         if self.stair_placement != 0.0:  # a constant: off, the walk is bit for bit without it
             placement = placement + self.stair_placement * s["stairs"][..., None]
+        if self.uneven_placement != 0.0:  # a constant: off, bit for bit without it
+            placement = placement + self.uneven_placement * s["uneven"][..., None]
         x = x + w_sw * placement * v[..., 0:1]
         y = y + w_sw * self.lateral_placement * v[..., 1:2]
         roll = f * s["roll"][..., None]

@@ -56,7 +56,10 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
     `terrain.support_plane`; the roll is the cross-slope of the segment under the torso
     and under each foot (`terrain.roll_at`, 0 on tracks without cross-slopes); for robots
     with stair detection (robot.stair_window > 0) also "stairs": 1.0 where a riser lies
-    within stair_window of the torso (`terrain.risers_near`), else 0.0."""
+    within stair_window of the torso (`terrain.risers_near`), else 0.0; for robots with
+    uneven-ground detection (robot.uneven_window > 0) "uneven": 1.0 where the slope or
+    cross-slope changes by uneven_min_change or more within uneven_window of the torso
+    (`terrain.kinks_near`), else 0.0."""
     xp = namespace(qpos, foot_pos)
     x = robot.torso_pose(qpos, qvel)["x"]
     pitch = terrain.support_plane(track_bp, x, robot.terrain_window)[2]
@@ -70,6 +73,10 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
     }
     if robot.stair_window > 0:  # stair detection: a riser within stair_window of the torso
         out["stairs"] = terrain.risers_near(track_bp, x, robot.stair_window)
+    if robot.uneven_window > 0:  # uneven ground: a kink of the track near the torso
+        out["uneven"] = terrain.kinks_near(
+            track_bp, x, robot.uneven_window, robot.uneven_min_change
+        )
     return out
 
 
