@@ -53,7 +53,7 @@ DOCS = {
     "foot_pitch": ("rad", "perceived plane pitch under each foot"),
     "foot_roll": ("rad", "perceived plane roll under each foot"),
     "stairs": ("1", "stair edge (riser) perceived within 1 m of the torso: 1, else 0"),
-    "uneven": ("1", "slope change (>= 3 deg) perceived within 0.5 m of the torso: 1, else 0"),
+    "uneven": ("1", "uneven ground (a slope change or cross-slope >= 3 deg) within 1 m: 1, else 0"),
     "phase": ("1", "gait phase clock in [0, 1) (leg 0; leg i at phase + i / n_legs)"),
     "support_pitch": ("rad", "support-plane pitch estimate, uphill > 0"),
     "support_roll": ("rad", "support-plane roll estimate"),
