@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import re
 import socket
+import time
 
 import numpy as np
+
+from lmpc_jax.safeio import EnvironmentUnavailableError
 
 ENV_COORDINATOR = "LMPC_COORDINATOR"
 ENV_NUM_PROCESSES = "LMPC_NUM_PROCESSES"
@@ -35,6 +39,16 @@ ENV_PROCESS_ID = "LMPC_PROCESS_ID"
 #: evenly by the training processes on its host)
 ENV_THREADS = "LMPC_THREADS"
 _MESSAGE_BYTES = 1024
+#: how long (s) a process waits for its cluster to come up (`lmpc train
+#: --distributed-timeout`): process 0's coordinator for the others, every process for the
+#: rest to join; JAX's own default initialization_timeout
+DEFAULT_TIMEOUT_S = 300
+#: how often (s) a process looks for a coordinator that is not up yet
+_POLL_S = 0.25
+
+
+class ClusterTimeoutError(EnvironmentUnavailableError):
+    """The cluster did not come up in time (no coordinator, a process missing): exit 3."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,20 +117,94 @@ def _threads(environ, per_host: int) -> int:
     return max(1, cores // per_host)
 
 
-def initialize(environ=None) -> Cluster:
+def _reachable(address: str, seconds: float) -> bool:
+    """Whether something accepts TCP connections at host:port within `seconds`."""
+    host, port = address.rsplit(":", 1)
+    try:
+        with socket.create_connection((host, int(port)), timeout=max(seconds, 0.01)):
+            return True
+    except OSError:  # refused, unreachable, unknown host (not yet in DNS), timed out
+        return False
+
+
+# the clock and the pause of `wait_for_coordinator` (tests replace them)
+_clock, _sleep = time.monotonic, time.sleep
+
+
+def wait_for_coordinator(address: str, timeout_s: float) -> float:
+    """Wait until the coordinator at host:port accepts connections; the seconds left of
+    `timeout_s`. Raises ClusterTimeoutError (one line) when it does not within them."""
+    deadline = _clock() + timeout_s
+    while True:
+        left = deadline - _clock()
+        if left <= 0:
+            raise ClusterTimeoutError(timeout_message(address, timeout_s))
+        if _reachable(address, min(left, 2.0)):
+            return deadline - _clock()
+        _sleep(max(0.0, min(_POLL_S, deadline - _clock())))
+
+
+def timeout_message(address: str | None, timeout_s: float, others: int | None = None) -> str:
+    """The one line of a cluster that did not come up within `timeout_s`: no coordinator at
+    `address` (a process other than 0), or `others` processes that did not join process 0's
+    (None: a worker; address None: the cluster JAX detected)."""
+    wait = f"{timeout_s:g} s (--distributed-timeout)"
+    if address is None:
+        return f"--distributed: the cluster JAX detected did not come up within {wait}"
+    if others is not None:
+        return (
+            f"--distributed: the other {others} process(es) did not join the coordinator at "
+            f"{address} within {wait}; start them with {ENV_COORDINATOR}={address}"
+        )
+    return (
+        f"--distributed: no coordinator at {address} within {wait}; start process 0 "
+        f"there, or set {ENV_COORDINATOR} to its host:port"
+    )
+
+
+def _timed_out(e: BaseException) -> bool:
+    """Whether jax.distributed.initialize's error says its wait ran out (the
+    DEADLINE_EXCEEDED of XLA's coordination service)."""
+    text = str(e).lower()
+    return "deadline_exceeded" in text or "deadline exceeded" in text or "timed out" in text
+
+
+def initialize(environ=None, timeout_s: float = DEFAULT_TIMEOUT_S, log=print) -> Cluster:
     """Join the cluster (`jax.distributed.initialize`) and return this process's place.
 
-    Raises ValueError (one line) on bad LMPC_* variables or when no cluster is found."""
+    Says in one line (`log`) what it waits for and for how long (`timeout_s`, JAX's
+    initialization_timeout). A process other than 0 first waits for its coordinator to
+    accept connections (`wait_for_coordinator`): JAX 0.10 ends a process whose wait runs
+    out with an abort and a C++ stack trace, not an exception (older versions raise
+    DEADLINE_EXCEEDED, turned into the same one line here), so a missing coordinator is
+    found before JAX waits. Raises ValueError (one line) on bad LMPC_* variables or when
+    no cluster is found, ClusterTimeoutError (one line, exit 3) when the cluster does not
+    come up in `timeout_s`."""
     import jax
 
     env = os.environ if environ is None else environ
     kwargs = cluster_from_env(env)
+    address = None if kwargs is None else kwargs["coordinator_address"]
+    is_main = kwargs is not None and kwargs["process_id"] == 0
+    if kwargs is None:
+        log(f"joining the cluster JAX detects (up to {timeout_s:g} s for it to come up)")
+    elif is_main:
+        others = kwargs["num_processes"] - 1
+        log(
+            f"coordinating at {address}: waiting for {others} other process(es) "
+            f"(up to {timeout_s:g} s)"
+        )
+    else:
+        log(f"waiting for the coordinator at {address} (up to {timeout_s:g} s)")
+    left = timeout_s
+    if kwargs is not None and not is_main:
+        left = wait_for_coordinator(address, timeout_s)
     try:
-        if kwargs is None:
-            jax.distributed.initialize()
-        else:
-            jax.distributed.initialize(**kwargs)
+        jax.distributed.initialize(**(kwargs or {}), initialization_timeout=max(1, math.ceil(left)))
     except (ValueError, RuntimeError) as e:
+        if _timed_out(e):
+            others = kwargs["num_processes"] - 1 if is_main else None
+            raise ClusterTimeoutError(timeout_message(address, timeout_s, others)) from None
         first = " ".join(str(e).split())[:200]
         raise ValueError(
             f"--distributed: could not join a cluster ({first}); set {ENV_COORDINATOR}, "

@@ -5,6 +5,7 @@
     atomic_write(path, text)        # tmp file in the same folder + os.replace; no tmp left
     check_writable_file(path, "--export")  # before a long job: the path can be written
     check_output_file(path, "--out", (".png",), "curves.png")  # a file the user named
+    check_output_path(path, "--export", "my_policy.json")  # its missing folders made later
     with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
     with writing("--out", path): ...  # OSErrors as one line naming the option and the path
 
@@ -282,26 +283,64 @@ def check_writable_file(path, what: str) -> None:
     check_writable_folder(os.path.dirname(os.path.abspath(path)), f"{what}'s folder of")
 
 
-def check_output_file(path, what: str, suffixes=(), example: str | None = None) -> str:
-    """Raise ValueError (one line naming `what`, the path and what is allowed) unless
-    `path` names a file that can be written in a folder that exists: not empty, not
-    ending in a path separator, not a folder, with one of `suffixes` (lower case, e.g.
-    (".png",); () for any), not a device or pipe. `example`: a file name suggested for a
-    folder. Creates nothing; returns `path`."""
+def check_output_path(
+    path,
+    what: str,
+    example: str,
+    *,
+    give: str = "a file path",
+    empty_example: str | None = None,
+    note: str = "",
+) -> str:
+    """Raise ValueError (one line naming `what`, the path and what to give instead) unless
+    `path` can name an output whose missing parent folders are made later, when it is
+    written: not empty, not ending in a path separator, not a folder, and the first of its
+    parent folders that exists is a folder, not a file. `example`: the name suggested in a
+    folder given instead ("curves.png", "my_run"); `empty_example`: the suggestion for an
+    empty path (default `example`); `give`: what to give ("a file path", "a path prefix");
+    `note`: appended to the two folder messages. Creates nothing; returns `path`."""
     path = os.fspath(path)
-    name = example or "out" + (suffixes[0] if suffixes else "")
     if not path.strip():
-        raise ValueError(f"{what} is empty; give a file path (e.g. {name})")
+        raise ValueError(f"{what} is empty; give {give} (e.g. {empty_example or example})")
     seps = tuple(s for s in (os.sep, os.altsep) if s)
     if path.endswith(seps):
         raise ValueError(
-            f"{what} {path!r} ends with {path[-1]!r}: give a file path, not a folder "
-            f"(e.g. {os.path.join(path, name)})"
+            f"{what} {path!r} ends with {path[-1]!r}: that is a folder; give {give} in it "
+            f"(e.g. {os.path.join(path, example)}){note}"
         )
     if os.path.isdir(path):
         raise ValueError(
-            f"{what} {path!r} is a folder; give a file path (e.g. {os.path.join(path, name)})"
+            f"{what} {path!r} is a folder; give {give} in it "
+            f"(e.g. {os.path.join(path, example)}){note}"
         )
+    parent = first_existing_parent(path)
+    if not os.path.isdir(parent):
+        raise ValueError(f"{what} {path!r}: {parent!r} is a file, not a folder")
+    return path
+
+
+def first_existing_parent(path) -> str:
+    """The nearest parent folder of `path` that exists (or anything there: a file), as the
+    path spells it ("." for a bare name)."""
+    probe = os.path.dirname(os.fspath(path)) or os.curdir
+    while not os.path.exists(probe):
+        up = os.path.dirname(probe) or os.curdir
+        if up == probe:
+            break
+        probe = up
+    return probe
+
+
+def check_output_file(path, what: str, suffixes=(), example: str | None = None) -> str:
+    """Raise ValueError (one line naming `what`, the path and what is allowed) unless
+    `path` names a file that can be written in a folder that exists: the checks of
+    `check_output_path` (not empty, not ending in a path separator, not a folder, not
+    under a file), with one of `suffixes` (lower case, e.g. (".png",); () for any), its
+    folder there, not a device or pipe. `example`: a file name suggested for a folder.
+    Creates nothing; returns `path`."""
+    path = os.fspath(path)
+    name = example or "out" + (suffixes[0] if suffixes else "")
+    check_output_path(path, what, name)
     ext = os.path.splitext(path)[1].lower()
     if suffixes and ext not in suffixes:
         raise ValueError(

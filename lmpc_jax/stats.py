@@ -58,6 +58,9 @@ MJX_CHUNK = 4096
 RUN_UP_M = 1.0
 COVER_SPEED_MPS = 2.0
 COVER_MARGIN_M = 5.0
+#: the smallest rise=M of a random-track spec (m): its stairs rise M/2..M, never less than
+#: terrain.MIN_RISE_M
+MIN_RISE_MAX_M = 2 * terrain.MIN_RISE_M
 #: the random streams of an episode: default_rng([seed, i, stream])
 STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
 
@@ -66,8 +69,9 @@ _SPEC_HELP = (
     f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, {terrain.MIN_SEGMENT_M:g} <= min <= max; keys: "
     "stairs=P, rough=P "
     "(shares of stairs / rough segments, P >= 0, sum <= 1), roll=DEG (cross-slopes of slope "
-    f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rise up to M <= "
-    f"{terrain.MAX_RISE_M:g}), run=M (tread), steps=N (1..{terrain.MAX_STEPS}), amp=M "
+    f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rises of M/2..M, "
+    f"{MIN_RISE_MAX_M:g} <= M <= {terrain.MAX_RISE_M:g}), run=M (tread), "
+    f"steps=N (1..{terrain.MAX_STEPS}), amp=M "
     f"(rough amplitude <= {terrain.MAX_ROUGH_M:g})"
 )
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -133,7 +137,7 @@ class RandomTracks:
             and self.rough_share >= 0.0
             and self.stairs_share + self.rough_share <= 1.0
             and 0.0 <= self.roll_max_deg <= terrain.MAX_ROLL_DEG
-            and 0.0 < self.rise_max_m <= terrain.MAX_RISE_M
+            and MIN_RISE_MAX_M <= self.rise_max_m <= terrain.MAX_RISE_M
             and terrain.MIN_RUN_M <= self.run_m <= terrain.MAX_RUN_M
             and float(self.steps_max).is_integer()
             and 1 <= self.steps_max <= terrain.MAX_STEPS

@@ -45,6 +45,9 @@ ROUGH_FACET_M = 0.25
 #: in code may have shorter pieces (random tracks' last segment is cut to the length limit;
 #: breakpoints are padded with zero-length segments)
 MIN_SEGMENT_M = 0.01
+#: smallest stair rise (m, |rise|); a lower step is no step for these robots, and a
+#: riser of a nanometre is a rounding error, not terrain
+MIN_RISE_M = 0.001
 #: how far before a track's beginning (m) the robot may start (--start-x)
 MAX_START_BEFORE_M = 20.0
 #: largest total length of a track's segments (m).
@@ -158,10 +161,10 @@ def validate_segments(segments, rolls=()) -> None:
             raise TrackSpecError(
                 f"segment {i}: length {seg[1]!r} m is not allowed; use a finite length > 0"
             )
-        if riser and L > MAX_RISE_M:
+        if riser and not MIN_RISE_M <= L <= MAX_RISE_M:
             raise TrackSpecError(
-                f"segment {i}: a riser of {L!r} m is not allowed; rises are at most "
-                f"{MAX_RISE_M:g} m"
+                f"segment {i}: a riser of {L!r} m is not allowed; rises are "
+                f"{MIN_RISE_M:g}..{MAX_RISE_M:g} m"
             )
         if rolls:
             r = float(rolls[i])
@@ -198,10 +201,10 @@ def stairs_segments(n: int, rise: float, run: float, where: str = "stairs"):
     """n steps of a riser of `rise` (m, negative: down) and a flat tread of `run` (m)."""
     if not 1 <= n <= MAX_STEPS:
         raise TrackSpecError(f"{where}: {n!r} steps is not allowed; use 1..{MAX_STEPS}")
-    if not (math.isfinite(rise) and 0.0 < abs(rise) <= MAX_RISE_M):
+    if not (math.isfinite(rise) and MIN_RISE_M <= abs(rise) <= MAX_RISE_M):
         raise TrackSpecError(
-            f"{where}: rise {rise!r} m is not allowed; use 0 < |rise| <= {MAX_RISE_M:g} m "
-            "(negative: down)"
+            f"{where}: rise {rise!r} m is not allowed; use {MIN_RISE_M:g} <= |rise| <= "
+            f"{MAX_RISE_M:g} m (negative: down)"
         )
     if not (math.isfinite(run) and MIN_RUN_M <= run <= MAX_RUN_M):
         raise TrackSpecError(

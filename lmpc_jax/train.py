@@ -19,6 +19,7 @@ import numpy as np
 from lmpc_jax import curriculum
 from lmpc_jax.ars import ARSConfig
 from lmpc_jax.curriculum import CurriculumConfig
+from lmpc_jax.distributed import DEFAULT_TIMEOUT_S
 from lmpc_jax.episode import resolve_backend
 from lmpc_jax.iteration import (  # noqa: F401  (re-exported: the training's parts)
     make_iteration,
@@ -34,6 +35,8 @@ from lmpc_jax.world.sample import WorldConfig
 MAX_ITERATIONS = 10**7
 #: most seed rollouts of the observation statistics (--warmup-rollouts: one batch)
 MAX_WARMUP_ROLLOUTS = 100_000
+#: longest wait for a --distributed cluster to come up (s, --distributed-timeout): a day
+MAX_DISTRIBUTED_TIMEOUT_S = 86_400
 
 
 def _check_int(name: str, v, lo: int, hi: int) -> None:
@@ -98,6 +101,11 @@ class TrainConfig:
     LMPC_NUM_PROCESSES, LMPC_PROCESS_ID or as JAX detects it (SLURM, ...); each process
     rolls out its share of the directions x tracks, the sums are gathered, process 0
     writes the run folder (docs/scaling.md)"""
+    distributed_timeout: int = DEFAULT_TIMEOUT_S
+    """with --distributed: seconds a process waits for the cluster to come up (the
+    coordinator, process 0, for the others; every process for the rest to join) before it
+    stops with one line, exit 3 (jax.distributed.initialize's initialization_timeout;
+    1..86400)"""
     tensorboard: bool = False
     """also log metrics to TensorBoard (needs tensorboardX)"""
 
@@ -136,6 +144,7 @@ class TrainConfig:
         if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= 10000:
             raise ValueError(f"validation_episodes={v!r} must be an integer in [0, 10000]")
         _check_int("warmup_rollouts", self.warmup_rollouts, 1, MAX_WARMUP_ROLLOUTS)
+        _check_int("distributed_timeout", self.distributed_timeout, 1, MAX_DISTRIBUTED_TIMEOUT_S)
         from lmpc_jax._mjx import IMPLS
 
         if self.mjx_impl not in IMPLS:
@@ -233,25 +242,17 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
 
 def check_export(export) -> str:
     """The .json path --export writes (`_json_path`), or ValueError (one line): an empty
-    path, one ending in a path separator, or a folder is refused before training (its
-    missing parent folders are made at the end, as `policy_file.save_policy` does)."""
+    path, one ending in a path separator, a folder (given or with .json added) or one under
+    a file is refused before training (`safeio.check_output_path`: its missing parent
+    folders are made at the end, as `policy_file.save_policy` does)."""
     from lmpc_jax import safeio
 
     raw = str(export)
-    seps = tuple(s for s in (os.sep, os.altsep) if s)
-    if not raw.strip():
-        raise ValueError("--export is empty; give a file path (e.g. policies/my_policy.json)")
-    if raw.endswith(seps) or os.path.isdir(raw) or os.path.isdir(_json_path(raw)):
-        raise ValueError(
-            f"--export {raw!r} is a folder; give a file path "
-            f"(e.g. {os.path.join(raw, 'my_policy.json')})"
-        )
+    hint = {"example": "my_policy.json", "empty_example": "policies/my_policy.json"}
+    safeio.check_output_path(raw, "--export", **hint)
     path = _json_path(raw)
-    parent = os.path.dirname(os.path.abspath(path))
-    while not os.path.exists(parent):  # the folders to be made must be makeable
-        parent = os.path.dirname(parent)
-    if not os.path.isdir(parent):
-        raise ValueError(f"--export {raw!r}: {parent!r} is a file, not a folder")
+    if path != raw:  # 'x' where x.json is a folder
+        safeio.check_output_path(path, "--export", **hint)
     if os.path.isdir(os.path.dirname(path) or "."):
         safeio.check_writable_file(path, "--export")
     return path
@@ -294,7 +295,7 @@ def train(cfg: TrainConfig, log=print):
 
         from lmpc_jax import distributed
 
-        cluster = distributed.initialize()
+        cluster = distributed.initialize(timeout_s=cfg.distributed_timeout, log=log)
         log(
             f"process {cluster.index} of {cluster.count}, {jax.device_count()} devices in "
             f"all" + (f", {cluster.threads} MuJoCo thread(s)" if cluster.count > 1 else "")

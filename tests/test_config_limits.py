@@ -3,10 +3,11 @@ bound, and bad input is one line naming the option, the value as typed and what 
 (the configs raise ValueError; the CLI exits 2 with one stderr line and writes nothing)."""
 
 import dataclasses
+import os
 
 import pytest
 
-from lmpc_jax import ars, cli, clikit, terrain, train
+from lmpc_jax import ars, cli, clikit, safeio, terrain, train
 from lmpc_jax.ars import ARSConfig
 from lmpc_jax.experiments.slope_sweep import SlopeSweepConfig
 from lmpc_jax.tracks import TrackConfig
@@ -346,6 +347,87 @@ def test_export_paths_are_checked_before_training(tmp_path):
     assert not (tmp_path / "new").exists()
 
 
+# ---------------------------------------------------------------------------------------
+# one check of an output path whose missing folders are made later (safeio.check_output_path)
+# ---------------------------------------------------------------------------------------
+
+PREFIX_NOTE = ": the results are PREFIX.json, .md and .png"
+SHARED_REFUSALS = [  # path, then the message of --export, an experiment's --out, plot's --out
+    (
+        "",
+        "--export is empty; give a file path (e.g. policies/my_policy.json)",
+        "--out is empty; give a path prefix (e.g. results/my_run)",
+        "--out is empty; give a file path (e.g. curves.png)",
+    ),
+    (
+        "adir/",
+        "--export 'adir/' ends with '/': that is a folder; give a file path in it "
+        "(e.g. adir/my_policy.json)",
+        "--out 'adir/' ends with '/': that is a folder; give a path prefix in it "
+        "(e.g. adir/my_run)" + PREFIX_NOTE,
+        "--out 'adir/' ends with '/': that is a folder; give a file path in it "
+        "(e.g. adir/curves.png)",
+    ),
+    (
+        "adir",
+        "--export 'adir' is a folder; give a file path in it (e.g. adir/my_policy.json)",
+        "--out 'adir' is a folder; give a path prefix in it (e.g. adir/my_run)" + PREFIX_NOTE,
+        "--out 'adir' is a folder; give a file path in it (e.g. adir/curves.png)",
+    ),
+    (
+        "afile/deeper/x.png",
+        "--export 'afile/deeper/x.png': 'afile' is a file, not a folder",
+        "--out 'afile/deeper/x.png': 'afile' is a file, not a folder",
+        "--out 'afile/deeper/x.png': 'afile' is a file, not a folder",
+    ),
+]
+
+
+@pytest.mark.parametrize("path, export_says, prefix_says, file_says", SHARED_REFUSALS)
+def test_export_prefix_and_file_outputs_share_one_check(
+    tmp_path, monkeypatch, path, export_says, prefix_says, file_says
+):
+    """train's --export, an experiment's --out prefix and plot's --out file are refused by
+    the same checks (`safeio.check_output_path`), each with its own hint, creating nothing."""
+    from lmpc_jax.experiments._common import check_results_prefix
+    from lmpc_jax.plots import check_out
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("")
+    for check, says in (
+        (train.check_export, export_says),
+        (check_results_prefix, prefix_says),
+        (lambda p: check_out(p, "--out"), file_says),
+        (lambda p: safeio.check_output_path(p, "--out", "curves.png"), file_says),
+    ):
+        with pytest.raises(ValueError) as e:
+            check(path)
+        assert str(e.value) == says
+    assert sorted(os.listdir(tmp_path)) == ["adir", "afile"]  # nothing made
+
+
+def test_output_paths_whose_folders_are_made_later_are_accepted(tmp_path, monkeypatch):
+    from lmpc_jax.experiments._common import check_results_prefix
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x.json").mkdir()  # 'x' becomes x.json: a folder, refused
+    with pytest.raises(ValueError, match=r"^--export 'x.json' is a folder; give a file path"):
+        train.check_export("x")
+    assert safeio.check_output_path("new/deeper/out", "--out", "o") == "new/deeper/out"
+    assert train.check_export("new/deeper/p") == "new/deeper/p.json"
+    check_results_prefix("new/deeper/run")
+    assert os.listdir(tmp_path) == ["x.json"]
+
+
+def test_experiment_prefix_under_a_file_is_one_line_exit_2(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("")
+    err = _lmpc(capsys, "experiment", "push_recovery", "--out", "afile/run")
+    assert err.endswith(": error: --out 'afile/run': 'afile' is a file, not a folder"), err
+    assert "Traceback" not in err and os.listdir(tmp_path) == ["afile"]
+
+
 def test_random_track_segments_are_at_least_the_minimum_length():
     from lmpc_jax.stats import RandomTrackSpecError, parse_random_tracks
 
@@ -380,3 +462,65 @@ def test_experiment_result_prefixes_are_checked_before_any_walk(tmp_path):
     check_results_prefix(None)
     check_results_prefix(str(tmp_path / "new" / "run"))  # its folders are made when saving
     assert not (tmp_path / "new").exists()
+
+
+def test_experiment_grids_are_capped_before_any_walk(capsys):
+    """The push sweep (directions x durations x phases x forces) and the robustness run
+    (conditions x policies x episodes) may imply at most MAX_GRID_WALKS walks: a bigger
+    grid is one line giving the total, the cap and the options, before anything walks."""
+    from lmpc_jax.experiments import _common, _push_sweep
+    from lmpc_jax.experiments.push_recovery import PushRecoveryConfig, sweep
+    from lmpc_jax.experiments.robustness import RobustnessConfig
+    from lmpc_jax.robots import get_robot
+
+    assert _common.MAX_GRID_WALKS == 200_000
+    forces = tuple(float(f) for f in range(1, 3126))  # 2 x 4 x 8 x 3125 + 1 = 200001
+    grid = {"directions": ("+x", "-x"), "durations": (0.1, 0.2, 0.3, 0.4), "phases": 8}
+    big = PushRecoveryConfig(robot="rabbit", forces=forces, **grid)
+    with pytest.raises(ValueError) as e:
+        big.validate()
+    assert str(e.value) == (
+        "the push sweep runs up to 1 + 2 directions x 4 durations x 8 phases x 3125 forces "
+        "= 200001 walks; at most 200000 are allowed (fewer --directions, --durations, "
+        "--phases or --forces)"
+    )
+    robot = get_robot("rabbit")
+    walks = []
+    with pytest.raises(ValueError, match="= 200001 walks; at most 200000"):
+        sweep(robot, None, big, simulate=lambda *a: walks.append(a), log=lambda m: None)
+    assert walks == []  # not even the unpushed walk
+    ok = dataclasses.replace(big, forces=forces[:-1])  # 2 x 4 x 8 x 3124 + 1 = 199937
+    assert _push_sweep.check_sweep_size(robot, ok) == 199_937
+    ok.validate()
+    dataclasses.replace(big, sweep=False).validate()  # no sweep: no walks to count
+    PushRecoveryConfig().validate()  # the robots' own grids are far below the cap
+
+    # nominal + latency 0.01, 0.02, 0.03 + presets moderate, hard: 6 conditions x 1 policy
+    grid = {"factors": ("latency_s",), "grid": ("latency_s=0,0.01,0.02,0.03",)}
+    cfg = RobustnessConfig(robot="rabbit", policies=("seed",), episodes=40_000, **grid)
+    with pytest.raises(ValueError) as e:
+        cfg.validate()
+    assert str(e.value) == (
+        "the robustness run walks 6 conditions x 1 policy x 40000 episodes = 240000 "
+        "episodes; at most 200000 are allowed (fewer --episodes, --policies, --factors, "
+        "--grid values or --presets)"
+    )
+    dataclasses.replace(cfg, episodes=33_333).validate()  # 199998: allowed
+    RobustnessConfig().validate()  # the default plan: far below the cap
+
+    # on the command line: exit 2, that one line, no traceback
+    argv = ["--directions", "+x", "-x", "--durations", "0.1", "0.2", "0.3", "0.4"]
+    argv += ["--phases", "8", "--forces", *map(str, forces)]
+    err = _lmpc(capsys, "experiment", "push_recovery", *argv)
+    assert err.endswith(": error: " + str(_refusal(big.validate))), err
+    argv = ["--factors", "latency_s", "--grid", "latency_s=0,0.01,0.02,0.03"]
+    argv += ["--policies", "seed", "--episodes", "40000", "--dry-run"]
+    err = _lmpc(capsys, "experiment", "robustness", *argv)
+    assert err.endswith(": error: " + str(_refusal(cfg.validate))), err
+    assert "Traceback" not in err
+
+
+def _refusal(validate) -> ValueError:
+    with pytest.raises(ValueError) as e:
+        validate()
+    return e.value

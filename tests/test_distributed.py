@@ -11,6 +11,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -258,3 +259,102 @@ def test_mjx_impl_choice():
             _mjx.resolve_impl("warp")
     with pytest.raises(ValueError, match="--mjx-impl 'fast' is unknown; choose one of: auto"):
         TrainConfig(mjx_impl="fast").validate()
+
+
+def _cluster_env(port: int, index: int) -> dict:
+    return {
+        "LMPC_COORDINATOR": f"localhost:{port}",
+        "LMPC_NUM_PROCESSES": "2",
+        "LMPC_PROCESS_ID": str(index),
+    }
+
+
+def _no_jax_initialize(monkeypatch, error=None) -> list:
+    """jax.distributed.initialize replaced: records its arguments, raises `error`."""
+    import jax
+
+    calls = []
+
+    def fake(**kwargs):
+        calls.append(kwargs)
+        if error is not None:
+            raise error
+
+    monkeypatch.setattr(jax.distributed, "initialize", fake)
+    return calls
+
+
+def test_a_worker_without_its_coordinator_stops_after_the_timeout(monkeypatch):
+    """A process other than 0 says what it waits for, then stops in one line (exit 3)
+    when nothing listens at LMPC_COORDINATOR within the timeout; JAX is never asked (it
+    would abort the process with a C++ trace)."""
+    from lmpc_jax import safeio
+
+    calls = _no_jax_initialize(monkeypatch)
+    port, said = _free_port(), []
+    t0 = time.monotonic()
+    with pytest.raises(distributed.ClusterTimeoutError) as e:
+        distributed.initialize(_cluster_env(port, 1), timeout_s=0.3, log=said.append)
+    assert 0.3 <= time.monotonic() - t0 < 1.5
+    assert said == [f"waiting for the coordinator at localhost:{port} (up to 0.3 s)"]
+    assert str(e.value) == (
+        f"--distributed: no coordinator at localhost:{port} within 0.3 s "
+        "(--distributed-timeout); start process 0 there, or set LMPC_COORDINATOR to its "
+        "host:port"
+    )
+    assert safeio.exit_code(e.value) == safeio.EXIT_ENVIRONMENT == 3 and calls == []
+
+
+def test_a_worker_joins_once_its_coordinator_listens(monkeypatch):
+    calls = _no_jax_initialize(monkeypatch)
+    with socket.socket() as server:
+        server.bind(("localhost", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        cluster = distributed.initialize(_cluster_env(port, 1), timeout_s=30, log=lambda m: None)
+    assert cluster.count == 1  # (the fake joined nothing)
+    (kw,) = calls
+    assert kw["coordinator_address"] == f"localhost:{port}" and kw["process_id"] == 1
+    assert 1 <= kw["initialization_timeout"] <= 30  # what is left of the 30 s
+
+
+def test_cluster_timeouts_are_one_line_exit_3_on_the_command_line(tmp_path, monkeypatch, capsys):
+    """`lmpc train --distributed --distributed-timeout N`: process 0 whose partners never
+    join (JAX's DEADLINE_EXCEEDED) and a worker without a coordinator (a fake clock: no
+    real wait) each end with one line on stderr, exit 3, no run folder."""
+    import jax
+
+    from lmpc_jax import cli
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["train", "rabbit", "--backend", "mujoco", "--distributed", *ARGS]
+    argv += ["--distributed-timeout", "7"]
+    port = _free_port()
+    jax_says = "DEADLINE_EXCEEDED: Deadline Exceeded\n\nRPC: /xla.coordination.Coordination"
+    calls = _no_jax_initialize(monkeypatch, jax.errors.JaxRuntimeError(jax_says))
+    for k, v in _cluster_env(port, 0).items():
+        monkeypatch.setenv(k, v)
+    assert cli.main(argv) == 3
+    out, err = capsys.readouterr()
+    assert out == f"coordinating at localhost:{port}: waiting for 1 other process(es) (up to 7 s)\n"
+    assert err == (
+        f"lmpc train: error: --distributed: the other 1 process(es) did not join the "
+        f"coordinator at localhost:{port} within 7 s (--distributed-timeout); start them "
+        f"with LMPC_COORDINATOR=localhost:{port}\n"
+    )
+    assert calls[0]["initialization_timeout"] == 7
+
+    now = [0.0]
+    monkeypatch.setattr(distributed, "_clock", lambda: now[0])
+    monkeypatch.setattr(distributed, "_sleep", lambda s: now.__setitem__(0, now[0] + s))
+    monkeypatch.setenv("LMPC_PROCESS_ID", "1")
+    assert cli.main(argv) == 3
+    out, err = capsys.readouterr()
+    assert out == f"waiting for the coordinator at localhost:{port} (up to 7 s)\n"
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"lmpc train: error: --distributed: no coordinator at localhost:{port}")
+    assert len(calls) == 1 and os.listdir(tmp_path) == []
+    assert cli.main([*argv[:-1], "0"]) == 2  # 1..86400 s
+    assert "distributed_timeout=0 is not allowed; use an integer in [1, 86400]" in (
+        capsys.readouterr().err
+    )

@@ -235,3 +235,55 @@ def test_training_pool_samples_keep_the_roll():
         set(out) == {"x", "z", "slope", "roll"}
         and out["roll"].shape == (4,) + pool["roll"].shape[1:]
     )
+
+
+def test_stair_rises_below_a_millimetre_are_refused_in_one_line(capsys):
+    """A rise of 1e-9 m is no step: parse_track, stairs_segments and a Track's own
+    segments refuse |rise| < terrain.MIN_RISE_M; exactly MIN_RISE_M (up or down) is a step."""
+    from lmpc_jax import cli
+
+    with pytest.raises(terrain.TrackSpecError) as e:
+        terrain.parse_track("0:1,stairs:3:1e-9:0.3")
+    assert str(e.value) == (
+        "track segment 1 'stairs:3:1e-9:0.3': rise 1e-09 m is not allowed; use "
+        "0.001 <= |rise| <= 0.3 m (negative: down)"
+    )
+    with pytest.raises(terrain.TrackSpecError, match=r"^stairs: rise -0\.0009 m is not allowed"):
+        terrain.stairs_segments(2, -0.0009, 0.3)
+    with pytest.raises(terrain.TrackSpecError) as e:
+        terrain.Track(((0.0, 1.0), (90.0, 1e-9), (0.0, 1.0)))
+    assert str(e.value) == "segment 1: a riser of 1e-09 m is not allowed; rises are 0.001..0.3 m"
+    for rise in (terrain.MIN_RISE_M, -terrain.MIN_RISE_M):
+        t = terrain.parse_track(f"0:1,stairs:2:{rise!r}:0.3")
+        assert t.segments[1] == (math.copysign(90.0, rise), terrain.MIN_RISE_M)
+        assert terrain.parse_track(terrain.Track(t.segments).spec()) == terrain.Track(t.segments)
+    argv = ["evaluate", "policies/rabbit_nominal.json", "--track", "0:1,stairs:3:1e-9:0.3"]
+    assert cli.main([*argv, "--seconds", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("lmpc evaluate: error: track segment 1 'stairs:3:1e-9:0.3': rise 1e-09")
+
+
+def test_random_tracks_never_draw_a_rise_below_the_minimum():
+    """Random stairs rise M/2..M (rise=M): M below 2 x MIN_RISE_M is refused, in a spec
+    and in a training config, and the smallest M allowed draws rises of at least MIN_RISE_M."""
+    from lmpc_jax import stats, tracks
+
+    assert stats.MIN_RISE_MAX_M == 2 * terrain.MIN_RISE_M
+    for spec in ("random:10:1:2:stairs=1:rise=1e-9", "random:10:1:2:stairs=1:rise=0.0019"):
+        with pytest.raises(stats.RandomTrackSpecError) as e:
+            stats.parse_random_tracks(spec)
+        assert str(e.value).startswith(f"--tracks {spec!r}: expected random:")
+        assert "rise=M (stair rises of M/2..M, 0.002 <= M <= 0.3)" in str(e.value)
+        with pytest.raises(stats.RandomTrackSpecError, match="0.002 <= M <= 0.3"):
+            tracks.TrackConfig(random_tracks=spec)
+    with pytest.raises(stats.RandomTrackSpecError, match="0.002 <= M <= 0.3"):
+        stats.RandomTracks(10.0, 1.0, 2.0, stairs_share=1.0, rise_max_m=1e-9)
+    rt = stats.parse_random_tracks("random:10:0.5:1:stairs=1:rise=0.002:steps=3")
+    rises = [
+        L
+        for i in range(20)
+        for s, L in rt.sample(np.random.default_rng([1, i, 1]), 5.0).segments
+        if abs(s) == 90.0
+    ]
+    assert rises and min(rises) >= terrain.MIN_RISE_M and max(rises) <= 0.002

@@ -5,28 +5,47 @@ from __future__ import annotations
 import json
 import os
 
+#: most walks (episodes) the grid of an experiment may imply: the push sweep's directions x
+#: durations x phases x forces, the robustness run's conditions x policies x episodes
+#: (checked before any walk: a mistyped grid would otherwise run for months)
+MAX_GRID_WALKS = 200_000
+
+
+def counted(n: int, plural: str) -> str:
+    """'1 direction', '4 directions' (`plural` ends in 's'; 'policies' -> 'policy')."""
+    if n != 1:
+        return f"{n} {plural}"
+    return f"1 {plural[:-3] + 'y' if plural.endswith('ies') else plural[:-1]}"
+
+
+def check_grid_walks(total: int, how: str, options: str, unit: str = "walks") -> None:
+    """ValueError (one line) if `total` walks exceed MAX_GRID_WALKS: `how` says what
+    multiplies up to it ("2 directions x 4 durations x ..."), `options` the options that
+    set those counts."""
+    if total > MAX_GRID_WALKS:
+        raise ValueError(
+            f"{how} = {total} {unit}; at most {MAX_GRID_WALKS} are allowed (fewer {options})"
+        )
+
 
 def check_results_prefix(out, what: str = "--out") -> None:
     """ValueError (one line) unless `out` (None: the experiment's default) can prefix an
     experiment's result files (OUT.json, OUT.md, OUT.png): not empty, not a folder or a
-    path ending in a separator, not under a file. Checked before any walk, so a long run
-    is not lost at its end; creates nothing."""
+    path ending in a separator, not under a file (`safeio.check_output_path`: its missing
+    folders are made when it saves). Checked before any walk, so a long run is not lost at
+    its end; creates nothing."""
     if out is None:
         return
-    raw = str(out)
-    if not raw.strip():
-        raise ValueError(f"{what} is empty; give a path prefix (e.g. results/my_run)")
-    seps = tuple(c for c in (os.sep, os.altsep) if c)
-    if raw.endswith(seps) or os.path.isdir(raw):
-        raise ValueError(
-            f"{what} {raw!r} is a folder; give a path prefix in it (e.g. "
-            f"{os.path.join(raw, 'my_run')}): the results are PREFIX.json, .md and .png"
-        )
-    parent = os.path.dirname(os.path.abspath(raw))
-    while not os.path.exists(parent):
-        parent = os.path.dirname(parent)
-    if not os.path.isdir(parent):
-        raise ValueError(f"{what} {raw!r}: {parent!r} is a file, not a folder")
+    from lmpc_jax.safeio import check_output_path
+
+    check_output_path(
+        str(out),
+        what,
+        "my_run",
+        give="a path prefix",
+        empty_example="results/my_run",
+        note=": the results are PREFIX.json, .md and .png",
+    )
 
 
 def write_json(path: str, doc, indent: int = 2) -> None:

@@ -13,7 +13,7 @@ import math
 import time
 from typing import TYPE_CHECKING
 
-from lmpc_jax.experiments._common import is_planar
+from lmpc_jax.experiments._common import check_grid_walks, counted, is_planar
 
 if TYPE_CHECKING:
     from lmpc_jax.experiments.push_recovery import PushRecoveryConfig
@@ -39,6 +39,22 @@ def default_phases(robot) -> int:
 def default_forces(robot) -> tuple[float, ...]:
     """Force magnitudes (N) tried in each cell: the robot's experiments.push_forces_n."""
     return tuple(robot.experiments.push_forces_n)
+
+
+def check_sweep_size(robot, cfg: PushRecoveryConfig) -> int:
+    """The most walks the sweep of `cfg` runs (one unpushed walk, then every force of every
+    direction x duration x phase cell when none falls); ValueError (one line) above
+    `_common.MAX_GRID_WALKS`."""
+    counts = (
+        (len(cfg.directions or default_directions(robot)), "directions"),
+        (len(cfg.durations or default_durations(robot)), "durations"),
+        (cfg.phases or default_phases(robot), "phases"),
+        (len(cfg.forces or default_forces(robot)), "forces"),
+    )
+    total = 1 + math.prod(n for n, _ in counts)
+    how = "the push sweep runs up to 1 + " + " x ".join(counted(n, what) for n, what in counts)
+    check_grid_walks(total, how, "--directions, --durations, --phases or --forces")
+    return total
 
 
 def push_times(robot, warmup_s: float, phases: int) -> list[tuple[float, float]]:
@@ -86,6 +102,7 @@ def sweep(robot, params, cfg: PushRecoveryConfig, simulate=None, log=print) -> d
     """
     from lmpc_jax.world.pushes import Push
 
+    check_sweep_size(robot, cfg)  # before any walk
     if simulate is None:
         simulate = fell_mujoco(robot, params)
     directions = cfg.directions or default_directions(robot)

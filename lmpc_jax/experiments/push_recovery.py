@@ -45,6 +45,7 @@ from lmpc_jax.experiments._common import (
 )
 from lmpc_jax.experiments._push_sweep import (  # noqa: F401  (the sweep's API, re-exported)
     DIRECTIONS,
+    check_sweep_size,
     default_directions,
     default_durations,
     default_forces,
@@ -99,7 +100,7 @@ class PushRecoveryConfig:
         from lmpc_jax.world.pushes import MAX_PUSH_N
 
         check_results_prefix(self.out)
-        get_robot(self.robot)
+        robot = get_robot(self.robot)
         if self.policy is not None:
             load_policy_or_seed(self.robot, self.policy)
         terrain.parse_track(self.track)
@@ -129,6 +130,8 @@ class PushRecoveryConfig:
             v = getattr(self, name)
             if not math.isfinite(v) or not 0 < v <= 60:
                 raise ValueError(f"{name}={v!r} must be a number in (0, 60] s")
+        if self.sweep:
+            check_sweep_size(robot, self)  # _common.MAX_GRID_WALKS
 
 
 # -- the paper's tests ----------------------------------------------------------------------

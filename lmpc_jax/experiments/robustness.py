@@ -45,7 +45,13 @@ import sys
 import time
 
 from lmpc_jax import protocol
-from lmpc_jax.experiments._common import check_results_prefix, read_json, write_json
+from lmpc_jax.experiments._common import (
+    check_grid_walks,
+    check_results_prefix,
+    counted,
+    read_json,
+    write_json,
+)
 from lmpc_jax.experiments._robustness_plan import (  # noqa: F401  (re-exported)
     DEFAULT_TRACKS,
     FACTOR_NAMES,
@@ -141,6 +147,22 @@ class RobustnessConfig:
                     )
         factors(robot, self)
         grids(robot, self)
+        check_size(robot, self)
+
+
+def check_size(robot, cfg: RobustnessConfig) -> int:
+    """The most episodes `cfg` runs (its plan's conditions x --policies x --episodes;
+    missing policy files are skipped later, so counted here); ValueError (one line) above
+    `_common.MAX_GRID_WALKS`."""
+    n_cond, n_pol = len(plan(robot, cfg)["conditions"]), len(policy_entries(cfg))
+    total = n_cond * n_pol * cfg.episodes
+    counts = (counted(n_cond, "conditions"), counted(n_pol, "policies"))
+    how = (
+        f"the robustness run walks {counts[0]} x {counts[1]} x {counted(cfg.episodes, 'episodes')}"
+    )
+    options = "--episodes, --policies, --factors, --grid values or --presets"
+    check_grid_walks(total, how, options, "episodes")
+    return total
 
 
 def parse_policy(arg: str) -> tuple[str, str | None]:
