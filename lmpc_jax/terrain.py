@@ -584,14 +584,8 @@ def kinks_near(track_bp, x, window: float, min_change: float):
     cross-slope, and on flat ground, away from their ends. The flats before and after the
     track are level (no roll)."""
     xp, x, xk, _ = _breakpoints_for(track_bp, x)
-    sl = track_bp["slope"]
-    zero = xp.zeros_like(sl[..., :1])
-    change = xp.abs(xp.concatenate([sl, zero], -1) - xp.concatenate([zero, sl], -1))
-    if "roll" in track_bp:
-        r = track_bp["roll"]
-        d_roll = xp.abs(xp.concatenate([r, zero], -1) - xp.concatenate([zero, r], -1))
-        change = xp.maximum(change, d_roll)
-    extra = x.ndim - (sl.ndim - 1)
+    change = breakpoint_changes(track_bp)
+    extra = x.ndim - (change.ndim - 1)
     change = change.reshape(change.shape[:-1] + (1,) * extra + change.shape[-1:])
     u = x[..., None]
     near = xp.any((change >= min_change) & (xp.abs(xk - u) <= window), axis=-1)
@@ -674,15 +668,24 @@ def kinks(track_bp):
     """The breakpoints (..., K+1) where the slope changes; inf at the others (where two
     segments of the same slope meet, or padding): only there can a patch change."""
     xp = namespace(track_bp["x"])
-    sl = track_bp["slope"]
-    zero = xp.zeros_like(sl[..., :1])
-    before = xp.concatenate([zero, sl], axis=-1)
-    after = xp.concatenate([sl, zero], axis=-1)
-    change = before != after
+    return xp.where(breakpoint_changes(track_bp) > 0.0, track_bp["x"], xp.inf)
+
+
+def breakpoint_changes(track_bp):
+    """How much the slope or cross-slope changes at each breakpoint (rad, (..., K+1)): the
+    larger of |slope after - slope before| and the same of the roll; the flats before
+    and after the track are level (no roll). 0 where two segments of the same plane meet
+    (and on padding)."""
+    xp = namespace(track_bp["x"])
+
+    def change(a):
+        zero = xp.zeros_like(a[..., :1])
+        return xp.abs(xp.concatenate([a, zero], -1) - xp.concatenate([zero, a], -1))
+
+    out = change(track_bp["slope"])
     if "roll" in track_bp:
-        r = track_bp["roll"]
-        change = change | (xp.concatenate([zero, r], -1) != xp.concatenate([r, zero], -1))
-    return xp.where(change, track_bp["x"], xp.inf)
+        out = xp.maximum(out, change(track_bp["roll"]))
+    return out
 
 
 def segment_index(track_bp, x):

@@ -215,7 +215,8 @@ class RobotSpec:
     stair_window: float = 0.0
     #: uneven-ground detection of the terrain perception: a slope or cross-slope change
     #: of at least uneven_min_change (rad) at a point of the track within uneven_window
-    #: (m) of the torso along x reads as sensor "uneven" = 1 (`terrain.kinks_near`);
+    #: (m) of the torso along x, or a cross-slope of that much there, reads as sensor
+    #: "uneven" = 1 (`terrain.kinks_near`);
     #: 0: no such sensor
     uneven_window: float = 0.0
     uneven_min_change: float = 0.0
