@@ -182,13 +182,15 @@ class LmpcEnv:
         xfrc = d.xfrc_applied.at[self.torso_body, :2].set(f)
         return d.replace(xfrc_applied=xfrc)
 
-    def _sensors(self, d, track):
-        return sensors.read_sensors(self.robot, track, d.qpos, d.qvel, d.site_xpos[self.foot_sites])
+    def _sensors(self, d, track, rand=None):
+        offset = 0.0 if rand is None else rand["detect_offset"]  # (the detections' range error)
+        feet = d.site_xpos[self.foot_sites]
+        return sensors.read_sensors(self.robot, track, d.qpos, d.qvel, feet, offset)
 
     def _sense(self, d, info, step):
         """(info, sensors) of the state d: in a randomised world (info["rand"]) corrupted
         and delayed by the world's sensor model (the delay lines live in info)."""
-        s = self._sensors(d, info["track"])
+        s = self._sensors(d, info["track"], info.get("rand"))
         if "rand" not in info:
             return info, s
         line, s = sensors.measure(s, info["rand"], step, info["lines"]["contact"])

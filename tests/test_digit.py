@@ -500,3 +500,28 @@ def test_uneven_sensor_reads_slope_changes_and_cross_slopes_near_the_torso():
         assert float(r["uneven"]) == seen
         s = digit.sensors(qpos, np.zeros(18), np.array([True, True]), terrain=r)
         assert float(s["uneven"]) == seen
+
+
+def test_the_detections_range_error_shifts_only_the_stair_and_uneven_readings():
+    """sensors.terrain_reading's detect_offset e: the stairs and uneven readings are those
+    of a torso e further along the track (numpy and JAX); the planes' pitch and roll are
+    not changed."""
+    bp = terrain.breakpoints(terrain.parse_track("0:2,stairs:3:0.04:0.3,0:5"))
+    qpos = np.zeros(ROBOT.load_model().nq)
+    qpos[2] = 1.0
+    feet = np.asarray([[0.1, 0.1, 0.0], [-0.1, -0.1, 0.0]])
+    exact = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet)
+    assert float(exact["stairs"]) == 0.0 and float(exact["uneven"]) == 0.0  # riser 2 m ahead
+    ahead = sensors.terrain_reading(ROBOT, bp, qpos, np.zeros(18), feet, detect_offset=1.2)
+    moved = qpos.copy()
+    moved[0] = 1.2
+    want = sensors.terrain_reading(ROBOT, bp, moved, np.zeros(18), feet)
+    assert float(ahead["stairs"]) == 1.0 == float(want["stairs"])
+    assert float(ahead["uneven"]) == float(want["uneven"]) == 1.0
+    for k in ("pitch", "roll", "foot_pitch", "foot_roll"):
+        np.testing.assert_array_equal(ahead[k], exact[k])
+    jb = {k: jnp.asarray(v) for k, v in bp.items()}
+    j = sensors.terrain_reading(
+        ROBOT, jb, jnp.asarray(qpos), jnp.zeros(18), jnp.asarray(feet), detect_offset=1.2
+    )
+    assert float(j["stairs"]) == 1.0 and float(j["uneven"]) == 1.0

@@ -2,6 +2,7 @@
 
 import json
 import math
+import types
 
 import jax
 import jax.numpy as jnp
@@ -197,3 +198,65 @@ def test_init_must_be_a_policy_of_the_same_robot():
 
     with pytest.raises(ValueError, match="robot 'digit', not 'rabbit'"):
         TrainConfig(robot="rabbit", init="policies/digit_nominal.json").validate()
+
+
+def test_the_detections_range_error_is_drawn_after_every_older_factor():
+    """terrain_detect_offset_m: drawn in its range, and adding it to a spec changes no
+    other factor's draw (numpy and jax), so worlds drawn before it existed stay the same."""
+    spec = randomize.load("moderate")
+    with_it = {**spec, "terrain_detect_offset_m": (-0.3, 0.3)}
+    a, b = _draws(spec, n=40), _draws(with_it, n=40)
+    assert np.all(a["detect_offset"] == 0.0)  # not in the spec: exact detections
+    assert np.all(np.abs(b["detect_offset"]) <= 0.3) and np.std(b["detect_offset"]) > 0.05
+    ja = randomize.sample_jax(spec, jax.random.PRNGKey(3), (40,), DT, 8)
+    jb = randomize.sample_jax(with_it, jax.random.PRNGKey(3), (40,), DT, 8)
+    assert np.all(np.abs(np.asarray(jb["detect_offset"])) <= 0.3)
+    for k in a:
+        if k != "detect_offset":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+            np.testing.assert_array_equal(np.asarray(ja[k]), np.asarray(jb[k]), err_msg=k)
+    with pytest.raises(randomize.RandomizeSpecError, match="terrain_detect_offset_m"):
+        randomize.load({"terrain_detect_offset_m": [-2, 2]})
+
+
+def test_both_backends_hand_the_detections_range_error_to_the_sensors(monkeypatch):
+    """The episode's draw of terrain_detect_offset_m reaches sensors.read_sensors in MuJoCo
+    C (per simulation) and MJX (the episode's own), and 0 without a randomised world."""
+    from lmpc_jax.env import LmpcEnv
+
+    digit = get_robot("digit")
+    seen = []
+    real = sensors.read_sensors
+
+    def spy(*args, **kwargs):
+        seen.append(np.asarray(args[5] if len(args) > 5 else kwargs.get("detect_offset", 0.0)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sensors, "read_sensors", spy)
+    nbody = digit.load_model().nbody
+    spec = {"terrain_detect_offset_m": [-0.5, 0.5]}
+    rand = _draws(spec, n=2, nbody=nbody)
+    eps = Episodes(digit)
+    p = policy.seed_params(digit)
+    pb = {k: np.broadcast_to(v, (2,) + v.shape).copy() for k, v in p.items()}
+    trk = terrain.stack_tracks([terrain.parse_track("0:2,stairs:3:0.04:0.3,0:5")] * 2, 8)
+    worlds = {"track": trk, "joint_noise": np.zeros((2, eps.nu))}
+    eps.run(pb, {**worlds, "rand": rand}, 2)
+    assert len(seen) == 3 and all(np.array_equal(v, rand["detect_offset"]) for v in seen)
+    seen.clear()
+    eps.run(pb, worlds, 1)
+    assert all(np.all(v == 0.0) for v in seen) and seen
+    seen.clear()
+    # MJX: the environment's sensing of a state (a stand-in for its physics data)
+    env = LmpcEnv.create(digit)
+    m = env.model
+    d = types.SimpleNamespace(
+        qpos=jnp.asarray(m.qpos0), qvel=jnp.zeros(m.nv), site_xpos=jnp.zeros((m.nsite, 3))
+    )
+    one = jax.tree_util.tree_map(lambda v: jnp.asarray(v[0]), rand)
+    track0 = jax.tree_util.tree_map(lambda v: jnp.asarray(v[0]), trk)
+    lines = {"contact": sensors.delay_line(jnp.ones(2), 0, jnp)}
+    env._sense(d, {"track": track0, "rand": one, "lines": lines}, 0)
+    assert float(seen[-1]) == pytest.approx(float(rand["detect_offset"][0]), abs=1e-6)
+    env._sense(d, {"track": track0}, 0)
+    assert float(seen[-1]) == 0.0

@@ -220,7 +220,7 @@ class Episodes:
                     watch(b)
                 b.step(sub_ids)
 
-    def _sense(self, b, track, heights, contact_heights: bool):
+    def _sense(self, b, track, heights, contact_heights: bool, detect_offset=0.0):
         """(qpos (R, nq), qvel (R, nv), finite (R,) bool, foot positions (R, legs, 3) (m),
         foot_j, pose, ground (R,) (m), sensors): a copy of the state, whether it is all
         finite, and what the robot reads from it; foot_j: the feet's rows of the plane
@@ -230,7 +230,9 @@ class Episodes:
         cross-slopes, `terrain.ground_height`).
         heights: the track's `HeightTable` (terrain.height, bit for bit); contact_heights:
         the contact switches' ground is terrain.height too (point feet on tracks without
-        cross-slopes: `_contact_heights`), then taken from it in the same lookup."""
+        cross-slopes: `_contact_heights`), then taken from it in the same lookup;
+        detect_offset: the terrain detections' range error (m, (R,) or 0), a randomised
+        world's (`sensors.terrain_reading`)."""
         robot, v = self.robot, self._views
         if v["qpos_qvel"] is not None:  # one copy of both (consecutive in the state rows)
             qv = v["qpos_qvel"].copy()
@@ -245,7 +247,7 @@ class Episodes:
         foot = site[:, self.foot_sites] if fs is None else site[:, fs].copy()
         pose = robot.torso_pose(qpos, qvel)
         if not contact_heights:
-            s = sensors.read_sensors(robot, track, qpos, qvel, foot)
+            s = sensors.read_sensors(robot, track, qpos, qvel, foot, detect_offset)
             ground = terrain.ground_height(track, pose["x"], pose["y"], heights.height(pose["x"]))
             return qpos, qvel, finite, foot, None, pose, ground, s
         # the feet's and the torso's ground in one lookup: x (R, legs + 1)
@@ -358,7 +360,9 @@ class Episodes:
             line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
         heights = HeightTable(tr)  # terrain.height, bit for bit
         contact_heights = self._contact_heights(tr)
-        qpos, qvel, _, foot, foot_j, pose, _, s = self._sense(b, tr, heights, contact_heights)
+        offset = 0.0 if rand is None else rand["detect_offset"]  # (the detections' range error)
+        sensed = self._sense(b, tr, heights, contact_heights, offset)
+        qpos, qvel, _, foot, foot_j, pose, _, s = sensed
         if rand is not None:
             line_c, s = sensors.measure(s, rand, 0, line_c)
         x_start = pose["x"].copy()
@@ -393,7 +397,7 @@ class Episodes:
             else:
                 self._views["ctrl"][ids] = targets[ids]
             self._substeps(b, table, ids, R, pushes, k * self.dt, watch, foot[..., 0], foot_j)
-            sensed = self._sense(b, tr, heights, contact_heights)
+            sensed = self._sense(b, tr, heights, contact_heights, offset)
             qpos, qvel, finite, foot, foot_j, pose, ground, s = sensed
             if rand is not None:
                 line_c, s = sensors.measure(s, rand, k + 1, line_c)

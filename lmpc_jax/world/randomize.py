@@ -53,7 +53,13 @@ FACTORS = {
     "terrain_pitch_bias_deg": Factor(0.0, -20.0, 20.0, "deg", "perceived-plane pitch error"),
     "terrain_roll_bias_deg": Factor(0.0, -20.0, 20.0, "deg", "perceived-plane roll error"),
     "terrain_noise_deg": Factor(0.0, 0.0, 10.0, "deg", "perceived-plane noise std"),
+    "terrain_detect_offset_m": Factor(
+        0.0, -1.0, 1.0, "m", "range error of the stair and uneven-ground detections"
+    ),
 }
+#: factors added after the noise seed's draw (their jax streams and numpy draws come
+#: after it, so that every older factor's draw stays what it was)
+_LATER = ("terrain_detect_offset_m",)
 PRESETS = ("none", "moderate", "hard")
 MAX_SPEC_BYTES = 1 << 20
 
@@ -150,10 +156,12 @@ def sample(spec: dict, uniform, dt: float, n_body: int, xp):
         ),
         "terrain_noise": draw("terrain_noise_deg") * rad,
         "noise_seed": xp.floor(seed).astype(xp.uint32),
+        # (drawn last: see _LATER)
+        "detect_offset": draw("terrain_detect_offset_m"),
     }
 
 
-_KEYS = tuple(FACTORS) + ("noise_seed",)
+_KEYS = tuple(k for k in FACTORS if k not in _LATER) + ("noise_seed",) + _LATER
 
 
 def sample_jax(spec: dict, key, shape, dt: float, n_body: int):

@@ -48,7 +48,7 @@ def foot_contacts(robot, track_bp, foot_pos, ground=None):
     return foot_pos[..., 2] - robot.foot_radius - ground < CONTACT_CLEARANCE
 
 
-def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
+def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None, detect_offset=0.0):
     """What a robot with terrain perception reads from the track (rad): the support plane's
     pitch and roll under the torso (the chord of the track over robot.terrain_window on
     either side), and under each foot (..., n_legs: the plane its sole rests on,
@@ -59,7 +59,10 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
     within stair_window of the torso (`terrain.risers_near`), else 0.0; for robots with
     uneven-ground detection (robot.uneven_window > 0) "uneven": 1.0 where the slope or
     cross-slope changes by uneven_min_change or more within uneven_window of the torso
-    (`terrain.kinks_near`), else 0.0."""
+    (`terrain.kinks_near`), else 0.0. detect_offset (m, scalar or (...)): the range error
+    of those two detections (a map registered that far ahead of the robot: features
+    ahead are seen that much earlier, those behind dropped that much earlier), a
+    randomised world's `terrain_detect_offset_m`; 0 = exact."""
     xp = namespace(qpos, foot_pos)
     x = robot.torso_pose(qpos, qvel)["x"]
     pitch = terrain.support_plane(track_bp, x, robot.terrain_window)[2]
@@ -71,24 +74,25 @@ def terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch=None):
         "foot_pitch": foot_pitch,
         "foot_roll": terrain.roll_at(track_bp, foot_pos[..., 0]) + xp.zeros_like(foot_pitch),
     }
+    x_map = x + detect_offset  # where the detections place the torso on the track
     if robot.stair_window > 0:  # stair detection: a riser within stair_window of the torso
-        out["stairs"] = terrain.risers_near(track_bp, x, robot.stair_window)
+        out["stairs"] = terrain.risers_near(track_bp, x_map, robot.stair_window)
     if robot.uneven_window > 0:  # uneven ground: a kink of the track near the torso
         out["uneven"] = terrain.kinks_near(
-            track_bp, x, robot.uneven_window, robot.uneven_min_change
+            track_bp, x_map, robot.uneven_window, robot.uneven_min_change
         )
     return out
 
 
-def read_sensors(robot, track_bp, qpos, qvel, foot_pos):
+def read_sensors(robot, track_bp, qpos, qvel, foot_pos, detect_offset=0.0):
     """The robot's sensors (robot.sensors) from the physics state, the same in both backends:
     foot contact switches, and the terrain reading for robots with `terrain_sensing` (the
-    plane under each sole computed once for both)."""
+    plane under each sole computed once for both; detect_offset: `terrain_reading`'s)."""
     if not robot.terrain_sensing:
         return robot.sensors(qpos, qvel, foot_contacts(robot, track_bp, foot_pos))
     ground, foot_pitch = sole_planes(robot, track_bp, foot_pos[..., 0], foot_pos[..., 1])
     contact = foot_contacts(robot, track_bp, foot_pos, ground)
-    terrain_in = terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch)
+    terrain_in = terrain_reading(robot, track_bp, qpos, qvel, foot_pos, foot_pitch, detect_offset)
     return robot.sensors(qpos, qvel, contact, terrain=terrain_in)
 
 
