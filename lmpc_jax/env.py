@@ -183,8 +183,8 @@ class LmpcEnv:
         return d.replace(xfrc_applied=xfrc)
 
     def _sensors(self, d, track, rand=None):
-        offset = 0.0 if rand is None else rand["detect_offset"]  # (the detections' range error)
         feet = d.site_xpos[self.foot_sites]
+        offset = sensors.detect_offset(rand)
         return sensors.read_sensors(self.robot, track, d.qpos, d.qvel, feet, offset)
 
     def _sense(self, d, info, step):

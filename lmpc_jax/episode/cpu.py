@@ -360,7 +360,7 @@ class Episodes:
             line_t = sensors.delay_line(b.qpos[:, self.model.nq - self.nu :], n_lat, np)
         heights = HeightTable(tr)  # terrain.height, bit for bit
         contact_heights = self._contact_heights(tr)
-        offset = 0.0 if rand is None else rand["detect_offset"]  # (the detections' range error)
+        offset = sensors.detect_offset(rand)  # the terrain detections' range error (m)
         sensed = self._sense(b, tr, heights, contact_heights, offset)
         qpos, qvel, _, foot, foot_j, pose, _, s = sensed
         if rand is not None:

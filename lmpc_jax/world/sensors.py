@@ -151,6 +151,13 @@ def corrupt(s, draw, step):
     return out
 
 
+def detect_offset(draw):
+    """The terrain detections' range error (m) of a randomised world's draw
+    (`randomize.sample`; `terrain_reading`'s detect_offset), 0.0 (exact) for the nominal
+    world (draw None)."""
+    return 0.0 if draw is None else draw["detect_offset"]
+
+
 def measure(s, draw, step, contact_line):
     """What an imperfect robot reads (`corrupt`), with its contact switches delayed by the
     episode's contact delay: (new contact line, sensors)."""
