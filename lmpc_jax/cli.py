@@ -130,6 +130,10 @@ def _restore_run(run_dir):
     from lmpc_jax.robots import get_robot
     from lmpc_jax.train import seed_state_template
 
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        raise BadInputError(
+            f"run folder {run_dir!r} is a file, not a folder (a policy to re-export ends in .json)"
+        )
     if not os.path.isdir(run_dir):
         raise BadInputError(f"run folder {run_dir!r} does not exist")
     cfg_path = os.path.join(run_dir, "config.json")

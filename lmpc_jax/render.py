@@ -317,6 +317,9 @@ def render_video(
     _check_out(out)
     if not (1.0 <= float(fps) <= 120.0):
         raise ValueError(f"--fps {fps!r} must be in [1, 120]")
+    for name, v in (("width", width), ("height", height)):  # before the model is sized
+        if not 16 <= int(v) <= MAX_SIZE:
+            raise ValueError(f"--{name} {v!r} must be in [16, {MAX_SIZE}] pixels")
     if isinstance(track, str):
         track = terrain.parse_track(track)
     done = {}

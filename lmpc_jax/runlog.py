@@ -114,6 +114,8 @@ def read_metrics(run_dir: str) -> list[dict]:
     """The rows of RUN_DIR/metrics.jsonl, each checked (`row_problem`): a damaged line is
     MetricsFileError naming the file, the line and what is wrong (one line, exit 2)."""
     path = os.path.join(run_dir, "metrics.jsonl")
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        raise MetricsFileError(f"run folder {run_dir!r} is a file, not a folder")
     if not os.path.isdir(run_dir):
         raise MetricsFileError(f"run folder {run_dir!r} does not exist")
     if not os.path.exists(path):

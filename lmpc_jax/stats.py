@@ -66,7 +66,8 @@ STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
 
 _SPEC_HELP = (
     "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...] with "
-    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, {terrain.MIN_SEGMENT_M:g} <= min <= max; keys: "
+    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, {terrain.MIN_SEGMENT_M:g} <= min <= max <= "
+    f"{terrain.MAX_TRACK_LENGTH_M:g}; keys: "
     "stairs=P, rough=P "
     "(shares of stairs / rough segments, P >= 0, sum <= 1), roll=DEG (cross-slopes of slope "
     f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rises of M/2..M, "
@@ -132,7 +133,10 @@ class RandomTracks:
         if not (
             ok
             and 0.0 <= self.slope_max_deg <= terrain.MAX_SLOPE_DEG
-            and terrain.MIN_SEGMENT_M <= self.seg_min_m <= self.seg_max_m
+            and terrain.MIN_SEGMENT_M
+            <= self.seg_min_m
+            <= self.seg_max_m
+            <= terrain.MAX_TRACK_LENGTH_M
             and self.stairs_share >= 0.0
             and self.rough_share >= 0.0
             and self.stairs_share + self.rough_share <= 1.0

@@ -121,6 +121,21 @@ class TrainConfig:
                 "(a planar robot has nothing to mirror); drop the flag"
             )
         _check_int("iterations", self.iterations, 0, MAX_ITERATIONS)
+        secs = self.ars.episode_seconds
+        if secs < 1.0:  # fewer than one control step? (every robot's is < 1 s)
+            dt = robot.control_dt(robot.load_model())
+            if secs < dt:
+                raise ValueError(
+                    f"ars.episode_seconds={secs!r} is shorter than one control step of "
+                    f"{robot.name} ({dt:g} s); give at least {dt:g}"
+                )
+        pushes = self.world.pushes
+        if pushes.probability > 0 and pushes.start_s[0] >= secs:
+            raise ValueError(
+                f"world.pushes.start_s={pushes.start_s!r} starts at or after the episodes' end "
+                f"(ars.episode_seconds={secs:g}): no push would act; start them earlier or "
+                "set world.pushes.probability 0"
+            )
         for name in ("lr", "noise"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 10):
@@ -196,6 +211,8 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
 
         resolve_impl(cfg.mjx_impl)  # warp where it cannot run: one line, before writing
     run_dir = cfg.run_dir
+    if not str(run_dir).strip():
+        raise ValueError("--run-dir is empty; give the folder of the run (e.g. runs/my_run)")
     held = None if locked else runlock.holder(run_dir)
     if held is not None:
         raise runlock.RunLockedError(held)
@@ -532,7 +549,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
         model=env.model,
     )
     if cfg.export:
-        path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
+        with safeio.writing("--export", cfg.export):  # one line naming --export, its path
+            path, _ = policy_file.save_policy(cfg.export, robot, params, meta=meta, model=env.model)
     check = None
     if cfg.validation_episodes > 0:
         from lmpc_jax import policy

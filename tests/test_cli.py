@@ -242,6 +242,26 @@ def test_train_flags_parse_into_the_robots_recipe():
         (["train", "rabbit", "--ars.n-direction", "8"], "did you mean --ars.n-directions?"),
         (["experiment"], "missing NAME"),
         (["evalute"], "did you mean 'evaluate'?"),
+        # found by the CLI audit: each was a traceback-free exit 0, exit 1 or a vague line
+        (
+            ["render", "P", "--track", "0:1", "--out", "w.gif", "--width", "2147483648"],
+            "2147483648",
+        ),
+        (["train", "rabbit", "--run-dir", ""], "--run-dir is empty"),
+        (["train", "rabbit", "--ars.episode-seconds", "0.001"], "episode_seconds=0.001 is shorter"),
+        (
+            ["train", "rabbit", "--ars.episode-seconds", "1", "--world.pushes.probability", "0.5"],
+            "world.pushes.start_s=(1.0, 5.0) starts at or after the episodes' end",
+        ),
+        (
+            ["evaluate", "P", "--tracks", "random:9:0.5:1e300:rough=1", "--seconds", "1"]
+            + ["--episodes", "1"],
+            "'random:9:0.5:1e300:rough=1': expected",
+        ),
+        (["experiment", "acceptance", "--min-distance", "nan"], "--min-distance nan"),
+        (["experiment", "behaviours", "--noise-seeds", "-1", "--no-ship"], "--noise-seeds -1"),
+        (["experiment", "robustness", "--grid", "latency_s=0,,0.02", "--dry-run"], "0,,0.02"),
+        (["experiment", "present", "--results", "/nonexistent/results"], "does not exist"),
     ],
 )
 def test_bad_command_lines_exit_2_with_one_line(capsys, seed_file, args, needle):
@@ -250,3 +270,20 @@ def test_bad_command_lines_exit_2_with_one_line(capsys, seed_file, args, needle)
     captured = capsys.readouterr()
     assert captured.err.count("\n") == 1 and needle in captured.err, captured.err
     assert "Traceback" not in captured.err
+
+
+def test_a_file_where_a_folder_is_expected_is_named_in_one_line(capsys, tmp_path, seed_file):
+    """A file given as a run folder, or as an experiment's --out-dir, is refused as a file
+    (not 'does not exist', not a raw [Errno 17]) before anything is written."""
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for args, needle in (
+        (["export", str(afile)], "is a file, not a folder"),
+        (["plot", str(afile)], "is a file, not a folder"),
+        (["experiment", "behaviours", "--out-dir", str(afile)], "--out-dir"),
+        (["experiment", "report", "--out-dir", str(afile)], "--out-dir"),
+    ):
+        assert cli.main(args) == 2, args
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and needle in err and str(afile) in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

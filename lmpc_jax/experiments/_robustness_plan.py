@@ -111,7 +111,7 @@ def grids(robot, cfg) -> dict[str, tuple[float, ...]]:
         name, sep, vals = str(arg).partition("=")
         name = name.strip()
         try:
-            values = tuple(float(v) for v in vals.split(",") if v.strip())
+            values = tuple(float(v) for v in vals.split(","))  # '1,,2' is refused
         except ValueError:
             values = ()
         if not sep or name not in g or not values or not all(map(math.isfinite, values)):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 
 
@@ -59,6 +60,9 @@ class Acceptance:
             raise ValueError(f"--terrain {self.terrain!r} is not allowed; use patches or geometry")
         if self.controller not in ("numpy", "c"):
             raise ValueError(f"--controller {self.controller!r} is not allowed; use numpy or c")
+        d = self.min_distance
+        if d is not None and not (math.isfinite(d) and d >= 0):
+            raise ValueError(f"--min-distance {d!r} must be a finite number >= 0 m (or None)")
 
     def resolved(self) -> Acceptance:
         """This config with min_distance set (None: the policy's robot's default)."""

@@ -72,6 +72,13 @@ class BehavioursConfig:
                 raise ValueError(f"backend {be!r} is unknown; choose from: {', '.join(BACKENDS)}")
         if self.seconds is not None:
             check_seconds(self.seconds)
+        for s in self.noise_seeds:
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                raise ValueError(f"--noise-seeds {s!r} must be integers >= 0")
+        if self.ship:
+            from lmpc_jax.safeio import check_writable_folder
+
+            check_writable_folder(self.out_dir, "--out-dir")
 
 
 def policy_path(out_dir: str, robot_name: str, name: str) -> str:

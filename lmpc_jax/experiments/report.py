@@ -64,6 +64,9 @@ class ReportConfig:
         check_seconds(self.seconds)
         if self.all and self.from_results:
             raise ValueError("--all reruns the experiments; --from-results runs none: pick one")
+        from lmpc_jax.safeio import check_writable_folder
+
+        check_writable_folder(self.out_dir, "--out-dir")  # a file there: one line, now
 
 
 def record_walks(robot, params, jobs) -> list:

@@ -64,6 +64,9 @@ class PresentConfig:
                 raise ValueError(
                     f"experiment {e!r} has no presentation; choose from: {', '.join(EXPERIMENTS)}"
                 )
+        from lmpc_jax.safeio import check_existing_folder
+
+        check_existing_folder(self.results, "--results")
 
 
 def run(cfg: PresentConfig, log=print) -> list[str]:
