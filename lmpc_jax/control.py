@@ -41,6 +41,10 @@ def initial_state(n_legs: int, xp=None):
         "terrain_offset": xp.zeros((2,)),
         "feet_x": xp.zeros((n_legs,)),
         "clock": zero,
+        # a fast estimate of the forward walking speed (m/s) from the planted feet's
+        # kinematics, for controllers that lengthen the step when pushed (Rabbit's
+        # overspeed_step); 0 and unused otherwise
+        "speed_fast": zero,
     }
 
 

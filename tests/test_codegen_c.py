@@ -63,6 +63,7 @@ def _random_batch(robot, rng, n):
     st["phase"] = rng.uniform(0, 1, n)
     st["support_pitch"] = rng.uniform(-0.3, 0.3, n)
     st["contact"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
+    st["speed_fast"] = rng.uniform(-0.5, 2.0, n)  # (Rabbit's overspeed step reads it)
     return s, st
 
 
@@ -117,6 +118,9 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "swing_lift": 0.015,
                 "handover_update": 1.0,
                 "support_filter": 0.7,
+                "overspeed_step": 0.15,
+                "overspeed_threshold": 0.2,
+                "fast_speed_filter": 0.3,
             },
         ),
         (
@@ -139,9 +143,9 @@ def test_digit_control_step_matches_numpy(c_digit):
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; with a swing lift, and for Digit the cross-slope shear, the lateral
-    foot placement, the incline lead, the stair placement and the terrain sensor's
-    calibration) in the generated C:
+    integrator; with a swing lift and the overspeed step, and for Digit the cross-slope
+    shear, the lateral foot placement, the incline lead, the stair placement and the
+    terrain sensor's calibration) in the generated C:
     numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)

@@ -63,6 +63,7 @@ DOCS = {
     "terrain_offset": ("rad", "terrain-sensor roll, pitch bias estimate (0 when off)"),
     "feet_x": ("m", "feet's x in the gravity frame at the last step (kinematic speed)"),
     "clock": ("s", "time since the start, capped (calibration: stand, integrator delay)"),
+    "speed_fast": ("m/s", "fast forward speed estimate (Rabbit's overspeed step)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
     "fault_count": ("1", "consecutive bad input steps (fault fallback)"),
 }

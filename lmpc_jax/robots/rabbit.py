@@ -130,6 +130,19 @@ class RabbitController(Controller):
     #: the reading). Below 1 it averages the alternating readings of stairs (a riser
     #: between the feet or not), at the cost of a lag where a slope starts
     support_filter: float = 1.0
+    #: step length added per m/s by which the fast speed estimate exceeds
+    #: overspeed_threshold (s): a forward push speeds the robot up faster than the
+    #: policy's pitch feedback lengthens the step (the step length saturates, the torso
+    #: pitches on), so the step grows with the excess speed itself; a Raibert-like
+    #: capture step, added after the policy's action limits. 0 = off (the paper's gait)
+    overspeed_step: float = 0.0
+    #: the speed (m/s) above which overspeed_step acts: above the gait's own pace, so
+    #: that an unpushed walk is not changed by it
+    overspeed_threshold: float = 0.9
+    #: share of the way the fast speed estimate (state `speed_fast`) moves to the
+    #: planted feet's kinematic speed per control step (0.2 at 100 Hz: a time constant
+    #: of about 0.05 s; the calibration's speed_filter is 1 s, too slow for a push)
+    fast_speed_filter: float = 0.2
 
     def joint_targets(self, action, phase, s):
         """Joint targets q* (rad), (..., 4) ordered left hip, left knee, right hip, right
@@ -141,6 +154,10 @@ class RabbitController(Controller):
         kinematics.
         """
         xp = namespace(action, phase, s["pitch"])
+        if self.overspeed_step != 0.0 and "ctrl" in s:  # a constant: off, bit for bit
+            over = xp.maximum(s["ctrl"]["speed_fast"] - self.overspeed_threshold, 0.0)
+            step = action[..., 0:1] + self.overspeed_step * over[..., None]
+            action = xp.concatenate([step, action[..., 1:]], axis=-1)
         xb, zb = foot_targets(action, phase, GAIT.swing_height + self.swing_lift)
         if "ctrl" in s:
             zb = zb + self.slope_follow * xb * xp.tan(s["ctrl"]["support_pitch"])[..., None]
@@ -173,12 +190,15 @@ class RabbitController(Controller):
             "swing_lift": (-0.05, 0.1, "in [-0.05, 0.1] m"),
             "handover_update": (0.0, 1.0, self.SWITCH),
             "support_filter": (0.01, 1.0, "in [0.01, 1]"),
+            "overspeed_step": (0.0, 1.0, "in [0, 1] s"),
+            "overspeed_threshold": (0.0, 5.0, "in [0, 5] m/s"),
+            "fast_speed_filter": (0.01, 1.0, "in [0.01, 1]"),
         }
         self.check_ranges(ranges)
 
     @property
     def calibrates(self) -> bool:
-        return self.pitch_bias_gain != 0.0 or self.level_start != 0.0
+        return self.pitch_bias_gain != 0.0 or self.level_start != 0.0 or self.overspeed_step != 0.0
 
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU pitch with the estimated offset removed, and the estimates updated.
@@ -197,8 +217,10 @@ class RabbitController(Controller):
           (encoders and the corrected pitch; no velocity sensor), low-pass filtered; the
           offset moves by pitch_bias_gain x (speed_reference - speed) per second.
 
-        The offset stays within +-max_pitch_bias. Off (no change) when level_start and
-        pitch_bias_gain are both 0. dt: control period (s).
+        The offset stays within +-max_pitch_bias. With overspeed_step > 0 the same
+        kinematic speed also feeds a fast estimate (state speed_fast, fast_speed_filter of
+        the way per step), read by `joint_targets`. Off (no change) when level_start,
+        pitch_bias_gain and overspeed_step are all 0. dt: control period (s).
         """
         if not self.calibrates:
             return ctrl_state, s
@@ -245,6 +267,10 @@ class RabbitController(Controller):
             "feet_x": x,
             "clock": xp.minimum(clock + dt, self.stand_time + self.pitch_bias_delay + dt),
         }
+        if self.overspeed_step != 0.0:  # a constant: off, every walk is bit for bit without it
+            fast = ctrl_state["speed_fast"]
+            moving = xp.where(started & (n_planted > 0.0), 1.0, 0.0)
+            state["speed_fast"] = fast + self.fast_speed_filter * moving * (speed - fast)
         return state, s
 
     def support_update(self, ctrl_state, s, touchdown):
