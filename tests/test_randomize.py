@@ -260,3 +260,38 @@ def test_both_backends_hand_the_detections_range_error_to_the_sensors(monkeypatc
     assert float(seen[-1]) == pytest.approx(float(rand["detect_offset"][0]), abs=1e-6)
     env._sense(d, {"track": track0}, 0)
     assert float(seen[-1]) == 0.0
+
+
+def test_encoder_bias_is_a_constant_per_joint_drawn_after_every_older_factor():
+    """encoder_bias_deg: each joint its own constant error within the range, the same at
+    every step (noise aside), added to the joint angles only; adding it to a spec changes
+    no other factor's draw (numpy and jax), so the presets' worlds stay what they were."""
+    spec = randomize.load("moderate")
+    with_it = {**spec, "encoder_bias_deg": (-1.0, 1.0)}
+    a, b = _draws(spec, n=40), _draws(with_it, n=40)
+    assert np.all(a["encoder_bias"] == 0.0)
+    bias = np.degrees(b["encoder_bias"])
+    assert bias.shape == (40, randomize.MAX_ENCODERS)
+    assert np.all(np.abs(bias) <= 1.0 + 1e-12) and np.std(bias[:, :4]) > 0.3
+    assert np.std(bias[0, :4]) > 0.05  # the joints of one robot differ
+    ja = randomize.sample_jax(spec, jax.random.PRNGKey(3), (40,), DT, 8)
+    jb = randomize.sample_jax(with_it, jax.random.PRNGKey(3), (40,), DT, 8)
+    assert np.all(np.abs(np.degrees(np.asarray(jb["encoder_bias"]))) <= 1.0 + 1e-5)
+    for k in a:
+        if k != "encoder_bias":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+            np.testing.assert_array_equal(np.asarray(ja[k]), np.asarray(jb[k]), err_msg=k)
+    # in the readings: q + the first nq biases, the IMU untouched, at every step alike
+    s = {
+        "pitch": np.full(3, 0.1),
+        "pitch_rate": np.zeros(3),
+        "q": np.full((3, 4), 0.1234),
+        "contact": np.ones((3, 2), bool),
+    }
+    d = _draws({"encoder_bias_deg": [-2, 2]})
+    for step in (0, 7):
+        out = sensors.corrupt(s, d, step)
+        np.testing.assert_allclose(out["q"], 0.1234 + d["encoder_bias"][:, :4], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(out["pitch"], s["pitch"])
+    with pytest.raises(randomize.RandomizeSpecError, match="encoder_bias_deg"):
+        randomize.load({"encoder_bias_deg": [-20, 20]})

@@ -56,10 +56,15 @@ FACTORS = {
     "terrain_detect_offset_m": Factor(
         0.0, -1.0, 1.0, "m", "range error of the stair and uneven-ground detections"
     ),
+    "encoder_bias_deg": Factor(
+        0.0, -10.0, 10.0, "deg", "constant joint-angle error (each joint its own draw)"
+    ),
 }
 #: factors added after the noise seed's draw (their jax streams and numpy draws come
 #: after it, so that every older factor's draw stays what it was)
-_LATER = ("terrain_detect_offset_m",)
+_LATER = ("terrain_detect_offset_m", "encoder_bias_deg")
+#: joints whose encoder bias is drawn (the first nq are used: every robot has fewer)
+MAX_ENCODERS = 32
 PRESETS = ("none", "moderate", "hard")
 MAX_SPEC_BYTES = 1 << 20
 
@@ -156,8 +161,9 @@ def sample(spec: dict, uniform, dt: float, n_body: int, xp):
         ),
         "terrain_noise": draw("terrain_noise_deg") * rad,
         "noise_seed": xp.floor(seed).astype(xp.uint32),
-        # (drawn last: see _LATER)
+        # (drawn last, in this order: see _LATER)
         "detect_offset": draw("terrain_detect_offset_m"),
+        "encoder_bias": draw("encoder_bias_deg", (MAX_ENCODERS,)) * rad,
     }
 
 

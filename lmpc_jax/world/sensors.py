@@ -109,7 +109,8 @@ _QD_SALT = 0x5BD1E995  # seeds the rates' noise stream, apart from the other cha
 def corrupt(s, draw, step):
     """The sensors s (robot.sensors' dict) as an imperfect robot reads them at control
     step `step`: IMU angles with bias and white noise, rates with bias and noise, joint
-    angles with noise and quantisation, joint rates (where measured, "qd") with the noise
+    angles with a constant bias per joint (an encoder's zero off), noise and quantisation,
+    joint rates (where measured, "qd") with the noise
     of a difference of two noisy angle readings ENCODER_RATE_WINDOW apart, the perceived
     terrain planes with bias and noise (robots with terrain perception). draw: the
     episode's `randomize.sample`. The noise is `noise.normal(draw["noise_seed"], step,
@@ -133,6 +134,8 @@ def corrupt(s, draw, step):
         std_qd = draw["encoder_noise"][..., None] * (2.0**0.5 / ENCODER_RATE_WINDOW)
         out["qd"] = s["qd"] + std_qd * z_qd
     q = s["q"] + draw["encoder_noise"][..., None] * z[..., 5 : 5 + nq]
+    if "encoder_bias" in draw:  # (draws made before the factor existed have none)
+        q = q + draw["encoder_bias"][..., :nq]
     step_q = draw["encoder_step"][..., None]
     safe = xp.where(step_q > 0, step_q, 1.0)
     out["q"] = xp.where(step_q > 0, xp.round(q / safe) * safe, q)
