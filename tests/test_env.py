@@ -48,6 +48,7 @@ def test_env_step_is_pure(env):
     assert float(s1.info["ctrl"]["phase"]) == pytest.approx(ROBOT.gait.frequency * env.dt)
 
 
+@pytest.mark.slow  # two 10 s walks, one in MJX (about 40 s): .ci/run runs it
 def test_seed_walks_flat_ground_in_both_backends():
     p = policy.seed_params(ROBOT)
     results = {b: evaluate(ROBOT, p, "0:30", 10.0, b) for b in ("mujoco", "mjx")}
