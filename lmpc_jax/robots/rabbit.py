@@ -250,7 +250,8 @@ class RabbitController(Controller):
         speed = -xp.sum((x - ctrl_state["feet_x"]) * planted, axis=-1) / xp.maximum(n_planted, 1.0)
         speed = xp.clip(speed / dt, -self.max_speed, self.max_speed)
         v = ctrl_state["velocity"][..., 0]
-        v = v + self.speed_filter * xp.where(started & (n_planted > 0.0), 1.0, 0.0) * (speed - v)
+        moving = xp.where(started & (n_planted > 0.0), 1.0, 0.0)  # (both filters' gate)
+        v = v + self.speed_filter * moving * (speed - v)
         walking = xp.where(
             (clock < self.stand_time + self.pitch_bias_delay)
             | (xp.abs(ctrl_state["support_pitch"]) > self.pitch_bias_max_slope),
@@ -269,7 +270,6 @@ class RabbitController(Controller):
         }
         if self.overspeed_step != 0.0:  # a constant: off, every walk is bit for bit without it
             fast = ctrl_state["speed_fast"]
-            moving = xp.where(started & (n_planted > 0.0), 1.0, 0.0)
             state["speed_fast"] = fast + self.fast_speed_filter * moving * (speed - fast)
         return state, s
 

@@ -134,8 +134,7 @@ def corrupt(s, draw, step):
         std_qd = draw["encoder_noise"][..., None] * (2.0**0.5 / ENCODER_RATE_WINDOW)
         out["qd"] = s["qd"] + std_qd * z_qd
     q = s["q"] + draw["encoder_noise"][..., None] * z[..., 5 : 5 + nq]
-    if "encoder_bias" in draw:  # (draws made before the factor existed have none)
-        q = q + draw["encoder_bias"][..., :nq]
+    q = q + draw["encoder_bias"][..., :nq]
     step_q = draw["encoder_step"][..., None]
     safe = xp.where(step_q > 0, step_q, 1.0)
     out["q"] = xp.where(step_q > 0, xp.round(q / safe) * safe, q)
