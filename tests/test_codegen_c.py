@@ -64,6 +64,7 @@ def _random_batch(robot, rng, n):
     st["support_pitch"] = rng.uniform(-0.3, 0.3, n)
     st["contact"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
     st["speed_fast"] = rng.uniform(-0.5, 2.0, n)  # (Rabbit's overspeed step reads it)
+    st["support_roll"] = rng.uniform(-0.3, 0.3, n)  # (Digit's cross-slope shear and lift)
     return s, st
 
 
@@ -131,6 +132,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "stand_shift": 0.01,
                 "swing_lift": 0.01,
                 "roll_shear": 0.4,
+                "roll_lift": 0.1,
                 "lateral_placement": 0.1,
                 "incline_lead": 0.25,
                 "incline_from": 0.1,
@@ -144,7 +146,7 @@ def test_digit_control_step_matches_numpy(c_digit):
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
     integrator; with a swing lift and the overspeed step, and for Digit the cross-slope
-    shear, the lateral foot placement, the incline lead, the stair placement and the
+    shear and lift, the lateral foot placement, the incline lead, the stair placement and the
     terrain sensor's calibration) in the generated C:
     numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lmpc_jax import control, policy, terrain, tracks
+from lmpc_jax import control, gait, policy, terrain, tracks
 from lmpc_jax.robots import digit, digit_kinematics, get_robot
 from lmpc_jax.world import sensors
 
@@ -247,6 +247,39 @@ def test_roll_shear_moves_each_ankle_by_its_lateral_offset_times_tan_roll():
         _, _, z_flat = sheared.foot_targets(action, np.asarray(phase), 0.0, 0.0)
         _, _, z_ref = C.foot_targets(action, np.asarray(phase), 0.0, 0.0)
         np.testing.assert_array_equal(z_flat, z_ref)
+
+
+def test_roll_lift_raises_the_swing_foot_by_roll_lift_times_abs_roll():
+    """DigitController.roll_lift on a perceived cross-slope of roll beta (either sign): the
+    swing ankle's target rises by roll_lift x |beta| x sin(2 pi (1 - zeta)) (the ellipse's
+    swing lift h_sf grows by roll_lift x |beta|), the stance ankle and x, y stay; with
+    beta = 0 the same floats as without it; numpy and jax agree."""
+    action = np.asarray(ROBOT.nominal_action)
+    lifted = dataclasses.replace(C, roll_lift=0.1)
+    phase = np.asarray(0.25)  # left leg mid-stance, right leg mid-swing (zeta = 0.75)
+    for beta in (np.radians(10.0), -np.radians(7.0)):
+        x0, y0, z0 = C.foot_targets(action, phase, 0.0, beta)
+        x1, y1, z1 = lifted.foot_targets(action, phase, 0.0, beta)
+        assert z1[0] == z0[0]  # stance
+        assert z1[1] - z0[1] == pytest.approx(0.1 * abs(beta), abs=1e-12)  # peak of the swing
+        np.testing.assert_array_equal(x1, x0)
+        np.testing.assert_array_equal(y1, y0)
+    for ph in (0.1, 0.4, 0.6, 0.9):  # over the stride: the swing leg by the sine, never below
+        _, _, za = C.foot_targets(action, np.asarray(ph), 0.0, 0.15)
+        _, _, zb = lifted.foot_targets(action, np.asarray(ph), 0.0, 0.15)
+        zeta = gait.leg_phases(np.asarray(ph), 2)
+        want = np.where(zeta < 0.5, 0.0, 0.015 * np.sin(2 * np.pi * (1 - zeta)))
+        np.testing.assert_allclose(zb - za, want, atol=1e-12)
+    np.testing.assert_array_equal(
+        lifted.foot_targets(action, phase, 0.1, 0.0)[2], C.foot_targets(action, phase, 0.1, 0.0)[2]
+    )
+    with jax.enable_x64(True):
+        zj = jax.jit(lambda b: lifted.foot_targets(jnp.asarray(action), jnp.asarray(0.3), 0.05, b))
+        np.testing.assert_allclose(
+            np.asarray(zj(0.12)[2]),
+            lifted.foot_targets(action, np.asarray(0.3), 0.05, 0.12)[2],
+            atol=1e-12,
+        )
 
 
 def test_incline_lead_moves_both_ankles_ahead_only_beyond_incline_from():

@@ -216,6 +216,7 @@ def test_bad_controller_sections_are_refused(saved, mutation, message):
         ({"max_imu_bias": 1.0}, "max_imu_bias=1.0 is out of range"),
         ({"swing_lift": -0.05}, r"swing_lift=-0.05 is out of range: in \[-0.04, 0.1\] m"),
         ({"roll_shear": 1.5}, r"roll_shear=1.5 is out of range: in \[0, 1\]"),
+        ({"roll_lift": -0.1}, r"roll_lift=-0.1 is out of range: in \[0, 0.3\] m/rad"),
         ({"incline_lead": -0.1}, r"incline_lead=-0.1 is out of range: in \[0, 0.5\] m/rad"),
         ({"incline_from": 1.0}, r"incline_from=1.0 is out of range: in \[0, 0.61\] rad"),
         ({"stair_placement": 0.5}, r"stair_placement=0.5 is out of range: in \[0, 0.3\] s"),

@@ -160,6 +160,12 @@ class DigitController(Controller):
     #: the uphill foot is not driven into the ground nor the downhill one left short of it
     #: (as ellipse_shear does along the slope). 0 = off
     roll_shear: float = 0.0
+    #: swing-foot lift per rad of perceived cross-slope (m/rad): h_sf grows by roll_lift
+    #: x |support roll| (the estimate roll_shear follows), so the swing sole clears the
+    #: uphill side of a cross-slope and the steps where two cross-slopes meet (a roll
+    #: change at a junction is a step of y x (tan r1 - tan r2) off the centreline); 0 =
+    #: off, and on ground without cross-slope the walk is the same either way
+    roll_lift: float = 0.0
     #: incline lead (m per rad): on an incline steeper than incline_from, both ellipses
     #: move ahead by incline_lead x (support pitch - incline_from), so the feet land
     #: further ahead against the torso's backward pitch on steep inclines, while gentler
@@ -179,6 +185,7 @@ class DigitController(Controller):
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
             "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
             "roll_shear": (0.0, 1.0, "in [0, 1]"),
+            "roll_lift": (0.0, 0.3, "in [0, 0.3] m/rad"),
             "incline_lead": (0.0, 0.5, "in [0, 0.5] m/rad"),
             "incline_from": (0.0, 0.61, "in [0, 0.61] rad (35 deg)"),
             "stair_placement": (0.0, 0.3, "in [0, 0.3] s"),
@@ -358,15 +365,14 @@ class DigitController(Controller):
         """Ankle targets (x, y, z) of both legs, (..., 2) each, in the level hip frame
         (heading of the torso, z up), from the ellipses (tilted by ellipse_tilt * support
         pitch and sheared along its pitch by ellipse_shear, across its roll by
-        roll_shear; moved ahead on steep inclines by incline_lead)."""
+        roll_shear; moved ahead on steep inclines by incline_lead; the swing lifted
+        further on cross-slopes by roll_lift)."""
         xp = namespace(action, phase)
         phases = gait.leg_phases(phase, 2)
-        x, z = gait.ellipse(
-            phases,
-            _per_leg(action, 0),
-            GAIT.hip_height - ANKLE_HEIGHT,
-            GAIT.swing_height + self.swing_lift,
-        )
+        lift = GAIT.swing_height + self.swing_lift
+        if self.roll_lift != 0.0:  # a constant: off, the walk is bit for bit without it
+            lift = lift + self.roll_lift * xp.abs(xp.asarray(support_roll))[..., None]
+        x, z = gait.ellipse(phases, _per_leg(action, 0), GAIT.hip_height - ANKLE_HEIGHT, lift)
         alpha = xp.asarray(support_pitch)[..., None]
         x_shift = _per_leg(action, 2)
         if self.incline_lead != 0.0:  # a constant: off, the walk is bit for bit without it
