@@ -122,6 +122,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "overspeed_step": 0.15,
                 "overspeed_threshold": 0.2,
                 "fast_speed_filter": 0.3,
+                "level_weight": 0.7,
             },
         ),
         (

@@ -104,7 +104,10 @@ def test_a_constant_imu_pitch_bias_is_estimated_and_cancelled_on_flat_ground():
     assert est[0] < -1.0 and est[1] > 1.0 and np.all(np.abs(est) <= 4.0 + 1e-9)
 
 
-@pytest.mark.parametrize("stand", [{}, {"stand_time": 0.5, "stand_shift": 0.034}])
+@pytest.mark.parametrize(
+    "stand",
+    [{}, {"stand_time": 0.5, "stand_shift": 0.034}, {"stand_time": 0.5, "level_weight": 0.6}],
+)
 def test_numpy_and_jax_calibration_agree(stand):
     robot = _calibrating(RABBIT, pitch_bias_delay=0.5, **stand)
     rng = np.random.default_rng(0)
@@ -223,6 +226,34 @@ def test_standing_before_the_walk_reads_the_bias_and_holds_the_pose():
     # the feet under the hip: every stand is tipping forward over the front foot by then
     _, tipping = stand(stand_shift=0.0)
     assert np.all(tipping["pitch"] > 5.0) and np.all(tipping["x"] > 0.08)
+
+
+def test_level_weight_takes_that_share_of_the_stands_reading():
+    """level_weight: the stand's reading (an IMU bias, or the feet's apparent slope from
+    encoder zero errors) is taken at that share: 0.5 gives half the offset of 1 (to the
+    0.05 deg the stand's own motion changes with the offset), for IMU biases of -+2 deg and
+    for encoder biases alone (whose reading is pure error); 1 is the full reading."""
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_nominal.json"))
+    specs = [_imu_bias(-2.0), _imu_bias(2.0), {"encoder_bias_deg": [-1.0, 1.0]}]
+
+    def offsets(**kw):
+        robot = _calibrating(
+            robot_of(pol), pitch_bias_gain=0.0, stand_time=1.0, stand_shift=0.034, **kw
+        )
+        rec = {}
+
+        def on_step(k, r):
+            if k == 98:  # the last standing step
+                rec["offset"] = np.degrees(r["ctrl"]["pitch_offset"]).copy()
+
+        _run(robot, pol.params, specs, "0:10", 1.0, 1001, [0, 1, 2], on_step=on_step)
+        return rec["offset"]
+
+    full, half = offsets(), offsets(level_weight=0.5)
+    np.testing.assert_allclose(full[:2], [-2.0, 2.0], atol=0.25)
+    assert abs(full[2]) > 0.3  # the encoder errors alone read as a tilt
+    np.testing.assert_allclose(half, 0.5 * full, atol=0.05)
+    np.testing.assert_array_equal(offsets(level_weight=1.0), full)
 
 
 # ---- Digit: the level-start calibration of IMU roll and pitch from the soles ----------

@@ -184,6 +184,7 @@ def test_version_1_file_loads_with_the_default_controller(saved):
             r"pitch_bias_gain=-0.01 is out of range: in \[0, 1\]",
         ),
         (lambda d: d["controller"].update(level_start=0.5), "level_start=0.5 is out of range"),
+        (lambda d: d["controller"].update(level_weight=1.5), "level_weight=1.5 is out of range"),
         (lambda d: d["controller"].update(speed_filter=1.5), "speed_filter=1.5 is out of range"),
         (lambda d: d["controller"].update(max_pitch_bias=1.0), "max_pitch_bias=1.0 is out of"),
         (

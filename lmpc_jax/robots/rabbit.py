@@ -94,6 +94,13 @@ class RabbitController(Controller):
     #: no such reading. With pitch_bias_gain also 0 the calibration is off and the IMU's
     #: pitch is taken as it is (the paper's controller)
     level_start: float = 0.0
+    #: with level_start = 1: the share of the level start's reading taken as the IMU
+    #: bias. The reading is the IMU's bias plus the feet's apparent height difference
+    #: from any encoder zero errors over their 0.1 m spacing (+-1 deg encoder errors make
+    #: it 1.5 deg off, std, in the start pose), so less than 1 trades some IMU bias left
+    #: (which the speed integrator takes off later) for less encoder error (a shrunk
+    #: estimate); 1 = the whole reading
+    level_weight: float = 1.0
     #: the speed integrator starts after the gait has sped up from standing (s)
     pitch_bias_delay: float = 2.0
     #: the speed integrator runs only while the support-plane estimate is within +-this
@@ -179,6 +186,7 @@ class RabbitController(Controller):
         """The calibration's constants in range (ValueError, one line, otherwise)."""
         ranges = {
             "level_start": (0.0, 1.0, self.SWITCH),
+            "level_weight": (0.0, 1.0, "in [0, 1]"),
             "pitch_bias_gain": (0.0, 1.0, "in [0, 1] (rad/s)/(m/s)"),
             "speed_filter": (0.0, 1.0, "in [0, 1]"),
             "pitch_bias_delay": (0.0, 60.0, "in [0, 60] s"),
@@ -210,7 +218,8 @@ class RabbitController(Controller):
           down, so the line joining the feet is level, and its apparent slope in the IMU's
           gravity frame is the bias. Read at the first step; with stand_time > 0 the robot
           first stands (phase held at 0) and the reading is the mean over the second half
-          of the stand, after the start pose has settled. (Later touchdowns are not used:
+          of the stand, after the start pose has settled; level_weight of it is taken
+          (encoder zero errors spoil the reading too). (Later touchdowns are not used:
           a lifting foot that the contact switch still reports spoils them, measured.)
         - walking (pitch_bias_delay s after the stand): an integrator on the speed error.
           Speed from the kinematics of the feet in contact now and at the last step
@@ -239,7 +248,8 @@ class RabbitController(Controller):
             & (xp.abs(dx) > self.min_contact_spacing)
         )
         slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
-        offset = imu_calibration.stand_mean(offset, -slope, level, clock, self.stand_time, dt)
+        reading = -slope if self.level_weight == 1.0 else -self.level_weight * slope
+        offset = imu_calibration.stand_mean(offset, reading, level, clock, self.stand_time, dt)
         standing = clock < self.stand_time
         s = {**s, "pitch": s["pitch"] - offset, "standing": standing}
         x, _ = kinematics.rotate_pitch(fx, fz, s["pitch"][..., None])
