@@ -79,6 +79,7 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
     assert [int(__import__("json").loads(ln)["iteration"]) for ln in lines] == list(range(1, 7))
 
 
+@pytest.mark.slow  # a whole training first (about 33 s); .ci/run runs it
 def test_existing_run_needs_resume(tmp_path):
     r1 = subprocess.run(_train(tmp_path / "r"), capture_output=True, text=True, timeout=300)
     assert r1.returncode == 0, r1.stderr[-2000:]

@@ -1,0 +1,99 @@
+"""Where the closed loop's time goes, against the physics-only ceiling (JSON).
+
+    python benchmarks/loop_split.py --robot rabbit --batch 256 [--controller c] [--repeats 3]
+
+The same episodes as `throughput.py` (the seed policy on flat ground, nothing falls). One
+closed-loop rollout is timed as a whole and, inside it, the time spent in mujoco.batch's
+step (the physics of the walk, one call per control step); then the physics-only ceiling
+(`throughput.py`'s mujoco_batch_physics: the robot held in its start pose, one call).
+Printed per repeat, interleaved so that both see the same load:
+
+  loop_vs_ceiling          the loop's steps/s over the ceiling's (throughput.py's
+                           c_controller_vs_batch_physics for --controller c)
+  physics_share            the share of the loop's time inside the physics step
+  walk_physics_vs_ceiling  the walk's physics rate (steps / time in step) over the
+                           ceiling's: what the loop would reach with a free controller
+  other_ms_per_control_step  the rest (controller, sensing, reward, bookkeeping) per
+                           control step of the whole batch (ms)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from _common import device_name  # noqa: E402
+from throughput import _batch_inputs, _batch_physics  # noqa: E402
+
+
+def split(robot, n: int, seconds: float, controller) -> dict:
+    """One timed closed-loop rollout of n episodes and one of the ceiling."""
+    from mujoco import batch as mjbatch
+
+    from lmpc_jax.episode.cpu import Episodes
+    from lmpc_jax.episode.metrics import TRAINING
+
+    cpu = Episodes(robot)
+    pb, worlds = _batch_inputs(robot, n)
+    n_steps = int(round(seconds / cpu.dt))
+    cpu.run(pb, worlds, 2, metrics=TRAINING, controller=controller)  # warm up (and compile)
+    step = mjbatch.Batch.step
+    spent = [0.0]
+
+    def timed_step(self, *a, **k):
+        t = time.perf_counter()
+        try:
+            return step(self, *a, **k)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    mjbatch.Batch.step = timed_step
+    try:
+        t = time.perf_counter()
+        out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
+        total = time.perf_counter() - t
+    finally:
+        mjbatch.Batch.step = step
+    steps = float(out["steps"].sum()) * robot.n_substeps
+    ceiling = _batch_physics(robot, n, seconds)
+    return {
+        "loop_vs_ceiling": round(steps / total / ceiling, 3),
+        "physics_share": round(spent[0] / total, 3),
+        "walk_physics_vs_ceiling": round(steps / spent[0] / ceiling, 3),
+        "other_ms_per_control_step": round(1e3 * (total - spent[0]) / n_steps, 3),
+        "ceiling_steps_per_s": round(ceiling, 1),
+        "fell": int(out["fell"].sum()),
+    }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--robot", default="rabbit")
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per episode")
+    p.add_argument("--controller", default="c", choices=["c", "numpy"])
+    p.add_argument("--repeats", type=int, default=3)
+    a = p.parse_args(argv)
+    from lmpc_jax.robots import get_robot
+
+    robot = get_robot(a.robot)
+    runs = [split(robot, a.batch, a.seconds, a.controller) for _ in range(max(1, a.repeats))]
+    print(
+        json.dumps(
+            {
+                "benchmark": "loop_split",
+                "device": device_name(),
+                "robot": a.robot,
+                "batch": a.batch,
+                "controller": a.controller,
+                "runs": runs,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
