@@ -248,7 +248,7 @@ class RabbitController(Controller):
             & (xp.abs(dx) > self.min_contact_spacing)
         )
         slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
-        reading = -slope if self.level_weight == 1.0 else -self.level_weight * slope
+        reading = -self.level_weight * slope  # (exactly -slope at the default 1)
         offset = imu_calibration.stand_mean(offset, reading, level, clock, self.stand_time, dt)
         standing = clock < self.stand_time
         s = {**s, "pitch": s["pitch"] - offset, "standing": standing}
