@@ -18,7 +18,11 @@ falls and every backend does the same work):
                            colliding) instead of the support patches
   mjx                      MJX, vmapped and scanned, jitted (timed after compilation)
   mjx_geometry             MJX with the real-geometry terrain (its default layout: each
-                           robot geom against its own GEOM_BOXES pieces)
+                           robot geom against its own boxes, the pieces under it; the
+                           robot's mjx_terrain_contacts most penetrating contacts kept)
+  mjx_geometry_every_contact  the same keeping every pair's contacts (one per pair and
+                           box corner, touching or not: mjx_terrain_contacts = 0), for the
+                           ratio
   mjx_geometry_window      MJX with the window layout (every geom against the 16 boxes
                            around the torso, as MuJoCo C collides), for the ratio
 steps are physics steps (a control step is robot.n_substeps of them). The MuJoCo C rows
@@ -29,6 +33,7 @@ shared machine the ratios between rows are then taken at like load.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -165,6 +170,10 @@ def main(argv=None):
             row["mjx"] = bench_mjx(robot, n, a.seconds)
             if not a.skip_mjx_geometry:
                 row["mjx_geometry"] = bench_mjx(robot, n, a.seconds, terrain="geometry")
+                every = dataclasses.replace(robot, mjx_terrain_contacts=0)
+                row["mjx_geometry_every_contact"] = bench_mjx(
+                    every, n, a.seconds, terrain="geometry"
+                )
                 row["mjx_geometry_window"] = bench_mjx(
                     robot, n, a.seconds, terrain="geometry", per_geom=0
                 )
@@ -176,6 +185,7 @@ def main(argv=None):
     steps["mujoco_loop"] = round(loop, 1)
     steps.setdefault("mjx", None)
     steps.setdefault("mjx_geometry", None)
+    steps.setdefault("mjx_geometry_every_contact", None)
     steps.setdefault("mjx_geometry_window", None)
     steps.setdefault("mujoco_batch_c_controller", None)
     out = {
@@ -196,6 +206,9 @@ def main(argv=None):
             "geometry_vs_patches_mjx": None
             if steps["mjx_geometry"] is None or steps["mjx"] is None
             else round(steps["mjx_geometry"] / steps["mjx"], 3),
+            "geometry_every_contact_vs_patches_mjx": None
+            if steps["mjx_geometry_every_contact"] is None or steps["mjx"] is None
+            else round(steps["mjx_geometry_every_contact"] / steps["mjx"], 3),
             "geometry_window_vs_patches_mjx": None
             if steps["mjx_geometry_window"] is None or steps["mjx"] is None
             else round(steps["mjx_geometry_window"] / steps["mjx"], 3),

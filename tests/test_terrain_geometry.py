@@ -459,3 +459,84 @@ def test_the_window_is_written_again_only_where_its_first_piece_changes():
     pos, _, _ = table.boxes(x2[ids], ids)
     want = tw.window({k: v[ids] for k, v in table.pieces.items()}, x2[ids])[0]
     np.testing.assert_array_equal(pos, want)
+
+
+@pytest.mark.parametrize("name", ["rabbit_slopes", "digit_slopes"])
+def test_mjx_keeps_more_contacts_than_can_touch_at_once(name):
+    """MJX's per-geom layout keeps the robot's mjx_terrain_contacts most penetrating
+    contacts (max_contact_points), not one per pair and box corner: exact while no more
+    than that many touch at once. Along walks over stairs, rough ground, bumps and
+    cross-slopes on the real geometry in MuJoCo C (which makes only the touching
+    contacts), at most half that many touch (a fall's included); the window layout
+    carries no such limit."""
+    import dataclasses
+
+    pol = load_policy(f"policies/{name}.json")
+    robot = robot_of(pol)
+    k = robot.mjx_terrain_contacts
+    m = tw.geometry_model(robot, per_geom=2)
+    assert m.nnumeric == 1 and m.numeric_data[0] == k > 0
+    assert mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_NUMERIC, 0) == "max_contact_points"
+    assert tw.geometry_model(robot).nnumeric == 0  # the window (MuJoCo C's) layout
+    free = dataclasses.replace(robot, mjx_terrain_contacts=0)
+    assert tw.geometry_model(free, per_geom=2).nnumeric == 0
+    specs = (
+        "0:0.5,stairs:6:0.05:0.3,0:1,stairs:6:-0.05:0.3,0:3",
+        "0:0.5,rough:3:0.02:4,10:0.3,-10:0.3,10:0.3,0:3",
+        "0:0.5,8:1:10,-8:1:-10,0:1:10,0:3",
+    )
+    tracks = [terrain.parse_track(s) for s in specs]
+    eps = Episodes(robot, terrain="geometry")
+    R = len(tracks)
+    worlds = {
+        "track": terrain.stack_tracks(tracks),
+        "joint_noise": np.stack([seeded_joint_noise([9001, i, 0], eps.nu) for i in range(R)]),
+    }
+    p = {
+        key: np.broadcast_to(np.asarray(v, np.float64), (R,) + np.shape(v))
+        for key, v in pol.params.items()
+    }
+    most = [0]
+    calls = [0]
+
+    def watch(b):
+        calls[0] += 1
+        if calls[0] % 4:
+            return
+        for i in range(R):
+            d = b.get_data(i)
+            mujoco.mj_forward(b.get_model(i), d)
+            most[0] = max(most[0], int(d.ncon))
+
+    out = eps.run(p, worlds, int(round(6.0 / eps.dt)), ("distance",), watch=watch)
+    assert np.all(out["distance"] > 1.0)  # they walk onto the pieces
+    assert 2 <= most[0] <= k / 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rabbit_nominal", "digit_slopes"])
+def test_mjx_walks_alike_with_and_without_the_contact_limit(name):
+    """MJX's walks on the real geometry with the robot's mjx_terrain_contacts and with every
+    pair's contacts (mjx_terrain_contacts=0) over stairs, bumps and cross-slopes: the same
+    falls and distances within 1 cm (only the order of the contacts differs: float32
+    sums in another order)."""
+    import dataclasses
+
+    from lmpc_jax.experiments.acceptance import _walks_mjx
+
+    pol = load_policy(f"policies/{name}.json")
+    robot = robot_of(pol)
+    specs = (
+        "0:0.3,stairs:6:0.04:0.3,0:3",
+        "0:0.3,10:0.3,-10:0.3,10:0.3,-10:0.3,0:3",
+        "0:0.3,6:1:8,-6:1:-8,0:3",
+    )
+    tracks = [terrain.parse_track(s) for s in specs]
+    limited = _walks_mjx(robot, pol.params, tracks, 3.0, "geometry")
+    free = _walks_mjx(
+        dataclasses.replace(robot, mjx_terrain_contacts=0), pol.params, tracks, 3.0, "geometry"
+    )
+    for a, b in zip(limited, free, strict=True):
+        assert a["fell"] == b["fell"]
+        assert abs(a["distance_m"] - b["distance_m"]) <= 0.01
+    assert max(a["distance_m"] for a in limited) > 0.8

@@ -220,6 +220,14 @@ class RobotSpec:
     #: 0: no such sensor
     uneven_window: float = 0.0
     uneven_min_change: float = 0.0
+    #: contacts MJX keeps on the real-geometry terrain (its per-geom layout,
+    #: `world.terrain_window.geometry_model`): MJX makes a contact, and its constraint
+    #: rows, for every pair of geoms it collides, touching or not, and its solver's cost
+    #: follows them; this many, the most penetrating (MJX's max_contact_points), are as
+    #: many as can touch at once (MuJoCo C, which keeps only the touching ones, finds at
+    #: most half this many along walks over stairs, rough ground, bumps and
+    #: cross-slopes: tests/test_terrain_geometry.py). 0: every pair's
+    mjx_terrain_contacts: int = 0
     #: optional left-right mirror of the policy's spaces: (obs signs (n,), action
     #: permutation (m,), action signs (m,)). Mirroring the robot maps observation i to
     #: obs_signs[i] * s[i] and action j to act_signs[j] * a[perm[j]]; a mirror-symmetric

@@ -265,6 +265,8 @@ DIGIT = RobotSpec(
     stair_window=STAIR_WINDOW,
     uneven_window=UNEVEN_WINDOW,
     uneven_min_change=UNEVEN_MIN_CHANGE,
+    # MuJoCo C: at most 16 touching at once (soles' corners on two pieces each, the legs)
+    mjx_terrain_contacts=32,
     # left <-> right: roll, yaw, their rates and the support roll change sign; the legs
     # swap, and each leg's steering and y-shift change sign
     mirror=(

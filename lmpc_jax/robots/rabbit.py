@@ -409,6 +409,8 @@ RABBIT = RobotSpec(
     ),
     initial_height=GAIT.hip_height,
     foot_radius=0.02,
+    # MuJoCo C: at most 4 touching at once (each point foot on up to two pieces)
+    mjx_terrain_contacts=8,
     sensors=sensors,
     observe=observe,
     controller=RabbitController(),

@@ -336,7 +336,8 @@ def geometry_model(robot, k: int = WINDOW_BOXES, per_geom=0):
     spec = mujoco.MjSpec.from_file(robot.model_path())
     _collide_everything(spec, robot)
     owners = [None] * k
-    if np.any(np.asarray(per_geom) > 0):
+    per_geom_layout = bool(np.any(np.asarray(per_geom) > 0))
+    if per_geom_layout:
         touching = [g for g in spec.geoms if int(g.contype) & TERRAIN_BIT]
         if GEOM_BIT0 + len(touching) > 31:
             raise ValueError(f"{len(touching)} geoms touch the terrain: too many collision bits")
@@ -355,6 +356,10 @@ def geometry_model(robot, k: int = WINDOW_BOXES, per_geom=0):
         box = _add_box(body, f"terrain_box_{j}", [0, 0, 0], [1, 0, 0, 0], MAX_BOX_HALF_SIZE)
         if bit is not None:
             box.conaffinity = bit
+    if per_geom_layout and robot.mjx_terrain_contacts > 0:
+        # MJX's: keep the robot's mjx_terrain_contacts most penetrating contacts, not one
+        # per pair and box corner (MuJoCo C makes only the touching ones and ignores it)
+        spec.add_numeric(name="max_contact_points", data=[float(robot.mjx_terrain_contacts)])
     return spec.compile()
 
 
