@@ -356,7 +356,8 @@ def geometry_model(robot, k: int = WINDOW_BOXES, per_geom=0):
         box = _add_box(body, f"terrain_box_{j}", [0, 0, 0], [1, 0, 0, 0], MAX_BOX_HALF_SIZE)
         if bit is not None:
             box.conaffinity = bit
-    if per_geom_layout and robot.mjx_terrain_contacts > 0:
+    own = any(n.name == "max_contact_points" for n in spec.numerics)  # the model's wins
+    if per_geom_layout and robot.mjx_terrain_contacts > 0 and not own:
         # MJX's: keep the robot's mjx_terrain_contacts most penetrating contacts, not one
         # per pair and box corner (MuJoCo C makes only the touching ones and ignores it)
         spec.add_numeric(name="max_contact_points", data=[float(robot.mjx_terrain_contacts)])
