@@ -26,7 +26,9 @@ The *per-geom* layout (MJX's, `geometry_model(robot, per_geom=b)`, `geom_boxes`)
 robot geom that touches the terrain has b_g slots of its own on a collision bit of its
 own, the pieces under its reach along x (`geom_half_extent`) plus GEOM_MARGIN_M; MJX
 collides every allowed pair each substep and keeps a contact and constraint rows for each,
-so its cost follows the pairs: sum b_g instead of G x K. Both are sized from the tracks a
+so its cost follows the pairs: sum b_g instead of G x K; of their contacts it keeps the
+robot's `mjx_terrain_contacts` most penetrating (MJX's max_contact_points: more than can
+touch at once, so the rest have no force). Both are sized from the tracks a
 model will simulate (`boxes_needed`: a geom's reach in any pose, the tracks' shortest
 pieces): 2 boxes per geom on tracks of long pieces, more on short treads, bumps and rough
 ground; then the two layouts give the same contacts (tests/test_terrain_geometry.py).
