@@ -32,6 +32,7 @@ def test_torso_within_3_deg_on_15_deg(params, track):
     assert w["max_abs_pitch_deg_after_1s"] < 3.0
 
 
+@pytest.mark.slow  # 26-31 s of Digit walks (the default suite's budget)
 def test_walks_at_a_useful_pace(params):
     """Issue 14: walking pace (the mean speed from x = 1 m, past the start, to the end of
     the stretch, from the C runtime's trace) at least 0.5 m/s on flat ground (to x = 6 m)
@@ -122,6 +123,7 @@ def test_digit_slopes_incline_lead_climbs_20_deg_and_changes_nothing_below_16_de
     np.testing.assert_array_equal(np.asarray(a.trace["x"]), np.asarray(b.trace["x"]))
 
 
+@pytest.mark.slow  # 26-31 s of Digit walks (the default suite's budget)
 def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
     """policies/digit_slopes.json on 10 steps of 4 cm x 30 cm, every body colliding with
     the track's real pieces (held-out seeds): four walks climb past the stairs' end (4 m)

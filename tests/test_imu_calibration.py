@@ -364,6 +364,7 @@ def test_digit_stand_reads_the_imu_roll_and_pitch_bias_and_then_walks():
     assert np.max(np.abs(rec[0] - biases)) > 0.5
 
 
+@pytest.mark.slow  # 26-31 s of Digit walks (the default suite's budget)
 def test_the_shipped_digit_slopes_policy_walks_whatever_the_imu_bias():
     """policies/digit_slopes.json (in-sample scenario): 10 s on flat ground with IMU
     roll or pitch biases of +-2 deg walks the same distance as with a true IMU;
