@@ -15,7 +15,9 @@ from lmpc_jax.world.sensors import CONTACT_CLEARANCE
 from lmpc_jax.world.start import seeded_joint_noise
 
 
-def _walk(robot, params, tracks, seconds, terrain_mode, model=None):
+def _walk(robot, params, tracks, seconds, terrain_mode, model=None, watch=None):
+    """(fell, distance) per track of the policy's walks (the episodes of held-out seed
+    9001); watch(batch): called before every physics substep (Episodes.run)."""
     eps = Episodes(robot, model, terrain=terrain_mode)
     R = len(tracks)
     worlds = {
@@ -25,7 +27,7 @@ def _walk(robot, params, tracks, seconds, terrain_mode, model=None):
     p = {
         k: np.broadcast_to(np.asarray(v, np.float64), (R,) + np.shape(v)) for k, v in params.items()
     }
-    out = eps.run(p, worlds, int(round(seconds / eps.dt)), ("distance", "steps"))
+    out = eps.run(p, worlds, int(round(seconds / eps.dt)), ("distance", "steps"), watch=watch)
     return out["fell"], out["distance"]
 
 
@@ -486,16 +488,6 @@ def test_mjx_keeps_more_contacts_than_can_touch_at_once(name):
         "0:0.5,8:1:10,-8:1:-10,0:1:10,0:3",
     )
     tracks = [terrain.parse_track(s) for s in specs]
-    eps = Episodes(robot, terrain="geometry")
-    R = len(tracks)
-    worlds = {
-        "track": terrain.stack_tracks(tracks),
-        "joint_noise": np.stack([seeded_joint_noise([9001, i, 0], eps.nu) for i in range(R)]),
-    }
-    p = {
-        key: np.broadcast_to(np.asarray(v, np.float64), (R,) + np.shape(v))
-        for key, v in pol.params.items()
-    }
     most = [0]
     calls = [0]
 
@@ -503,13 +495,13 @@ def test_mjx_keeps_more_contacts_than_can_touch_at_once(name):
         calls[0] += 1
         if calls[0] % 4:
             return
-        for i in range(R):
+        for i in range(b.nsim):
             d = b.get_data(i)
             mujoco.mj_forward(b.get_model(i), d)
             most[0] = max(most[0], int(d.ncon))
 
-    out = eps.run(p, worlds, int(round(6.0 / eps.dt)), ("distance",), watch=watch)
-    assert np.all(out["distance"] > 1.0)  # they walk onto the pieces
+    _, distance = _walk(robot, pol.params, tracks, 6.0, "geometry", watch=watch)
+    assert np.all(distance > 1.0)  # they walk onto the pieces
     assert 2 <= most[0] <= k / 2
 
 
