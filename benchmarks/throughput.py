@@ -80,7 +80,9 @@ def bench_batch_controller(robot, n, seconds, controller=None, terrain="patches"
     def timed():
         t = time.perf_counter()
         out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
-        return float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
+        rate = float(out["steps"].sum()) * robot.n_substeps / (time.perf_counter() - t)
+        _nothing_fell(out, f"mujoco batch, {terrain}, controller {controller or 'numpy'}")
+        return rate
 
     return timed
 
@@ -127,7 +129,16 @@ def bench_mjx(robot, n, seconds, terrain="patches", per_geom=None):
     jax.block_until_ready(fn(pb, worlds))
     t = time.perf_counter()
     out = jax.block_until_ready(fn(pb, worlds))
-    return float(np.sum(out["steps"])) * robot.n_substeps / (time.perf_counter() - t)
+    rate = float(np.sum(out["steps"])) * robot.n_substeps / (time.perf_counter() - t)
+    _nothing_fell(out, f"mjx, {terrain}")
+    return rate
+
+
+def _nothing_fell(out, row: str) -> None:
+    """The rows compare like work only if every episode walks the whole time."""
+    fell = int(np.sum(np.asarray(out["fell"])))
+    if fell:
+        raise RuntimeError(f"{row}: {fell} episodes fell on the flat benchmark track")
 
 
 def main(argv=None):

@@ -84,6 +84,29 @@ def test_window_matches_the_static_model(policy, specs, seconds):
     _assert_agree(specs, *compare(policy, specs, seconds))
 
 
+def test_a_segment_longer_than_the_flats_carries_the_robot():
+    """A segment longer than the 60 m flats (here 100 m flat and 300 m at 3 deg) is
+    collided like a short one: the walks agree with the static model's and nothing falls.
+    (The slots were once compiled at the flats' size, and MuJoCo C's broad phase, which
+    bounds a slot's body by its compiled box, dropped a longer piece's contacts: the robot
+    sank through it within a second.)"""
+    specs = ["0:100", "0:0.5,3:300"]
+    fell_w, dist_w, fell_s, dist_s = compare("policies/rabbit_nominal.json", specs, 3.0)
+    _assert_agree(specs, fell_w, dist_w, fell_s, dist_s)
+    assert not np.any(fell_w) and np.all(dist_w > 0.5), (fell_w, dist_w)
+
+
+def test_a_piece_longer_than_the_terrain_boxes_is_refused():
+    """Every track a spec can give fits the slots' compiled boxes (a whole track's length
+    in one segment); a longer piece made in code is refused with one line, not walked
+    through."""
+    longest = terrain.parse_track(f"0:{terrain.MAX_TRACK_LENGTH_M:g}")
+    tw.WindowTable(terrain.stack_tracks([longest]))  # fits
+    bp = {"x": np.array([[0.0, 1.5e3]]), "z": np.zeros((1, 2)), "slope": np.zeros((1, 1))}
+    with pytest.raises(ValueError, match="longer than the terrain boxes allow"):
+        tw.WindowTable(bp)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("policy", ["policies/rabbit_nominal.json", "policies/digit_nominal.json"])
 def test_window_matches_the_static_model_everywhere(policy):

@@ -77,8 +77,15 @@ SLOT_BODY = "terrain_box_{}"
 GEOM_BOXES = 3
 GEOM_MARGIN_M = 0.05
 GEOM_BIT0 = 6
-#: half-sizes (m) the slots are compiled with: the largest box (a flat before or after)
-MAX_BOX_HALF_SIZE = (FLAT_M / 2 + 1.0, BOX_WIDTH_M / 2, BOX_THICKNESS_M / 2)
+#: half-sizes (m) the slots are compiled with: the largest box a track can need (a flat
+#: before or after, or one segment as long as a whole track, terrain.MAX_TRACK_LENGTH_M
+#: along its slope). MuJoCo C's broad phase bounds a slot's body by its compiled box, so a
+#: piece longer than this would get no contacts: `WindowTable` refuses such tracks
+MAX_BOX_HALF_SIZE = (
+    max(FLAT_M, terrain.MAX_TRACK_LENGTH_M) / 2 + 1.0,
+    BOX_WIDTH_M / 2,
+    BOX_THICKNESS_M / 2,
+)
 
 
 def solid_pieces(track_bp):
@@ -449,6 +456,12 @@ class WindowTable:
     def __init__(self, track_bp, k: int = WINDOW_BOXES):
         self.k = k
         self.pieces = solid_pieces(track_bp)
+        half = np.asarray(self.pieces["size"])[..., 0]
+        if np.any(half > MAX_BOX_HALF_SIZE[0]):
+            raise ValueError(
+                f"a track piece of {2 * float(half.max()):g} m is longer than the terrain "
+                f"boxes allow ({2 * MAX_BOX_HALF_SIZE[0]:g} m); split it into shorter segments"
+            )
         # each simulation's first piece in its boxes (-1: none written yet)
         self._written = np.full(track_bp["x"].shape[0], -1)
 
