@@ -614,14 +614,14 @@ def add_track_visual(
     from lmpc_jax.world.terrain_window import BOX_THICKNESS_M, solid_pieces
 
     pc = solid_pieces(breakpoints(track))
-    x_lo = float(pc["x1"][0]) - before  # the flat before the track ends at its start
-    for j in range(int(pc["n"])):
+    x_lo = float(pc["x1"][1]) - before  # the flat before the track ends at its start
+    for j in range(1, int(pc["n"]) - 1):  # not the far flats beyond the flats
         size = np.array(pc["size"][j], np.float64)
         pos = np.array(pc["pos"][j], np.float64)
         quat = pc["quat"][j]
         x0, x1 = float(pc["x0"][j]), float(pc["x1"][j])
-        if j == 0 or j == int(pc["n"]) - 1:  # the flats: cut to before / after
-            lo, hi = (x_lo, x1) if j == 0 else (x0, x0 + after)
+        if j == 1 or j == int(pc["n"]) - 2:  # the flats: cut to before / after
+            lo, hi = (x_lo, x1) if j == 1 else (x0, x0 + after)
             size[0], pos[0] = (hi - lo) / 2, (hi + lo) / 2
         # the same top face, drawn `thickness` thick and `width` wide
         w, qx, qy, qz = (float(v) for v in quat)

@@ -96,13 +96,29 @@ def test_a_segment_longer_than_the_flats_carries_the_robot():
     assert not np.any(fell_w) and np.all(dist_w > 0.5), (fell_w, dist_w)
 
 
+def test_the_ground_goes_on_far_beyond_the_track():
+    """A walk past the end of the 60 m flat after the track stays on the ground (105 s
+    of `rabbit_slopes` on `0:1`, about 66 m), as on the patches, whose flats are endless:
+    the far flats beyond them. (Before, the world ended 60 m after the track and the
+    robot walked off its edge at 61 m.)"""
+    pol = load_policy("policies/rabbit_slopes.json")
+    tracks = [terrain.parse_track("0:1")]
+    fell, dist = _walk(robot_of(pol), pol.params, tracks, 105.0, "geometry")
+    assert not fell[0] and dist[0] > 1.0 + tw.FLAT_M + tw.REACH_M, dist
+    pc = tw.solid_pieces(terrain.stack_tracks(tracks))
+    last = int(pc["n"][0]) - 1
+    assert pc["x0"][0, 0] == -tw.FLAT_M - tw.FAR_FLAT_M
+    assert pc["x1"][0, last] == 1.0 + tw.FLAT_M + tw.FAR_FLAT_M
+
+
 def test_a_piece_longer_than_the_terrain_boxes_is_refused():
     """Every track a spec can give fits the slots' compiled boxes (a whole track's length
     in one segment); a longer piece made in code is refused with one line, not walked
     through."""
     longest = terrain.parse_track(f"0:{terrain.MAX_TRACK_LENGTH_M:g}")
     tw.WindowTable(terrain.stack_tracks([longest]))  # fits
-    bp = {"x": np.array([[0.0, 1.5e3]]), "z": np.zeros((1, 2)), "slope": np.zeros((1, 1))}
+    too_long = 2 * tw.MAX_BOX_HALF_SIZE[0] + 1.0
+    bp = {"x": np.array([[0.0, too_long]]), "z": np.zeros((1, 2)), "slope": np.zeros((1, 1))}
     with pytest.raises(ValueError, match="longer than the terrain boxes allow"):
         tw.WindowTable(bp)
 
@@ -471,11 +487,11 @@ def test_the_window_is_written_again_only_where_its_first_piece_changes():
     assert moved.all()
     table.written(np.arange(2), i0)
     assert not table.moved(x + 0.05)[0].any()  # the same pieces
-    # the second's torso 1.2 m past its first tread's end: the flat before, the run-up and
-    # that tread have left its window
+    # the second's torso 1.2 m past its first tread's end: the flat before (piece 1,
+    # after the far flat), the run-up and that tread have left its window
     x2 = np.array([0.2, 0.5 + 0.3 + tw.REACH_M + 0.01])
     moved, i1 = table.moved(x2)
-    assert moved.tolist() == [False, True] and (i0[1], i1[1]) == (0, 3)
+    assert moved.tolist() == [False, True] and (i0[1], i1[1]) == (1, 4)
     ids = np.array([1])
     assert table.moved(x2[ids], ids)[0].tolist() == [True]
     table.written(ids, i1[ids])

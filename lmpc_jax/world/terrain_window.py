@@ -6,7 +6,8 @@ different tracks): the model carries `WINDOW_BOXES` box geoms on mocap bodies, a
 control step the boxes are put on the track's real pieces around the robot, from the
 track's breakpoint arrays:
 
-- a *piece* is the flat before the track, each segment, and the flat after it; its box
+- a *piece* is the flat before the track, each segment, and the flat after it (and a far
+  flat beyond each flat, FAR_FLAT_M, so no walk reaches the world's end); its box
   has its top face on the piece (pitch and cross-slope) and is BOX_THICKNESS_M thick;
 - risers (vertical segments) and padding carry no box: a tread's box is thicker than any
   rise (terrain.MAX_RISE_M), so its end face is the riser;
@@ -57,6 +58,10 @@ BOX_THICKNESS_M = 0.5
 BOX_WIDTH_M = 3.0
 #: length of the flats modelled before and after the track (m)
 FLAT_M = 60.0
+#: and beyond them one more flat piece each side (m), so that a walk of any length stays
+#: on the ground (evaluate's longest episode, 3600 s, at 1.4 m/s; these robots walk at
+#: 0.2-0.7 m/s): apart from the 60 m flats, so the boxes near the track are unchanged
+FAR_FLAT_M = 5000.0
 #: the window starts at the first piece that reaches this far behind the torso and must
 #: reach this far ahead of it (m): more than any body of either robot reaches
 REACH_M = 1.2
@@ -82,26 +87,30 @@ GEOM_BIT0 = 6
 #: along its slope). MuJoCo C's broad phase bounds a slot's body by its compiled box, so a
 #: piece longer than this would get no contacts: `WindowTable` refuses such tracks
 MAX_BOX_HALF_SIZE = (
-    max(FLAT_M, terrain.MAX_TRACK_LENGTH_M) / 2 + 1.0,
+    max(FLAT_M, FAR_FLAT_M, terrain.MAX_TRACK_LENGTH_M) / 2 + 1.0,
     BOX_WIDTH_M / 2,
     BOX_THICKNESS_M / 2,
 )
 
 
 def solid_pieces(track_bp):
-    """The track's pieces that carry a box, in order, as box tables (..., P) with P = K+2:
+    """The track's pieces that carry a box, in order, as box tables (..., P) with P = K+4
+    (the far flat, the flat, the K segments, the flat, the far flat):
     "x0", "x1" (m, horizontal extent), "pos" (..., P, 3), "quat" (..., P, 4), "size"
     (..., P, 3) half-sizes, and "n" (...) the number of solid pieces (the first n entries;
     the rest are parked boxes)."""
     xp = namespace(track_bp["x"])
     xb, zb = track_bp["x"], track_bp["z"]
-    x0 = xp.concatenate([xb[..., :1] - FLAT_M, xb[..., :-1], xb[..., -1:]], axis=-1)
-    x1 = xp.concatenate([xb[..., :1], xb[..., 1:], xb[..., -1:] + FLAT_M], axis=-1)
-    z0 = xp.concatenate([zb[..., :1], zb[..., :-1], zb[..., -1:]], axis=-1)
-    z1 = xp.concatenate([zb[..., :1], zb[..., 1:], zb[..., -1:]], axis=-1)
+    first, last = xb[..., :1], xb[..., -1:]
+    before, after = first - FLAT_M, last + FLAT_M
+    x0 = xp.concatenate([before - FAR_FLAT_M, before, xb[..., :-1], last, after], axis=-1)
+    x1 = xp.concatenate([before, first, xb[..., 1:], after, after + FAR_FLAT_M], axis=-1)
+    z_first, z_last = zb[..., :1], zb[..., -1:]
+    z0 = xp.concatenate([z_first, z_first, zb[..., :-1], z_last, z_last], axis=-1)
+    z1 = xp.concatenate([z_first, z_first, zb[..., 1:], z_last, z_last], axis=-1)
     zero = xp.zeros_like(xb[..., :1])
     roll = track_bp.get("roll")
-    r = xp.zeros_like(x0) if roll is None else xp.concatenate([zero, roll, zero], axis=-1)
+    r = xp.zeros_like(x0) if roll is None else xp.concatenate([zero, zero, roll, zero, zero], -1)
     dx, dz = x1 - x0, z1 - z0
     solid = dx > 0  # risers and padding have no tread
     # solid pieces first, in track order (a stable sort on "not solid")
