@@ -149,12 +149,18 @@ class LmpcEnv:
         k = len(self.box_mocap)
         pieces = terrain_window.solid_pieces(track)
         if self.terrain_geoms is None:
-            pos, quat, size, _ = terrain_window.window(pieces, d.xpos[self.torso_body, 0], k)
+            x_ref = d.xpos[self.torso_body, 0]
+            pos, quat, size, _ = terrain_window.window(pieces, x_ref, k)
+            x_ref = jnp.broadcast_to(x_ref, (k,))
         else:  # each geom's own boxes, under its reach along x
             g = self.terrain_geoms
             half = terrain_window.geom_reach(d.geom_xmat[g], self.extent_w, self.extent_c)
             b = self.geom_box_counts
             pos, quat, size, _ = terrain_window.geom_boxes(pieces, d.geom_xpos[g, 0], half, b)
+            owner = np.repeat(np.arange(len(g)), np.broadcast_to(np.asarray(b), (len(g),)))
+            x_ref = d.geom_xpos[g, 0][owner]  # each slot's geom
+        # float32: kilometre-long boxes (the far flats) cut to the part around the robot
+        pos, size = terrain_window.clip_long_boxes(pos, quat, size, x_ref)
         rbound, aabb = terrain_window.box_rbound_aabb(size, jnp)
         g = self.box_geoms
         m = m.replace(

@@ -111,6 +111,76 @@ def test_the_ground_goes_on_far_beyond_the_track():
     assert pc["x1"][0, last] == 1.0 + tw.FLAT_M + tw.FAR_FLAT_M
 
 
+def test_long_boxes_are_cut_around_the_robot_alike_in_numpy_and_jax():
+    """clip_long_boxes: boxes up to 2 MJX_MAX_HALF_M long are returned as they are; a
+    longer one (a far flat; a 1 km sloped, rolled segment) keeps its top face within
+    MJX_MAX_HALF_M of x_ref (points of the cut face lie on the original face) and no more;
+    numpy and JAX agree."""
+    import jax.numpy as jnp
+
+    bp = terrain.stack_tracks([terrain.parse_track("0:1,8:990:6,stairs:3:0.04:0.3")])
+    pc = tw.solid_pieces(bp)
+    n = int(pc["n"][0])
+    pos, quat, size = (np.asarray(pc[k][0, :n], np.float64) for k in ("pos", "quat", "size"))
+    x_ref = np.full(n, 400.0)
+    cpos, csize = tw.clip_long_boxes(pos, quat, size, x_ref)
+    jpos, jsize = tw.clip_long_boxes(*(jnp.asarray(a) for a in (pos, quat, size, x_ref)))
+    np.testing.assert_allclose(np.asarray(jpos), cpos, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(jsize), csize, rtol=1e-6)
+    long = size[:, 0] > tw.MJX_MAX_HALF_M
+    assert long.sum() == 3  # the far flats and the 998 m segment
+    np.testing.assert_array_equal(cpos[~long], pos[~long])
+    np.testing.assert_array_equal(csize[~long], size[~long])
+    np.testing.assert_array_equal(csize[long, 0], tw.MJX_MAX_HALF_M)
+    for i in np.flatnonzero(long):
+        r = np.zeros(9)
+        mujoco.mju_quat2Mat(r, quat[i])
+        u, nrm = r.reshape(3, 3)[:, 0], r.reshape(3, 3)[:, 2]
+        top = cpos[i] + nrm * csize[i, 2]  # the cut top face's centre ...
+        assert abs(np.dot(top - (pos[i] + nrm * size[i, 2]), nrm)) < 1e-9  # ... on the face
+        ends = [cpos[i, 0] - csize[i, 0] * u[0], cpos[i, 0] + csize[i, 0] * u[0]]
+        lo, hi = pos[i, 0] - size[i, 0] * u[0], pos[i, 0] + size[i, 0] * u[0]
+        assert lo - 1e-9 <= ends[0] <= ends[1] <= hi + 1e-9
+        # what of the box lies within MJX_MAX_HALF_M of x_ref is kept (its ends included)
+        near_lo = max(lo, 400.0 - tw.MJX_MAX_HALF_M * u[0])
+        near_hi = min(hi, 400.0 + tw.MJX_MAX_HALF_M * u[0])
+        if near_lo < near_hi:
+            assert ends[0] <= near_lo + 1e-9 and ends[1] >= near_hi - 1e-9, (i, ends)
+        else:  # beyond reach: the cut box is the end nearest x_ref
+            assert abs(ends[0] - lo) < 1e-9 if lo > 400.0 else abs(ends[1] - hi) < 1e-9
+
+
+def test_mjx_keeps_the_soles_contacts_on_a_far_flat():
+    """Digit standing 5 mm into the ground 200 m out on the far flat after the track has
+    as many sole contacts in MJX (float32) as on the track itself: the far flat's 5 km box
+    is cut around each geom (uncut, MJX's box-box lost some of them)."""
+    import jax
+    import jax.numpy as jnp
+
+    from lmpc_jax.env import LmpcEnv, mjx
+    from lmpc_jax.robots import get_robot
+    from lmpc_jax.world import start
+
+    robot = get_robot("digit")
+    bp = terrain.stack_tracks([terrain.parse_track("0:1")])
+    env = LmpcEnv.create_geometry(robot, tracks=bp)
+    tr = {k: jnp.asarray(v[0]) for k, v in bp.items()}
+    nq, nu = env.model.nq, env.model.nu
+
+    @jax.jit
+    def touching(dx):
+        qpos = start.initial_qpos(robot, tr, jnp.zeros(nu), nq, nu)
+        d = mjx.make_data(env.mjx_model).replace(qpos=qpos.at[0].add(dx).at[2].add(-0.005))
+        d = mjx.kinematics(env.mjx_model, d)
+        m, d = env._place_window(env.mjx_model, d, tr)
+        d = mjx.kinematics(m, d)  # the boxes' poses
+        return jnp.sum(mjx.collision(m, d)._impl.contact.dist < 0)
+
+    # on the track: in the middle of its 1 m segment, each sole on one box
+    near, far = int(touching(0.5)), int(touching(1.0 + tw.FLAT_M + 200.0))
+    assert near >= 8 and far == near, (near, far)
+
+
 def test_a_piece_longer_than_the_terrain_boxes_is_refused():
     """Every track a spec can give fits the slots' compiled boxes (a whole track's length
     in one segment); a longer piece made in code is refused with one line, not walked

@@ -82,6 +82,9 @@ SLOT_BODY = "terrain_box_{}"
 GEOM_BOXES = 3
 GEOM_MARGIN_M = 0.05
 GEOM_BIT0 = 6
+#: the longest half-length (m) of a box MJX is given: longer ones (far flats, segments
+#: over 500 m) are cut around the robot every control step (`clip_long_boxes`)
+MJX_MAX_HALF_M = 250.0
 #: half-sizes (m) the slots are compiled with: the largest box a track can need (a flat
 #: before or after, or one segment as long as a whole track, terrain.MAX_TRACK_LENGTH_M
 #: along its slope). MuJoCo C's broad phase bounds a slot's body by its compiled box, so a
@@ -283,6 +286,28 @@ def geom_reach(geom_xmat, w, c):
     xp = namespace(geom_xmat)
     row = xp.reshape(geom_xmat, (-1, 3, 3))[:, 0, :]
     return xp.sum(xp.abs(row) * w, axis=-1) + c
+
+
+def clip_long_boxes(pos, quat, size, x_ref, half_max: float = MJX_MAX_HALF_M):
+    """Boxes (pos (..., S, 3), quat (..., S, 4), size (..., S, 3)) longer than 2 half_max
+    (m) cut along their own x axis to 2 half_max, centred as near x_ref (..., S) (m, world
+    x) as the box allows: MJX's float32 collisions lose contacts on boxes kilometres long
+    (a far flat), while the cut box has the same faces within half_max of x_ref (its end
+    faces too, where they are that near). Shorter boxes are returned as they are (pos,
+    size); quat is unchanged."""
+    xp = namespace(pos, x_ref)
+    w, qx, qy, qz = (quat[..., i] for i in range(4))
+    u = xp.stack(  # the box's x axis in the world
+        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + w * qz), 2 * (qx * qz - w * qy)], axis=-1
+    )
+    h = size[..., 0]
+    long = h > half_max
+    reach = xp.where(long, h - half_max, 0.0)
+    s_ref = (x_ref - pos[..., 0]) / u[..., 0]  # x_ref along the axis from the centre
+    mid = xp.where(long, xp.clip(s_ref, -reach, reach), 0.0)
+    pos = pos + u * mid[..., None]
+    size = xp.concatenate([xp.where(long, half_max, h)[..., None], size[..., 1:]], axis=-1)
+    return pos, size
 
 
 def box_rbound_aabb(size, xp=np):
