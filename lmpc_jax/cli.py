@@ -44,6 +44,36 @@ class BadInputError(Exception):
     pass
 
 
+def start_not_level(robot, track) -> str | None:
+    """A one-line note when the policy's controller calibrates its sensors on a level start
+    (`level_start`) but the ground under the start (the robot at x = 0, +-START_SPAN_M) is
+    not level: the calibration would read the slope as sensor bias. None otherwise."""
+    import numpy as np
+
+    from lmpc_jax import terrain
+
+    if getattr(robot.controller, "level_start", 0.0) == 0.0:
+        return None
+    bp = terrain.breakpoints(track)
+    xs = np.linspace(-START_SPAN_M, START_SPAN_M, 25)
+    rise = float(np.ptp(terrain.height(bp, xs)))
+    slope = float(np.degrees(np.max(np.abs(terrain.slope_at(bp, xs)))))
+    roll = float(np.degrees(np.max(np.abs(terrain.roll_at(bp, xs)))))
+    if rise <= 1e-3 and roll <= 0.1:
+        return None
+    return (
+        f"note: this policy calibrates its IMU on a level start (controller.level_start), "
+        f"but the start (x = {track.start_x:g} m) is not level (slope up to {slope:.3g} deg, "
+        f"cross-slope up to {roll:.3g} deg, {100 * rise:.3g} cm of rise within "
+        f"+-{START_SPAN_M:g} m): it reads that as sensor bias; start on a flat or set "
+        "controller.level_start 0 in the policy file"
+    )
+
+
+#: half the span of ground under a standing robot's feet that a level start needs (m)
+START_SPAN_M = 0.3
+
+
 def run_evaluate(cfg: Evaluate):
     from lmpc_jax.evaluate import evaluate
     from lmpc_jax.policy_file import load_policy, robot_of
@@ -51,6 +81,8 @@ def run_evaluate(cfg: Evaluate):
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
     robot = robot_of(pol)
+    if cfg.track is not None and (note := start_not_level(robot, track)) is not None:
+        print(note, file=sys.stderr)
     if cfg.episodes is None:
         from lmpc_jax.codegen.runtime import NoCompilerError
 

@@ -287,3 +287,30 @@ def test_a_file_where_a_folder_is_expected_is_named_in_one_line(capsys, tmp_path
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and needle in err and str(afile) in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_evaluate_notes_a_level_start_calibration_on_ground_that_is_not_level(capsys):
+    """A policy that calibrates on a level start (digit_slopes, rabbit_slopes) started on a
+    slope, a cross-slope or a stair edge gets one note on stderr (its JSON on stdout is
+    untouched); on level ground, or with a policy that does not calibrate, nothing."""
+    from lmpc_jax import terrain
+    from lmpc_jax.policy_file import load_policy, robot_of
+
+    digit = robot_of(load_policy("digit_slopes"))
+    nominal = robot_of(load_policy("rabbit_nominal"))
+    for spec, x in [
+        ("10:20", 0.0),
+        ("0:1,10:10", 3.0),
+        ("0:2:5", 0.0),
+        ("0:1,stairs:3:0.04:0.3", 1.05),
+    ]:
+        note = cli.start_not_level(digit, terrain.parse_track(spec).starting_at(x))
+        assert note is not None and "level_start" in note and "\n" not in note, spec
+        assert cli.start_not_level(nominal, terrain.parse_track(spec).starting_at(x)) is None
+    for spec, x in [("0:1", 0.0), ("0:1,10:10", -0.4), ("0:1,stairs:3:0.04:0.3", 0.5)]:
+        assert cli.start_not_level(digit, terrain.parse_track(spec).starting_at(x)) is None, spec
+    args = ["evaluate", "rabbit_slopes", "--track", "0:1,10:10", "--start-x", "3"]
+    assert cli.main([*args, "--seconds", "0.05", "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["robot"] == "rabbit"
+    assert out.err.count("note: this policy calibrates") == 1
