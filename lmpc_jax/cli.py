@@ -44,6 +44,10 @@ class BadInputError(Exception):
     pass
 
 
+#: half the span of ground under a standing robot's feet that a level start needs (m)
+START_SPAN_M = 0.3
+
+
 def start_not_level(robot, track) -> str | None:
     """A one-line note when the policy's controller calibrates its sensors on a level start
     (`level_start`) but the ground under the start (the robot at x = 0, +-START_SPAN_M) is
@@ -68,10 +72,6 @@ def start_not_level(robot, track) -> str | None:
         f"+-{START_SPAN_M:g} m): it reads that as sensor bias; start on a flat or set "
         "controller.level_start 0 in the policy file"
     )
-
-
-#: half the span of ground under a standing robot's feet that a level start needs (m)
-START_SPAN_M = 0.3
 
 
 def run_evaluate(cfg: Evaluate):

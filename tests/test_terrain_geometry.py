@@ -128,7 +128,7 @@ def test_long_boxes_are_cut_around_the_robot_alike_in_numpy_and_jax():
     np.testing.assert_allclose(np.asarray(jpos), cpos, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(np.asarray(jsize), csize, rtol=1e-6)
     long = size[:, 0] > tw.MJX_MAX_HALF_M
-    assert long.sum() == 3  # the far flats and the 998 m segment
+    assert long.sum() == 3  # the far flats and the 990 m segment
     np.testing.assert_array_equal(cpos[~long], pos[~long])
     np.testing.assert_array_equal(csize[~long], size[~long])
     np.testing.assert_array_equal(csize[long, 0], tw.MJX_MAX_HALF_M)

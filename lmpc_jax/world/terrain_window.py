@@ -85,9 +85,9 @@ GEOM_BIT0 = 6
 #: the longest half-length (m) of a box MJX is given: longer ones (far flats, segments
 #: over 500 m) are cut around the robot every control step (`clip_long_boxes`)
 MJX_MAX_HALF_M = 250.0
-#: half-sizes (m) the slots are compiled with: the largest box a track can need (a flat
-#: before or after, or one segment as long as a whole track, terrain.MAX_TRACK_LENGTH_M
-#: along its slope). MuJoCo C's broad phase bounds a slot's body by its compiled box, so a
+#: half-sizes (m) the slots are compiled with: the largest box a track can need (a far
+#: flat, or one segment as long as a whole track, terrain.MAX_TRACK_LENGTH_M along its
+#: slope). MuJoCo C's broad phase bounds a slot's body by its compiled box, so a
 #: piece longer than this would get no contacts: `WindowTable` refuses such tracks
 MAX_BOX_HALF_SIZE = (
     max(FLAT_M, FAR_FLAT_M, terrain.MAX_TRACK_LENGTH_M) / 2 + 1.0,
