@@ -5,7 +5,8 @@
 The same episodes as `throughput.py` (the seed policy on flat ground, nothing falls). One
 closed-loop rollout is timed as a whole and, inside it, the time spent in mujoco.batch's
 step (the physics of the walk, one call per control step); then the physics-only ceiling
-(`throughput.py`'s mujoco_batch_physics: the robot held in its start pose, one call).
+(`throughput.py`'s mujoco_batch_physics: the same walk's physics replayed in one call,
+`WalkReplay`; call by call for a robot that schedules its gains, Digit).
 Printed per repeat, interleaved so that both see the same load:
 
   loop_vs_ceiling          the loop's steps/s over the ceiling's (throughput.py's
@@ -13,6 +14,7 @@ Printed per repeat, interleaved so that both see the same load:
   physics_share            the share of the loop's time inside the physics step
   walk_physics_vs_ceiling  the walk's physics rate (steps / time in step) over the
                            ceiling's: what the loop would reach with a free controller
+                           (below 1 by what one call per control step costs)
   other_ms_per_control_step  the rest (controller, sensing, reward, bookkeeping) per
                            control step of the whole batch (ms)
 """
@@ -26,10 +28,10 @@ import time
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from _common import device_name  # noqa: E402
-from throughput import _batch_inputs, _batch_physics  # noqa: E402
+from throughput import WalkReplay, _batch_inputs  # noqa: E402
 
 
-def split(robot, n: int, seconds: float, controller) -> dict:
+def split(robot, n: int, seconds: float, controller, replay: WalkReplay) -> dict:
     """One timed closed-loop rollout of n episodes and one of the ceiling."""
     from mujoco import batch as mjbatch
 
@@ -58,12 +60,13 @@ def split(robot, n: int, seconds: float, controller) -> dict:
     finally:
         mjbatch.Batch.step = step
     steps = float(out["steps"].sum()) * robot.n_substeps
-    ceiling = _batch_physics(robot, n, seconds)
+    ceiling = replay.rate()
+    inside = spent[0]
     return {
         "loop_vs_ceiling": round(steps / total / ceiling, 3),
-        "physics_share": round(spent[0] / total, 3),
-        "walk_physics_vs_ceiling": round(steps / spent[0] / ceiling, 3),
-        "other_ms_per_control_step": round(1e3 * (total - spent[0]) / n_steps, 3),
+        "physics_share": round(inside / total, 3),
+        "walk_physics_vs_ceiling": round(steps / inside / ceiling, 3),
+        "other_ms_per_control_step": round(1e3 * (total - inside) / n_steps, 3),
         "ceiling_steps_per_s": round(ceiling, 1),
         "fell": int(out["fell"].sum()),
     }
@@ -80,7 +83,10 @@ def main(argv=None):
     from lmpc_jax.robots import get_robot
 
     robot = get_robot(a.robot)
-    runs = [split(robot, a.batch, a.seconds, a.controller) for _ in range(max(1, a.repeats))]
+    replay = WalkReplay(robot, a.batch, a.seconds)
+    runs = [
+        split(robot, a.batch, a.seconds, a.controller, replay) for _ in range(max(1, a.repeats))
+    ]
     print(
         json.dumps(
             {

@@ -12,7 +12,9 @@ falls and every backend does the same work):
   mujoco_batch_c_controller the same with the generated C controller stepping the whole
                            batch in one call per control step (lmpc_jax.codegen; None
                            without a C compiler)
-  mujoco_batch_physics     mujoco.batch physics alone, constant controls (the ceiling)
+  mujoco_batch_physics     mujoco.batch physics alone (the ceiling): the same walk's
+                           physics replayed in one call, its recorded controls and
+                           patch poses set before every substep (`WalkReplay`)
   mujoco_batch_controller_geometry  mujoco_batch_controller with the terrain as real
                            geometry (world.terrain_window: a window of boxes, every body
                            colliding) instead of the support patches
@@ -88,27 +90,113 @@ def bench_batch_controller(robot, n, seconds, controller=None, terrain="patches"
 
 
 def bench_batch_physics(robot, n, seconds):
-    """A function timing the physics alone (steps/s)."""
-    return lambda: _batch_physics(robot, n, seconds)
+    """A function timing the physics alone (steps/s): `WalkReplay`."""
+    return WalkReplay(robot, n, seconds).rate
 
 
-def _batch_physics(robot, n, seconds):
-    from mujoco import batch as mjbatch
+class WalkReplay:
+    """The physics-only ceiling: the benchmark's own walk, its physics replayed in one call.
 
-    from lmpc_jax import terrain
-    from lmpc_jax.world import start
+    The seed policy's closed-loop episodes of `_batch_inputs` (numpy controller, patches)
+    are run once and recorded: the start state, and before every physics call the
+    controls and the support patches' poses. `rate()` replays them through
+    mujoco.batch's `rollout` (one call for the whole episode, the controls and patch
+    poses set before each substep) and gives its physics steps/s: the same physics as the
+    closed loop (checked: the replay ends in the walk's own state), without the controller,
+    the sensing, the bookkeeping or the per-control-step calls. A robot whose controller
+    also schedules its actuator gains (Digit: per-simulation model fields, which a rollout
+    cannot change) is replayed call by call instead, the recorded gains written before
+    each (`calls` says which: 1, or one per control step).
 
-    model = robot.load_model()
-    b = mjbatch.Batch(model, nsim=n, nthread=0)
-    bp = terrain.breakpoints(terrain.parse_track("0:200"))
-    b.reset()
-    b.qpos[:] = start.initial_qpos(robot, bp, np.zeros(model.nu), model.nq, model.nu)
-    b.ctrl[:] = b.qpos[:, model.nq - model.nu :]
-    b.forward()  # the patches stay at the flat ground's plane (z = 0)
-    n_phys = int(round(seconds / model.opt.timestep))
-    t = time.perf_counter()
-    b.step(nstep=n_phys)
-    return n * n_phys / (time.perf_counter() - t)
+    (Until 2026-12-24 the ceiling was the robot "held in its start pose" by constant
+    controls: Rabbit, a point-footed planar biped, cannot stand so and toppled within
+    about 0.6 s, falling through the ground with no contacts for the rest of the
+    episode, physics far cheaper than a walk's.)
+    """
+
+    def __init__(self, robot, n: int, seconds: float):
+        import mujoco
+        from mujoco import batch as mjbatch
+
+        from lmpc_jax.episode.cpu import Episodes
+        from lmpc_jax.episode.metrics import TRAINING
+
+        cpu = Episodes(robot)
+        pb, worlds = _batch_inputs(robot, n)
+        n_steps = int(round(seconds / cpu.dt))
+        b = cpu.batch(n)
+        calls, start = [], []
+        step = mjbatch.Batch.step
+
+        def recording_step(batch, ids=None, nstep=1, **kw):
+            if batch is b:
+                if ids is not None:
+                    raise RuntimeError("the benchmark's walk stepped a part of the batch")
+                if not start:
+                    start.append(b.state.copy())
+                u = (b.ctrl, b.mocap_pos.reshape(n, -1), b.mocap_quat.reshape(n, -1))
+                fields = {name: b.expand(name).copy() for name in cpu._expanded}
+                calls.append((int(nstep), np.concatenate(u, axis=1), fields))
+            return step(batch, ids, nstep, **kw)
+
+        mjbatch.Batch.step = recording_step
+        try:
+            out = cpu.run(pb, worlds, n_steps, metrics=TRAINING)
+        finally:
+            mjbatch.Batch.step = step
+        _nothing_fell(out, "the walk the physics ceiling replays")
+        self.end = b.qpos.copy()
+        self.start = start[0]
+        # (n, physics steps, ctrl + mocap_pos + mocap_quat: mjSTATE_USER's bit order)
+        self.control = np.ascontiguousarray(
+            np.concatenate([np.repeat(u[:, None], k, axis=1) for k, u, _ in calls], axis=1)
+        )
+        #: the per-simulation model fields the walk wrote (gain scheduling), call by call
+        self.fields = [f for _, _, f in calls] if calls[0][2] else None
+        self.nsteps = [k for k, _, _ in calls]
+        self.calls = 1 if self.fields is None else len(calls)
+        self.spec = int(
+            mujoco.mjtState.mjSTATE_CTRL
+            | mujoco.mjtState.mjSTATE_MOCAP_POS
+            | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+        )
+        width = mujoco.mj_stateSize(cpu.model, self.spec)
+        if self.control.shape[2] != width:
+            raise RuntimeError(f"replay controls of width {self.control.shape[2]}, not {width}")
+        self.batch = mjbatch.Batch(cpu.model, nsim=n, nthread=cpu.nthread)
+        self._replay()  # warm up, and check that the replay is the walk's physics
+        if not np.allclose(self.batch.qpos, self.end, rtol=0.0, atol=1e-9):
+            err = float(np.abs(self.batch.qpos - self.end).max())
+            raise RuntimeError(f"the replay is not the walk's physics (qpos off by {err:.3g})")
+
+    def _replay(self) -> float:
+        b = self.batch
+        b.state[:] = self.start
+        if self.fields is None:
+            t = time.perf_counter()
+            b.rollout(
+                self.control.shape[1], control=self.control, control_spec=self.spec, record=()
+            )
+            return time.perf_counter() - t
+        views = {name: b.expand(name) for name in self.fields[0]}
+        nu, nmocap = self.batch.ctrl.shape[1], self.batch.mocap_pos.shape[1]
+        ctrl, mpos, mquat = b.ctrl, b.mocap_pos, b.mocap_quat
+        t = time.perf_counter()
+        k = 0
+        for nstep, fields in zip(self.nsteps, self.fields, strict=True):
+            u = self.control[:, k]
+            ctrl[:] = u[:, :nu]
+            mpos[:] = u[:, nu : nu + 3 * nmocap].reshape(-1, nmocap, 3)
+            mquat[:] = u[:, nu + 3 * nmocap :].reshape(-1, nmocap, 4)
+            for name, value in fields.items():
+                views[name][:] = value
+            b.step(nstep=nstep)
+            k += nstep
+        return time.perf_counter() - t
+
+    def rate(self) -> float:
+        """Physics steps/s of one replay of the whole walk."""
+        return self.control.shape[0] * self.control.shape[1] / self._replay()
 
 
 def bench_mjx(robot, n, seconds, terrain="patches", per_geom=None):
