@@ -71,7 +71,7 @@ class LmpcEnv:
         geom touching the terrain gets boxes of its own, the pieces under it (MJX collides
         every pair of geoms it may, each substep, so pairs are what cost); 0: a window of k
         boxes around the torso that every geom collides with, as MuJoCo C does (default
-        `terrain_window.window_boxes` of the tracks, at least WINDOW_BOXES). Both give the
+        `terrain_window.window_boxes` of the tracks; WINDOW_BOXES without). Both give the
         contacts of the static model of the whole track (tests/test_terrain_geometry)."""
         from lmpc_jax.world import terrain_window as tw
 

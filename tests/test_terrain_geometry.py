@@ -327,7 +327,7 @@ def test_boxes_needed_covers_every_interval_and_no_fewer_do():
             assert covered(b).all(), (spec, half, b)
             if b > 2:
                 assert not covered(b - 1).all(), (spec, half, b)
-        assert tw.window_boxes(pc) >= tw.WINDOW_BOXES
+        assert tw.window_boxes(pc) >= 2
     # the window: every torso position is covered by window_boxes boxes
     pc = tw.solid_pieces(terrain.breakpoints(terrain.parse_track(specs[-1])))
     k = tw.window_boxes(pc)
@@ -469,6 +469,38 @@ def test_episodes_grow_their_window_to_the_tracks():
     p = {k: np.asarray(v, np.float64)[None] for k, v in pol.params.items()}
     with pytest.raises(ValueError, match=r"need a terrain window of \d+ boxes, the model has 16"):
         small.run(p, worlds, 2, ("distance",))
+
+
+def test_episodes_size_their_window_to_the_tracks_and_larger_windows_walk_the_same():
+    """An Episodes of its own geometry model takes exactly the slots its tracks need
+    (`window_boxes`: 3 on slopes of 1 m and more, more on stairs), and the same walks in a
+    given model of 12 slots more are the same, bit for bit (slots beyond the need never
+    touch a body); an episode batch of other tracks resizes it again."""
+    pol = load_policy("policies/rabbit_slopes.json")
+    robot = robot_of(pol)
+    for spec in ("0:1,10:3,-8:3,0:5", "0:0.5,stairs:10:0.04:0.3,0:1,stairs:10:-0.04:0.3,0:5"):
+        track = terrain.parse_track(spec)
+        need = tw.window_boxes(tw.solid_pieces(terrain.breakpoints(track)))
+        own = Episodes(robot, terrain="geometry")
+        worlds = {
+            "track": terrain.stack_tracks([track, track]),
+            "joint_noise": np.stack([seeded_joint_noise([9001, i, 0], own.nu) for i in range(2)]),
+        }
+        p = {
+            k: np.broadcast_to(np.asarray(v, np.float64), (2,) + np.shape(v))
+            for k, v in pol.params.items()
+        }
+        n = int(round(6.0 / own.dt))
+        a = own.run(p, worlds, n)
+        assert tw.slot_count(own.model) == need == len(own.box_mocap)
+        big = Episodes(robot, tw.geometry_model(robot, need + 12))
+        b = big.run(p, worlds, n)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{spec}: {key}")
+        assert a["distance"].min() > 1.0 and not a["fell"].any()  # (it walked)
+    slopes = terrain.breakpoints(terrain.parse_track("0:1,10:3,-8:3,0:5"))
+    assert need > 3 and tw.window_boxes(tw.solid_pieces(slopes)) == 3 < tw.WINDOW_BOXES
 
 
 def test_randomised_worlds_do_not_depend_on_the_terrain_layout():

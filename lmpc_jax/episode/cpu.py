@@ -50,6 +50,10 @@ class Episodes:
             model = (
                 robot.load_model() if terrain == "patches" else terrain_window.geometry_model(robot)
             )
+        #: geometry models of this object's own, by window slots (`_fit_window`)
+        self._windows = {}
+        if self._own_model and self.terrain == "geometry":
+            self._windows[terrain_window.slot_count(model)] = model
         if self.terrain == "geometry" and terrain_window.is_per_geom(model):
             raise ValueError(
                 "this geometry model has MJX's per-geom box layout; MuJoCo C episodes take the "
@@ -80,20 +84,24 @@ class Episodes:
             self.box_mocap, self.box_geoms = terrain_window.slot_ids(m)
 
     def _fit_window(self, track_bp) -> None:
-        """Geometry: enough window slots for the tracks' shortest pieces
-        (`terrain_window.window_boxes`); a model of this object's own is rebuilt with more,
-        a given one that has too few is refused with one line."""
+        """Geometry: the window slots the tracks need (`terrain_window.window_boxes`): a
+        model of this object's own is made with exactly as many (each size made once and
+        kept: more slots would walk the same, only slower); a given one that has too few
+        is refused with one line (more are fine)."""
         if self.terrain != "geometry":
             return
         need = terrain_window.window_boxes(terrain_window.solid_pieces(track_bp))
-        if need <= len(self.box_mocap):
+        have = len(self.box_mocap)
+        if need == have or (need < have and not self._own_model):
             return
         if not self._own_model:
             raise ValueError(
                 f"these tracks' pieces need a terrain window of {need} boxes, the model has "
-                f"{len(self.box_mocap)} (terrain_window.geometry_model(robot, k={need}))"
+                f"{have} (terrain_window.geometry_model(robot, k={need}))"
             )
-        self._bind(terrain_window.geometry_model(self.robot, need))
+        if need not in self._windows:
+            self._windows[need] = terrain_window.geometry_model(self.robot, need)
+        self._bind(self._windows[need])
 
     @property
     def nu(self) -> int:

@@ -20,9 +20,11 @@ fields of mujoco.batch). A static model with all of a track's pieces compiled as
 boxes (`static_model`) is the reference the window must reproduce
 (tests/test_terrain_geometry.py).
 
-Two layouts of the same boxes. The *window* (MuJoCo C's): K slots around the torso (at
-least WINDOW_BOXES; `window_boxes` of the tracks), every robot geom colliding with all of
-them (MuJoCo C only makes contacts that touch, so the pairs that do not are nearly free).
+Two layouts of the same boxes. The *window* (MuJoCo C's): K slots around the torso
+(`window_boxes` of the tracks: as few as cover 2 REACH_M around it, 2 on tracks of long
+pieces; WINDOW_BOXES in a model made without tracks), every robot geom colliding with all
+of them (MuJoCo C only makes contacts that touch, but each slot is one more body and
+broad-phase entry per substep: 16 slots cost Rabbit about a fifth of its rate against 2).
 The *per-geom* layout (MJX's, `geometry_model(robot, per_geom=b)`, `geom_boxes`): each
 robot geom that touches the terrain has b_g slots of its own on a collision bit of its
 own, the pieces under its reach along x (`geom_half_extent`) plus GEOM_MARGIN_M; MJX
@@ -50,7 +52,8 @@ import numpy as np
 from lmpc_jax import terrain
 from lmpc_jax._xp import namespace
 
-#: box slots of the window (at least; more where the pieces are short: `window_boxes`)
+#: box slots of a window made without tracks (`geometry_model`'s default; with tracks:
+#: `window_boxes`), enough for pieces of about 0.15 m and more
 WINDOW_BOXES = 16
 #: thickness of a terrain box (m): more than any stair rise
 BOX_THICKNESS_M = 0.5
@@ -246,9 +249,12 @@ def boxes_needed(pieces, spans) -> np.ndarray:
 
 
 def window_boxes(pieces) -> int:
-    """The window's slots (`geometry_model`'s k) that cover the tracks of `pieces`: at
-    least WINDOW_BOXES, more where the pieces are short (`boxes_needed` over 2 REACH_M)."""
-    return max(WINDOW_BOXES, int(boxes_needed(pieces, [2 * REACH_M])[0]))
+    """The window's slots (`geometry_model`'s k) that cover the tracks of `pieces`: the
+    fewest that always reach from REACH_M behind the torso to REACH_M ahead of it
+    (`boxes_needed` over 2 REACH_M; at least 2). Slots beyond them would hold pieces out
+    of every body's reach, or parked boxes: they never touch, so a larger window walks
+    the same, bit for bit (tests/test_terrain_geometry.py), only slower."""
+    return int(boxes_needed(pieces, [2 * REACH_M])[0])
 
 
 def per_geom_boxes(pieces, w, c) -> tuple[int, ...]:
