@@ -214,14 +214,22 @@ def stairs_segments(n: int, rise: float, run: float, where: str = "stairs"):
     return [riser, (0.0, run)] * n
 
 
+#: longest rough ground of one track (m): its facets are segments (MAX_PIECES)
+MAX_ROUGH_LENGTH_M = MAX_PIECES * ROUGH_FACET_M
+
+
 def rough_segments(length: float, amplitude: float, seed: int, where: str = "rough"):
     """Uneven ground: facets of ROUGH_FACET_M (m, horizontal) whose ends are at heights
     uniform in +-amplitude (m) about the start height, drawn from default_rng(seed); it
-    starts and ends at the start height. Deterministic from (length, amplitude, seed)."""
-    if not (math.isfinite(length) and ROUGH_FACET_M <= length <= MAX_TRACK_LENGTH_M):
+    starts and ends at the start height. Deterministic from (length, amplitude, seed).
+    A facet is never steeper than MAX_SLOPE_DEG: where two draws in a row would make it
+    so (amplitudes above about 8.7 cm), the second is moved towards the first until it is
+    not (below that amplitude no draw is moved)."""
+    if not (math.isfinite(length) and ROUGH_FACET_M <= length <= MAX_ROUGH_LENGTH_M):
         raise TrackSpecError(
             f"{where}: length {length!r} m is not allowed; use "
-            f"{ROUGH_FACET_M:g}..{MAX_TRACK_LENGTH_M:g} m"
+            f"{ROUGH_FACET_M:g}..{MAX_ROUGH_LENGTH_M:g} m (a track has at most {MAX_PIECES} "
+            f"segments, and rough ground is facets of {ROUGH_FACET_M:g} m)"
         )
     if not (math.isfinite(amplitude) and 0.0 <= amplitude <= MAX_ROUGH_M):
         raise TrackSpecError(
@@ -234,6 +242,12 @@ def rough_segments(length: float, amplitude: float, seed: int, where: str = "rou
     z = np.random.default_rng(seed).uniform(-amplitude, amplitude, n + 1)
     z[0] = z[-1] = 0.0
     dx = length / n
+    # the steepest rise of a facet (m), a hair under MAX_SLOPE_DEG so that rounding of
+    # the slope's atan2 stays inside the limit; the last facet (to 0) is always within it
+    # (|z| <= MAX_ROUGH_M < dx tan(MAX_SLOPE_DEG) / 2 for facets of 0.25 m)
+    dz_max = dx * math.tan(math.radians(MAX_SLOPE_DEG)) * (1.0 - 1e-9)
+    for i in range(1, n):
+        z[i] = min(max(z[i], z[i - 1] - dz_max), z[i - 1] + dz_max)
     return [
         (math.degrees(math.atan2(z[i + 1] - z[i], dx)), math.hypot(dx, z[i + 1] - z[i]))
         for i in range(n)
@@ -309,8 +323,9 @@ def parse_track(spec: str) -> Track:
         rolls += [0.0] * len(new)
         if len(segments) > MAX_PIECES:
             raise TrackSpecError(
-                f"a track has at most {MAX_PIECES} segments once stairs and rough ground are "
-                f"expanded, got more at item {i}"
+                f"{where} expands to {len(new)} segments, {len(segments)} with the items "
+                f"before it; a track has at most {MAX_PIECES} once stairs (2 per step) and "
+                f"rough ground (one per {ROUGH_FACET_M:g} m) are expanded"
             )
     has_roll = any(r != 0.0 for r in rolls)
     return Track(tuple(segments), tuple(rolls) if has_roll else (), source=spec.strip())

@@ -59,6 +59,28 @@ def test_rough_ground_is_deterministic_and_bounded():
     assert len(a.segments) == round(5 / terrain.ROUGH_FACET_M)
 
 
+def test_rough_ground_of_any_allowed_amplitude_stays_within_the_slope_limit():
+    """Rough ground up to MAX_ROUGH_M parses for every seed (draws that would make a facet
+    steeper than MAX_SLOPE_DEG are moved towards the one before); below about 8.7 cm no
+    draw is moved, so those tracks are the raw draws."""
+    for seed in range(60):
+        t = terrain.parse_track(f"rough:5:{terrain.MAX_ROUGH_M}:{seed}")
+        slopes = np.array([sl for sl, _ in t.segments])
+        assert np.all(np.abs(slopes) <= terrain.MAX_SLOPE_DEG)
+        bp = terrain.breakpoints(t)
+        assert np.max(np.abs(bp["z"])) <= terrain.MAX_ROUGH_M + 1e-12
+        assert bp["z"][-1] == pytest.approx(0.0, abs=1e-12)
+    n = round(5 / terrain.ROUGH_FACET_M)
+    raw = np.random.default_rng(4).uniform(-0.08, 0.08, n + 1)
+    raw[0] = raw[-1] = 0.0
+    z = terrain.breakpoints(terrain.parse_track("rough:5:0.08:4"))["z"]
+    np.testing.assert_allclose(z[: n + 1], raw, rtol=0, atol=1e-12)
+    # the longest rough ground is its facets' share of the track's segments
+    terrain.parse_track(f"rough:{terrain.MAX_ROUGH_LENGTH_M:g}:0.02:1")
+    with pytest.raises(terrain.TrackSpecError, match=r"length 300.0 m is not allowed.*\.\.256 m"):
+        terrain.parse_track("rough:300:0.02:1")
+
+
 def test_cross_slope_roll_reaches_the_planes_and_the_sensors():
     t = terrain.parse_track("0:1,5:2:10,0:1")
     bp = terrain.breakpoints(t)
