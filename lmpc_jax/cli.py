@@ -266,7 +266,11 @@ def experiment_names() -> tuple[str, ...]:
 def run_experiment(cfg: Experiment):
     import importlib
 
-    return importlib.import_module(f"lmpc_jax.experiments.{cfg.name}").main(list(cfg.args))
+    from lmpc_jax import config_cli
+
+    module = importlib.import_module(f"lmpc_jax.experiments.{cfg.name}")
+    with config_cli.prog_as(f"lmpc experiment {cfg.name}"):  # (its usage and errors)
+        return module.main(list(cfg.args))
 
 
 # name: (config class, None for TrainConfig; what runs it)

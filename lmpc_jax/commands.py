@@ -39,6 +39,8 @@ class _Episode:
                 )
         if seconds < 1.0:  # fewer than one control step? (every robot's is < 1 s)
             check_control_steps(self.policy, seconds)
+        if pushes:
+            check_pushes_act(self.policy, pushes, seconds)
 
     def episode(self):
         """(track, seconds, pushes) of the specs (their errors are bad input)."""
@@ -250,6 +252,26 @@ def check_export_out(out: str, fmt: str, name: str = "policy") -> None:
     if os.path.isdir(out):
         for file in (HEADER_NAME, SOURCE_NAME):
             safeio.check_writable_file(os.path.join(out, file), "--out")
+
+
+def check_pushes_act(policy_path: str, pushes, seconds: float) -> None:
+    """ValueError (one line) for a push under which no physics step of the policy's robot
+    starts (a push acts on the substeps that start within [t, t + dur), before the
+    episode's end): it would never act."""
+    import math
+
+    from lmpc_jax.policy_file import load_policy, robot_of
+
+    robot = robot_of(load_policy(policy_path))
+    dt = float(robot.load_model().opt.timestep)
+    for p in pushes:
+        first = math.ceil(p.t / dt - 1e-9) * dt  # the first substep starting at or after t
+        if not (first < p.t + p.dur - 1e-12 and first < seconds - 1e-12):
+            raise ValueError(
+                f"--push t={p.t:g},dur={p.dur:g}: no physics step of {robot.name} (one every "
+                f"{dt:g} s) starts within it before the episode's end, so it would never act; "
+                f"give dur >= {dt:g} s and t at least {dt:g} s before --seconds {seconds:g}"
+            )
 
 
 def check_control_steps(policy_path: str, seconds: float) -> None:

@@ -8,17 +8,37 @@ the user's mistakes found while running (missing files, bad specs) into that one
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import sys
 
 from lmpc_jax import clikit
 
 EXIT_BAD_INPUT = clikit.EXIT_BAD_INPUT
 
+#: the program name the user typed, where a command runs another's main (`lmpc
+#: experiment NAME` runs lmpc_jax.experiments.NAME's): it replaces the `prog` those give
+_PROG = contextvars.ContextVar("lmpc_prog", default=None)
+
+
+@contextlib.contextmanager
+def prog_as(name: str):
+    """Within: `parse` and `run_main` name the program `name` in usage and errors."""
+    token = _PROG.set(name)
+    try:
+        yield
+    finally:
+        _PROG.reset(token)
+
+
+def _prog(prog: str | None) -> str:
+    return _PROG.get() or prog or "lmpc"
+
 
 def parse(cls, args=None, default=None, prog: str | None = None):
     """The `cls` instance of the command line `args` (default sys.argv[1:]); unset fields
     keep `default`'s values (an instance of `cls`) or the dataclass defaults."""
-    return clikit.Command(cls, prog or "lmpc").parse(args, default)
+    return clikit.Command(cls, _prog(prog)).parse(args, default)
 
 
 def bad_input_types() -> tuple[type[BaseException], ...]:
@@ -51,6 +71,7 @@ def fail(prog: str, e: BaseException) -> int:
 
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line."""
+    prog = _prog(prog)
     cfg = parse(cls, argv, prog=prog)
     try:
         fn(cfg)

@@ -251,9 +251,11 @@ def atomic_write(path, data: str | bytes, fsync: bool = True, what: str | None =
     return path
 
 
-def check_writable_folder(folder, what: str) -> None:
+def check_writable_folder(folder, what: str, named=None, named_what: str | None = None) -> None:
     """Raise ValueError (one line) unless `folder` is, or can be made, a writable folder.
-    Creates nothing."""
+    Creates nothing that stays (a probe file is made and removed); named: the user's path
+    in it (a file or prefix) that a refusal of new files names, as `named_what` (default
+    `what`)."""
     folder = os.path.abspath(os.fspath(folder))
     probe = folder
     while not os.path.exists(probe):
@@ -268,9 +270,21 @@ def check_writable_folder(folder, what: str) -> None:
     try:
         st = os.statvfs(probe)
     except (OSError, AttributeError):
-        return
-    if st.f_flag & getattr(os, "ST_RDONLY", 1):
+        st = None
+    if st is not None and st.f_flag & getattr(os, "ST_RDONLY", 1):
         raise ValueError(f"{what} {folder!r} cannot be written: {probe!r} is read-only")
+    # what the permission bits do not tell (root writes anywhere they allow; /proc and
+    # the like refuse new files): a file made there and removed at once
+    try:
+        fd, name = tempfile.mkstemp(prefix=".lmpc-write-probe-", dir=probe)
+    except OSError as e:  # (worded as a failed write, safeio.WriteError)
+        target = folder if named is None else os.fspath(named)
+        raise ValueError(
+            f"{named_what or what} {target!r}: cannot write there "
+            f"({e.strerror or type(e).__name__})"
+        ) from None
+    os.close(fd)
+    os.unlink(name)
 
 
 def check_writable_file(path, what: str) -> None:
@@ -280,7 +294,8 @@ def check_writable_file(path, what: str) -> None:
         raise ValueError(f"{what} {path!r} is a folder; give a file path")
     if os.path.exists(path) and not os.path.isfile(path):
         raise ValueError(f"{what} {path!r} is not a regular file (a device, pipe or socket)")
-    check_writable_folder(os.path.dirname(os.path.abspath(path)), f"{what}'s folder of")
+    folder = os.path.dirname(os.path.abspath(path))
+    check_writable_folder(folder, f"{what}'s folder of", named=path, named_what=what)
 
 
 def check_output_path(

@@ -258,6 +258,9 @@ def test_plot_without_matplotlib_is_exit_3(tmp_path, monkeypatch, capsys):
     [
         (["--track", "０:２", "--seconds", "1"], "ASCII"),
         (["--track", "0:2", "--seconds", "2", "--push", "t=5,fx=10"], "never act"),
+        # too short to cover the start of a physics step (every 2 ms): it would never act
+        (["--track", "0:2", "--seconds", "1", "--push", "t=0.5005,fx=30,dur=1e-9"], "never act"),
+        (["--track", "0:2", "--seconds", "1", "--push", "t=0.9995,fx=30"], "never act"),
         (["--track", "0:2", "--seconds", "1e-9"], "control step"),
         (["--track", "0:2", "--seconds", "1", "--push", "t=０.５,fx=10"], "not a number"),
     ],
@@ -286,6 +289,21 @@ def test_a_bad_export_path_is_refused_before_training(tmp_path, capsys):
     (tmp_path / "d.json").mkdir()
     code, err = _refused(capsys, *run, "--export", tmp_path / "d.json")
     assert code == 2 and "folder" in err
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc")
+def test_a_folder_that_takes_no_files_is_refused_before_the_work(tmp_path, capsys):
+    """/proc is a folder whose permission bits let root write, but it takes no new files:
+    train's --export and an experiment's --out are refused before training or walking,
+    naming the option and the path, and an experiment's errors name `lmpc experiment`."""
+    run = ["rabbit", "--run-dir", tmp_path / "run", *TINY, "--iterations", "1"]
+    code, err = _refused(capsys, *run, "--export", "/proc/x.json")
+    assert code == 2 and "--export '/proc/x.json': cannot write there" in err
+    assert not (tmp_path / "run").exists()
+    assert cli.main(["experiment", "slope_sweep", "--seconds", "1", "--out", "/proc/x"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lmpc experiment slope_sweep: error: --out")
+    assert "'/proc/x': cannot write there" in err
 
 
 # ---- item 8: one exit-code scheme ----------------------------------------------------------

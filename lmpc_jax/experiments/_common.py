@@ -36,7 +36,9 @@ def check_results_prefix(out, what: str = "--out") -> None:
     its end; creates nothing."""
     if out is None:
         return
-    from lmpc_jax.safeio import check_output_path
+    import os
+
+    from lmpc_jax.safeio import check_output_path, check_writable_folder
 
     check_output_path(
         str(out),
@@ -46,6 +48,7 @@ def check_results_prefix(out, what: str = "--out") -> None:
         empty_example="results/my_run",
         note=": the results are PREFIX.json, .md and .png",
     )
+    check_writable_folder(os.path.dirname(os.path.abspath(str(out))), what, named=out)
 
 
 def write_json(path: str, doc, indent: int = 2) -> None:
