@@ -178,6 +178,15 @@ class Export:
     """policy name (None: the run folder's name, or the policy's)"""
 
     def validate(self):
+        if self.name is not None:
+            from lmpc_jax.policy_file import safe_name
+
+            if safe_name(self.name) != self.name:
+                raise ValueError(
+                    f"--name {self.name[:60]!r} is not allowed; give 1-100 letters, digits, "
+                    "'.', '_' or '-', not starting or ending with '.' or '_' (it names the "
+                    f"policy and its default file; e.g. {safe_name(self.name)!r})"
+                )
         if self.out is not None:
             check_export_out(self.out, self.format, self.default_name())
 

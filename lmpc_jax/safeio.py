@@ -113,10 +113,29 @@ def read_text(path, what: str = "file", error=ValueError, limit: int = MAX_FILE_
         raise _fail(error, f"{what} {os.fspath(path)!r} is not UTF-8 text: {e}") from None
 
 
+class _DuplicateKeyError(ValueError):
+    pass
+
+
+def _no_duplicate_keys(pairs):
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKeyError(key)
+        out[key] = value
+    return out
+
+
 def parse_json(text: str, what: str = "JSON", error=ValueError):
-    """json.loads with its failures (syntax, nesting, huge integers) as `error(one line)`."""
+    """json.loads with its failures (syntax, nesting, huge integers, a key given twice in
+    an object, whose later value JSON parsers would silently keep) as `error(one line)`."""
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except _DuplicateKeyError as e:
+        key = str(e.args[0])
+        raise _fail(
+            error, f"{what} gives the key {key[:60]!r} twice in one object; give each key once"
+        ) from None
     except json.JSONDecodeError as e:
         raise _fail(error, f"{what} is not valid JSON: {e}") from None
     except RecursionError:

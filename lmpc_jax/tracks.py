@@ -55,9 +55,10 @@ class TrackConfig:
                 f"tracks.slopes_deg has {len(self.slopes_deg)} values; at most {max_slopes}"
             )
         for s in self.slopes_deg:
-            if not np.isfinite(s) or not 0 <= abs(s) <= terrain.MAX_SLOPE_DEG:
+            if not np.isfinite(s) or not 0 <= s <= terrain.MAX_SLOPE_DEG:
                 raise ValueError(
-                    f"training slope {s!r} deg must be within 0..{terrain.MAX_SLOPE_DEG:g}"
+                    f"training slope {s!r} deg must be within 0..{terrain.MAX_SLOPE_DEG:g} "
+                    "(a magnitude: each slope is walked incline-first and decline-first)"
                 )
         if not self.slopes_deg and not self.include_flat:
             raise ValueError("training needs at least one slope in slopes_deg or include_flat=True")

@@ -203,21 +203,26 @@ def test_train_help_lists_the_train_config_with_the_robots_defaults(capsys):
     assert "(default: runs/digit)" in text
 
 
-def test_train_flags_parse_into_the_robots_recipe():
+def test_train_flags_parse_into_the_robots_recipe(capsys):
     from lmpc_jax.experiments import defaults
 
     cmd, default = cli.command("train")
     argv = ["digit", "--ars.n-directions", "4", "--world.pushes.probability", "0.8"]
     argv += ["--tracks.start-range-m", "-0.5", "0.7", "--ars.mirror-symmetric", "--no-progress"]
-    argv += ["--export", "None", "--run-dir=runs/x", "--tracks.slopes-deg", "-7", "9"]
+    argv += ["--export", "None", "--run-dir=runs/x", "--tracks.slopes-deg", "7", "9"]
     cfg = cmd.parse(argv, default)
     recipe = defaults.train_config("digit")
     assert cfg.robot == "digit" and cfg.ars.n_directions == 4 and cfg.ars.mirror_symmetric
     assert cfg.world.pushes.probability == 0.8 and cfg.tracks.start_range_m == (-0.5, 0.7)
-    assert cfg.tracks.slopes_deg == (-7.0, 9.0) and cfg.run_dir == "runs/x"
+    assert cfg.tracks.slopes_deg == (7.0, 9.0) and cfg.run_dir == "runs/x"
     assert cfg.export is None and cfg.progress is False
     assert cfg.ars.episode_seconds == recipe.ars.episode_seconds  # unset: digit's recipe
     assert cfg.warmup_rollouts == recipe.warmup_rollouts and cfg.iterations == recipe.iterations
+    # slopes are magnitudes (each walked both ways): a negative one is refused in one line
+    with pytest.raises(SystemExit) as e:
+        cmd.parse(["digit", "--tracks.slopes-deg", "-7", "9"], default)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "training slope -7.0 deg" in err
 
 
 @pytest.mark.parametrize(

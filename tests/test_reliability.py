@@ -306,6 +306,29 @@ def test_a_folder_that_takes_no_files_is_refused_before_the_work(tmp_path, capsy
     assert "'/proc/x': cannot write there" in err
 
 
+@pytest.mark.parametrize("name", ["", "../../evil", "_hidden", "x.", "a/b"])
+def test_export_refuses_a_name_that_is_not_a_plain_file_name(tmp_path, capsys, name):
+    code = cli.main(["export", "rabbit_slopes", "--name", name, "--out", str(tmp_path / "p")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and f"--name {name!r} is not allowed" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_json_key_given_twice_is_refused(tmp_path, capsys, seed_file):
+    """JSON parsers keep the later of two values of one key silently: a world spec (and
+    any file the package reads) that gives one twice is refused in one line."""
+    (tmp_path / "w.json").write_text('{"friction": [1, 2], "friction": [0.5, 0.6]}')
+    args = ["evaluate", seed_file, "--track", "0:1", "--seconds", "1", "--episodes", "2"]
+    assert cli.main([*args, "--randomize", str(tmp_path / "w.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the key 'friction' twice" in err
+    doc = json.loads(open(seed_file).read())
+    text = json.dumps(doc)
+    (tmp_path / "p.json").write_text(text[:-1] + ', "format_version": 1}')
+    assert cli.main(["evaluate", str(tmp_path / "p.json"), "--track", "0:1", "--seconds", "1"]) == 2
+    assert "twice" in capsys.readouterr().err
+
+
 # ---- item 8: one exit-code scheme ----------------------------------------------------------
 
 
