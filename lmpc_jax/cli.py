@@ -74,6 +74,23 @@ def start_not_level(robot, track) -> str | None:
     )
 
 
+def rolls_ignored(robot, track) -> str | None:
+    """A one-line note when a planar robot (no free joint: it moves in the x-z plane) is
+    given a track with cross-slopes, which cannot act on it. None otherwise."""
+    import mujoco
+
+    if not any(r != 0.0 for r in getattr(track, "rolls", ())):
+        return None
+    model = robot.load_model()
+    if int(mujoco.mjtJoint.mjJNT_FREE) in {int(t) for t in model.jnt_type}:
+        return None
+    peak = max(abs(r) for r in track.rolls)
+    return (
+        f"note: {robot.name} is planar (it moves in the x-z plane only), so this track's "
+        f"cross-slopes (roll up to {peak:g} deg) do not act on it: it walks the centreline"
+    )
+
+
 def run_evaluate(cfg: Evaluate):
     from lmpc_jax.evaluate import evaluate
     from lmpc_jax.policy_file import load_policy, robot_of
@@ -81,8 +98,10 @@ def run_evaluate(cfg: Evaluate):
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
     robot = robot_of(pol)
-    if cfg.track is not None and (note := start_not_level(robot, track)) is not None:
-        print(note, file=sys.stderr)
+    if cfg.track is not None:
+        for note in (rolls_ignored(robot, track), start_not_level(robot, track)):
+            if note is not None:
+                print(note, file=sys.stderr)
     if cfg.episodes is None:
         from lmpc_jax.codegen.runtime import NoCompilerError
 

@@ -254,7 +254,55 @@ def check_run(cfg: TrainConfig, locked: bool = False) -> dict | None:
                 f"--run-dir {run_dir!r} was trained with --ars.optimizer {was_opt}; it "
                 f"cannot be resumed with {cfg.ars.optimizer}"
             )
+        changed = resumed_changes(existing, cfg)
+        if changed and not locked:  # (said once: check_run runs again under the lock)
+            shown = "; ".join(changed[:6]) + (
+                f"; {len(changed) - 6} more" if len(changed) > 6 else ""
+            )
+            _warn(
+                f"warning: resuming {run_dir!r} with settings other than its config.json's: "
+                f"{shown} (the rest of the run uses them; it is not the run it would have been)"
+            )
     return existing
+
+
+#: settings a resumed run may change without changing what it computes
+_RESUME_FREE = frozenset(
+    {
+        "iterations",
+        "resume",
+        "progress",
+        "export",
+        "checkpoint_every",
+        "tensorboard",
+        "distributed",
+        "distributed_timeout",
+        "run_dir",
+        "validation_episodes",
+    }
+)
+
+
+def resumed_changes(existing: dict, cfg: TrainConfig) -> list[str]:
+    """'--flag was -> now' for each setting of `cfg` that differs from a run's config.json
+    (`existing`), leaving out those that do not change what the iterations compute."""
+    now = _to_jsonable(cfg)
+    out = []
+
+    def walk(a, b, path):
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in b:
+                if not path and key in _RESUME_FREE:
+                    continue
+                if key in a:
+                    walk(a[key], b[key], path + (key,))
+            return
+        if a != b:
+            flag = "--" + ".".join(path).replace("_", "-")
+            out.append(f"{flag} {json.dumps(a)} -> {json.dumps(b)}")
+
+    walk(existing, now, ())
+    return out
 
 
 def check_export(export) -> str:

@@ -294,6 +294,25 @@ def test_a_file_where_a_folder_is_expected_is_named_in_one_line(capsys, tmp_path
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
+def test_evaluate_notes_that_a_planar_robot_ignores_cross_slopes(capsys):
+    """Rabbit moves in the x-z plane: a track's cross-slopes get one note on stderr (the
+    walk runs, JSON on stdout); Digit, which they act on, and tracks without them: none."""
+    from lmpc_jax import terrain
+    from lmpc_jax.policy_file import load_policy, robot_of
+
+    rabbit = robot_of(load_policy("rabbit_nominal"))
+    digit = robot_of(load_policy("digit_nominal"))
+    rolled = terrain.parse_track("0:1,0:2:10,3:2:-4")
+    note = cli.rolls_ignored(rabbit, rolled)
+    assert note is not None and "planar" in note and "10 deg" in note and "\n" not in note
+    assert cli.rolls_ignored(digit, rolled) is None
+    assert cli.rolls_ignored(rabbit, terrain.parse_track("0:1,10:2")) is None
+    args = ["evaluate", "rabbit_nominal", "--track", "0:1,0:2:10", "--seconds", "0.05", "--json"]
+    assert cli.main(args) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["robot"] == "rabbit" and out.err.count("is planar") == 1
+
+
 def test_evaluate_notes_a_level_start_calibration_on_ground_that_is_not_level(capsys):
     """A policy that calibrates on a level start (digit_slopes, rabbit_slopes) started on a
     slope, a cross-slope or a stair edge gets one note on stderr (its JSON on stdout is

@@ -329,6 +329,20 @@ def test_a_json_key_given_twice_is_refused(tmp_path, capsys, seed_file):
     assert "twice" in capsys.readouterr().err
 
 
+def test_a_resume_with_other_settings_says_which(tmp_path):
+    """A resumed run computes with the settings it is given now: those that differ from
+    its config.json (other than the iteration count and the like) are named in one
+    warning; a plain resume says nothing of the kind."""
+    run = tmp_path / "R"
+    assert train(run, "--iterations", "2").returncode == 0
+    plain = train(run, "--iterations", "3", "--resume")
+    assert plain.returncode == 0 and "settings other than" not in plain.stderr
+    r = train(run, "--iterations", "4", "--resume", "--lr", "0.01")
+    assert r.returncode == 0, r.stderr[-2000:]
+    warned = [ln for ln in r.stderr.splitlines() if "settings other than" in ln]
+    assert len(warned) == 1 and "--lr 0.03 -> 0.01" in warned[0], r.stderr[-2000:]
+
+
 # ---- item 8: one exit-code scheme ----------------------------------------------------------
 
 
