@@ -261,6 +261,20 @@ def validate_document(doc, source: str = "policy") -> PolicyFile:
         raise PolicyFileError(f"{source}: action scale must be > 0, got {params['scale']}")
     if np.any(params["low"] > params["high"]):
         raise PolicyFileError(f"{source}: action low {params['low']} exceeds high {params['high']}")
+    lo, hi = (np.asarray(v, np.float64) for v in (robot.action_low, robot.action_high))
+    for i, name in enumerate(robot.act_names):
+        a, b, a0 = params["low"][i], params["high"][i], params["a0"][i]
+        if a < lo[i] - 1e-6 or b > hi[i] + 1e-6:  # (files store float32)
+            raise PolicyFileError(
+                f"{source}: action {name!r} bounds [{a:g}, {b:g}] go beyond {robot_name}'s "
+                f"action limits [{lo[i]:g}, {hi[i]:g}] ({robot.act_units[i]}; the gait and the "
+                "IK are made for them); give bounds within them"
+            )
+        if not a - 1e-6 <= a0 <= b + 1e-6:
+            raise PolicyFileError(
+                f"{source}: action {name!r} nominal {a0:g} lies outside its bounds "
+                f"[{a:g}, {b:g}]; give a nominal within them"
+            )
     _check_descriptive(doc, robot_name, params, source)
     name = doc.get("name", "")
     if not isinstance(name, str):

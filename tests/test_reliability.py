@@ -229,6 +229,9 @@ def test_full_disk_is_exit_3_naming_the_path(tmp_path, seed_file, monkeypatch, c
         (lambda d: d["policy"].update(M=[["1", "0", "0"]] * 3), "numbers only"),
         (lambda d: d.update(format_version=True), "format_version"),
         (lambda d: d["policy"]["M"][0].__setitem__(0, 1e300), "float32"),
+        # bounds beyond the robot's action limits, a nominal outside its bounds
+        (lambda d: d["action"].update(low=[-1e30] * 3, high=[1e30] * 3), "action limits"),
+        (lambda d: d["action"].update(nominal=[100.0] * 3), "outside its bounds"),
     ],
 )
 def test_bad_policy_documents_are_one_line(tmp_path, seed_file, doc_change, needle):
