@@ -127,12 +127,15 @@ def save(directory: str, state, max_to_keep: int = 3) -> int:
     step = int(state.iteration)
     tree = jax.tree_util.tree_map(np.asarray, _tree(state))
     try:
-        mgr = _manager(directory, max_to_keep)
-        try:
-            mgr.save(step, args=ocp.args.StandardSave(tree), force=True)
-            mgr.wait_until_finished()
-        finally:
-            mgr.close()
+        # (quiet: orbax logs what it works around in the older steps, e.g. a missing
+        # metadata file of one, while it decides which to keep; a failure is raised below)
+        with _quiet_absl():
+            mgr = _manager(directory, max_to_keep)
+            try:
+                mgr.save(step, args=ocp.args.StandardSave(tree), force=True)
+                mgr.wait_until_finished()
+            finally:
+                mgr.close()
     except Exception as e:
         code = _errno_of(e)
         if code is not None:

@@ -100,3 +100,21 @@ def test_save_errors_are_one_short_line(tmp_path):
     with pytest.raises(checkpoint.CheckpointError) as e:
         checkpoint.save(str(tmp_path / "file" / "ck"), _state(1))
     assert "\n" not in str(e.value) and len(str(e.value)) < 300
+
+
+def test_a_step_without_its_metadata_file_resumes_without_orbax_log_lines(tmp_path, caplog):
+    """orbax works around a step whose _CHECKPOINT_METADATA is gone, and logs a warning
+    through absl while restoring or saving next to it: not for users (a resumed run
+    printed a stray 'WARNING:absl:Metadata file does not exist' line)."""
+    import logging
+
+    checkpoint.save(str(tmp_path), _state(1))
+    checkpoint.save(str(tmp_path), _state(2))
+    os.remove(tmp_path / "2" / "_CHECKPOINT_METADATA")
+    with caplog.at_level(logging.DEBUG, logger="absl"):
+        restored, step = checkpoint.restore(str(tmp_path), _state(0))
+        checkpoint.save(str(tmp_path), _state(3))
+    assert step == 2
+    _equal(restored, _state(2))
+    assert checkpoint.steps(str(tmp_path)) == [1, 2, 3]
+    assert not [r for r in caplog.records if r.name == "absl" and r.levelno >= logging.WARNING]
