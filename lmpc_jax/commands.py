@@ -37,10 +37,11 @@ class _Episode:
                     f"--push t={p.t:g} starts at or after the episode's end (--seconds "
                     f"{seconds:g}): it would never act"
                 )
-        if seconds < 1.0:  # fewer than one control step? (every robot's is < 1 s)
-            check_control_steps(self.policy, seconds)
-        if pushes:
-            check_pushes_act(self.policy, pushes, seconds)
+        if seconds < 1.0 or pushes:  # the checks that need the robot's time steps
+            robot, model = _robot_and_model(self.policy)
+            if seconds < 1.0:  # fewer than one control step? (every robot's is < 1 s)
+                check_control_steps(robot, model, seconds)
+            check_pushes_act(robot, model, pushes, seconds)
 
     def episode(self):
         """(track, seconds, pushes) of the specs (their errors are bad input)."""
@@ -263,16 +264,21 @@ def check_export_out(out: str, fmt: str, name: str = "policy") -> None:
             safeio.check_writable_file(os.path.join(out, file), "--out")
 
 
-def check_pushes_act(policy_path: str, pushes, seconds: float) -> None:
-    """ValueError (one line) for a push under which no physics step of the policy's robot
-    starts (a push acts on the substeps that start within [t, t + dur), before the
-    episode's end): it would never act."""
-    import math
-
+def _robot_and_model(policy_path: str):
+    """The policy file's robot and its MuJoCo model (read once for the checks below)."""
     from lmpc_jax.policy_file import load_policy, robot_of
 
     robot = robot_of(load_policy(policy_path))
-    dt = float(robot.load_model().opt.timestep)
+    return robot, robot.load_model()
+
+
+def check_pushes_act(robot, model, pushes, seconds: float) -> None:
+    """ValueError (one line) for a push under which no physics step of `robot` (`model`'s
+    time step) starts (a push acts on the substeps that start within [t, t + dur), before
+    the episode's end): it would never act."""
+    import math
+
+    dt = float(model.opt.timestep)
     for p in pushes:
         first = math.ceil(p.t / dt - 1e-9) * dt  # the first substep starting at or after t
         if not (first < p.t + p.dur - 1e-12 and first < seconds - 1e-12):
@@ -283,13 +289,10 @@ def check_pushes_act(policy_path: str, pushes, seconds: float) -> None:
             )
 
 
-def check_control_steps(policy_path: str, seconds: float) -> None:
-    """ValueError (one line) if `seconds` is shorter than one control step of the policy's
-    robot (the episode would not run at all)."""
-    from lmpc_jax.policy_file import load_policy, robot_of
-
-    robot = robot_of(load_policy(policy_path))
-    dt = robot.control_dt(robot.load_model())
+def check_control_steps(robot, model, seconds: float) -> None:
+    """ValueError (one line) if `seconds` is shorter than one control step of `robot`
+    (`model`'s time steps; the episode would not run at all)."""
+    dt = robot.control_dt(model)
     if seconds < dt:
         raise ValueError(
             f"--seconds {seconds:g} is shorter than one control step of {robot.name} "
