@@ -60,6 +60,10 @@ MAX_PIECES = 1024
 RISER_DEG = 90.0
 
 
+#: a start this little beyond the track's end (m) is the end (its rounding error)
+START_X_TOL_M = 1e-6
+
+
 class TrackSpecError(ValueError):
     """A malformed or out-of-range track specification."""
 
@@ -84,6 +88,10 @@ class Track:
         validate_segments(self.segments, self.rolls)
         lo, hi = -MAX_START_BEFORE_M, self.end_x
         x = self.start_x
+        if isinstance(x, (int, float)) and math.isfinite(x) and hi < x <= hi + START_X_TOL_M:
+            # the end as the user reads it (stairs:10:0.04:0.3 ends at 2.9999999999999996)
+            object.__setattr__(self, "start_x", hi)
+            x = hi
         if not (isinstance(x, (int, float)) and math.isfinite(x) and lo <= x <= hi):
             raise TrackSpecError(
                 f"--start-x {x!r} is not allowed on this track; use {lo:g} <= X <= {hi:g} m "

@@ -48,15 +48,16 @@ def test_behaviour_changes_only_the_nominal_action_gains_and_reward():
 def test_shipped_behaviour_policies_meet_their_criteria_in_the_c_runtime(robot_name, name):
     """The shipped files are the behaviour's seed, and hold their criterion over 8 s (the
     20 s criterion scaled: backwards at least 0.8 m; in place within 0.3 m)."""
+    from lmpc_jax.policy_file import robot_of
     from lmpc_jax.robots import get_robot
 
-    robot = get_robot(robot_name)
     path = os.path.join(ROOT, "policies", f"{robot_name}_{name}.json")
     pol = load_policy(path)
     assert pol.robot == robot_name and pol.meta["behaviour"] == name
-    expected = behaviours.seed_params(robot, name)
+    expected = behaviours.seed_params(get_robot(robot_name), name)
     for k in ("M", "a0", "mu", "sigma"):
         np.testing.assert_allclose(pol.params[k], expected[k], atol=1e-12)
+    robot = robot_of(pol)  # walked with the file's own controller constants, as shipped
     r = beh_exp.walk_mujoco(robot, pol.params, 8.0)
     assert not r["fell"] and r["time_s"] == pytest.approx(8.0)
     if name == "backward":
@@ -65,6 +66,50 @@ def test_shipped_behaviour_policies_meet_their_criteria_in_the_c_runtime(robot_n
     else:
         assert r["excursion_m"] <= 0.3
         assert abs(r["distance_m"]) <= r["excursion_m"] + 1e-9
+
+
+def test_digit_backward_carries_digit_slopes_controller_without_its_level_start():
+    """The shipped Digit backward walker is written with digit_slopes's controller (its
+    lateral placement from the velocity estimate), the level-start calibrations off (a
+    backward walker may start on a slope, which they read as sensor bias)."""
+    import dataclasses
+
+    from lmpc_jax.policy_file import robot_of
+    from lmpc_jax.robots import get_robot
+
+    back = load_policy(os.path.join(ROOT, "policies", "digit_backward.json"))
+    slopes = load_policy(os.path.join(ROOT, "policies", "digit_slopes.json"))
+    assert back.meta["controller_from"] == "digit_slopes"
+    want = dataclasses.replace(
+        robot_of(slopes).controller, level_start=0.0, terrain_level_start=0.0
+    )
+    assert robot_of(back).controller == want
+    # and the experiment writes exactly that (the robot's behaviour defaults)
+    digit = get_robot("digit")
+    robot, source = beh_exp.behaviour_robot(digit, "backward")
+    assert source == "digit_slopes" and robot.controller == want
+    assert beh_exp.behaviour_robot(digit, "in_place") == (digit, None)
+    assert beh_exp.behaviour_robot(digit, "backward", "none") == (digit, None)
+    with pytest.raises(ValueError, match="is a policy of robot 'rabbit'"):
+        beh_exp.behaviour_robot(digit, "backward", "rabbit_slopes")
+
+
+def test_digit_backward_recovers_sideways_pushes():
+    """60 N sideways for 0.2 s, either way, while walking backwards: no fall, still going
+    back (with the description's own constants, no lateral placement, +60 N toppled it)."""
+    from lmpc_jax import stats, terrain
+    from lmpc_jax.policy_file import robot_of
+    from lmpc_jax.world.pushes import parse_push
+
+    pol = load_policy(os.path.join(ROOT, "policies", "digit_backward.json"))
+    robot = robot_of(pol)
+    for fy in (60, -60):
+        push = (parse_push(f"t=4,fy={fy},dur=0.2"),)
+        out = stats.run_episodes(
+            robot, pol.params, 2, 9001, 8.0, track=terrain.parse_track("0:10"), pushes=push
+        )
+        assert not out["fell"].any(), fy
+        assert np.all(out["distance_m"] < -0.8), (fy, out["distance_m"])
 
 
 def test_criteria():

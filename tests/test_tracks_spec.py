@@ -118,6 +118,18 @@ def test_start_x_shifts_the_track():
         terrain.parse_track("0:1").starting_at(-25.0)
 
 
+def test_start_x_at_the_track_end_as_printed_is_allowed():
+    # 10 treads of 0.3 m end at 2.9999999999999996 m: "--start-x 3" (the end the refusal
+    # message prints) starts there instead of being refused with "use ... <= 3 m"
+    t = terrain.parse_track("stairs:10:0.04:0.3")
+    assert t.end_x < 3.0
+    s = t.starting_at(3.0)
+    assert s.start_x == t.end_x
+    assert terrain.breakpoints(s)["x"][-1] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(terrain.TrackSpecError, match="--start-x 3.001"):
+        t.starting_at(3.001)
+
+
 @pytest.mark.parametrize(
     "spec,match",
     [

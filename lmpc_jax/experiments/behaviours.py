@@ -47,6 +47,11 @@ class BehavioursConfig:
     """extra CPU-runtime walks with small seeded initial joint offsets (+-0.01 rad)"""
     ship: bool = True
     """write the policy files (False: check the files already in out_dir)"""
+    controller_from: str | None = None
+    """policy file (or shipped name) whose controller constants the written behaviour policies
+    carry; None: the robot's default (Digit walking backwards: digit_slopes's robust
+    controller, its level-start calibrations off; otherwise the description's own), 'none':
+    the description's own constants"""
     results: str | None = None
     """results path without extension (.json and .md); None: results/behaviours_<robot>"""
 
@@ -79,6 +84,33 @@ class BehavioursConfig:
             from lmpc_jax.safeio import check_writable_folder
 
             check_writable_folder(self.out_dir, "--out-dir")
+            for b in self.behaviours:  # the source exists, of the same robot
+                behaviour_robot(robot, b, self.controller_from)
+
+
+def behaviour_robot(robot, name: str, controller_from: str | None = None):
+    """(robot description with behaviour `name`'s policy's controller constants, where
+    they come from or None): those of `controller_from` (a policy file or shipped name;
+    None: the robot's `ExperimentDefaults.behaviour_controller` for that behaviour, with
+    its behaviour_controller_changes; 'none': the description's own). ValueError (one
+    line) for a file of another robot; PolicyFileError for a bad file."""
+    from lmpc_jax import policy_file
+
+    defaults = robot.experiments
+    source = defaults.behaviour_controller.get(name) if controller_from is None else controller_from
+    if source is None or source == "none":
+        return robot, None
+    pol = policy_file.load_policy(source)
+    if pol.robot != robot.name:
+        raise ValueError(
+            f"--controller-from {source!r} is a policy of robot {pol.robot!r}; give a "
+            f"{robot.name} policy (or none)"
+        )
+    controller = policy_file.robot_of(pol).controller
+    if controller_from is None and defaults.behaviour_controller_changes:
+        controller = dataclasses.replace(controller, **defaults.behaviour_controller_changes)
+        controller.check()
+    return dataclasses.replace(robot, controller=controller), source
 
 
 def policy_path(out_dir: str, robot_name: str, name: str) -> str:
@@ -174,11 +206,12 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
     from lmpc_jax.experiments.present import behaviours as present
     from lmpc_jax.robots import get_robot
 
-    robot = get_robot(cfg.robot)
+    described = get_robot(cfg.robot)
     rows = []
     for name in cfg.behaviours:
-        path = policy_path(cfg.out_dir, robot.name, name)
+        path = policy_path(cfg.out_dir, described.name, name)
         if cfg.ship:
+            robot, controller_source = behaviour_robot(described, name, cfg.controller_from)
             b = behaviours.behaviour(robot.name, name)
             meta = {
                 "behaviour": name,
@@ -188,6 +221,10 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
                 "criterion": dataclasses.asdict(behaviours.CRITERIA[name]),
                 "command": f"python -m lmpc_jax.experiments.behaviours --robot {robot.name}",
             }
+            if controller_source is not None:
+                meta["controller_from"] = os.path.basename(controller_source).removesuffix(
+                    ".json"
+                )
             policy_file.save_policy(path, robot, behaviours.seed_params(robot, name), meta=meta)
             log(f"wrote {path}")
         pol = policy_file.load_policy(path)
@@ -197,12 +234,12 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
             row["policy"] = path
             rows.append(row)
             log(json.dumps(row))
-    out = cfg.results or os.path.join("results", f"behaviours_{robot.name}")
+    out = cfg.results or os.path.join("results", f"behaviours_{described.name}")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     from lmpc_jax.experiments._common import write_json
 
     write_json(out + ".json", {"command": command_line(cfg), "rows": rows}, indent=2)
-    present.write(read_json(out + ".json"), out, robot.name)
+    present.write(read_json(out + ".json"), out, described.name)
     log(f"wrote {out}.json and {out}.md")
     return rows
 

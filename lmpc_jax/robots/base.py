@@ -159,6 +159,14 @@ class ExperimentDefaults:
     report_matched_push_deg: float | None = None
     #: report: the paper's number of policy parameters, e.g. "9 (3x3)"; "": not in the paper
     paper_n_params: str = ""
+    #: behaviours experiment: behaviour name -> the shipped policy whose controller
+    #: constants that behaviour's policy carries (e.g. the robust controller of a robot's
+    #: trained policy); a behaviour not named: the description's own constants
+    behaviour_controller: dict = dataclasses.field(default_factory=dict)
+    #: behaviours experiment: constants changed from behaviour_controller's (name -> value),
+    #: e.g. its level-start calibrations off: a behaviour may start on a slope (a backward
+    #: walker does), which a level-start calibration reads as sensor bias
+    behaviour_controller_changes: dict = dataclasses.field(default_factory=dict)
     #: robustness experiment: factor name -> values, replacing the generic grid of
     #: `lmpc_jax.experiments.robustness.FACTORS` for this robot; {}: the generic grids
     robustness_grids: dict = dataclasses.field(default_factory=dict)

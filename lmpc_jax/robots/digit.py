@@ -314,6 +314,15 @@ DIGIT = RobotSpec(
         ),
         slope_sweep_seconds=40.0,  # the slower gait needs them to get past the slope's end
         acceptance_min_distance_m=3.0,
+        # walking backwards with digit_slopes's controller (the estimator's lateral
+        # placement, the terrain handling): with the description's own constants (no
+        # lateral placement) a 60 N sideways push toppled it. Its level-start calibrations
+        # off: started on an 8 deg slope (a backward walker starts there) they read the
+        # slope as sensor bias and the robot ran downhill (TUNE 1002). Stepping in place
+        # keeps the description's constants: with digit_slopes's it drifted 1.1 m in 20 s
+        # in MJX (0.08 m in MuJoCo C), beyond its 0.3 m criterion
+        behaviour_controller={"backward": "digit_slopes"},
+        behaviour_controller_changes={"level_start": 0.0, "terrain_level_start": 0.0},
         report_slope_walks=(
             ("15 deg incline", "0:1,15:4,0:10"),
             ("15 deg decline", "0:1,-15:4,0:10"),
