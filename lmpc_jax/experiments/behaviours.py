@@ -222,9 +222,7 @@ def run(cfg: BehavioursConfig, log=print) -> list[dict]:
                 "command": f"python -m lmpc_jax.experiments.behaviours --robot {robot.name}",
             }
             if controller_source is not None:
-                meta["controller_from"] = os.path.basename(controller_source).removesuffix(
-                    ".json"
-                )
+                meta["controller_from"] = os.path.basename(controller_source).removesuffix(".json")
             policy_file.save_policy(path, robot, behaviours.seed_params(robot, name), meta=meta)
             log(f"wrote {path}")
         pol = policy_file.load_policy(path)
