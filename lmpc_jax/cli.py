@@ -46,12 +46,17 @@ class BadInputError(Exception):
 
 #: half the span of ground under a standing robot's feet that a level start needs (m)
 START_SPAN_M = 0.3
+#: a start on one plane this much steeper than the controller's slope_start (deg) is
+#: calibrated as a slope (`DigitController.slope_start`): no note
+SLOPE_START_MARGIN_DEG = 1.0
 
 
 def start_not_level(robot, track) -> str | None:
     """A one-line note when the policy's controller calibrates its sensors on a level start
     (`level_start`) but the ground under the start (the robot at x = 0, +-START_SPAN_M) is
-    not level: the calibration would read the slope as sensor bias. None otherwise."""
+    not level: the calibration would read the slope as sensor bias. None otherwise, and
+    for a start on one plane steeper than the controller's slope_start by
+    SLOPE_START_MARGIN_DEG, which it calibrates as a slope."""
     import numpy as np
 
     from lmpc_jax import terrain
@@ -65,6 +70,12 @@ def start_not_level(robot, track) -> str | None:
     roll = float(np.degrees(np.max(np.abs(terrain.roll_at(bp, xs)))))
     if rise <= 1e-3 and roll <= 0.1:
         return None
+    c = robot.controller
+    handled = getattr(c, "slope_start", 0.0) > 0.0 and getattr(c, "terrain_level_start", 0.0)
+    if handled:  # a uniform slope well beyond slope_start is taken as a slope (calibrate)
+        uniform = np.ptp(terrain.slope_at(bp, xs)) < 1e-9 and np.ptp(terrain.roll_at(bp, xs)) < 1e-9
+        if uniform and max(slope, roll) >= np.degrees(c.slope_start) + SLOPE_START_MARGIN_DEG:
+            return None
     return (
         f"note: this policy calibrates its IMU on a level start (controller.level_start), "
         f"but the start (x = {track.start_x:g} m) is not level (slope up to {slope:.3g} deg, "

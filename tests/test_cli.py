@@ -324,7 +324,7 @@ def test_evaluate_notes_a_level_start_calibration_on_ground_that_is_not_level(ca
     nominal = robot_of(load_policy("rabbit_nominal"))
     for spec, x in [
         ("10:20", 0.0),
-        ("0:1,10:10", 3.0),
+        ("0:1,5:10", 3.0),
         ("0:2:5", 0.0),
         ("0:1,stairs:3:0.04:0.3", 1.05),
     ]:
@@ -333,6 +333,13 @@ def test_evaluate_notes_a_level_start_calibration_on_ground_that_is_not_level(ca
         assert cli.start_not_level(nominal, terrain.parse_track(spec).starting_at(x)) is None
     for spec, x in [("0:1", 0.0), ("0:1,10:10", -0.4), ("0:1,stairs:3:0.04:0.3", 0.5)]:
         assert cli.start_not_level(digit, terrain.parse_track(spec).starting_at(x)) is None, spec
+    # one plane steeper than digit_slopes's slope_start (6 deg) + 1 deg: calibrated as a
+    # slope, no note; rabbit_slopes (no slope_start) still gets it there
+    rabbit = robot_of(load_policy("rabbit_slopes"))
+    for spec, x in [("0:1,10:10", 3.0), ("-8:20", 5.0), ("0:20:-8", 5.0)]:
+        assert cli.start_not_level(digit, terrain.parse_track(spec).starting_at(x)) is None, spec
+        assert cli.start_not_level(rabbit, terrain.parse_track(spec).starting_at(x)) is not None
+    assert cli.start_not_level(digit, terrain.parse_track("6.5:20").starting_at(5.0)) is not None
     args = ["evaluate", "rabbit_slopes", "--track", "0:1,10:10", "--start-x", "3"]
     assert cli.main([*args, "--seconds", "0.05", "--json"]) == 0
     out = capsys.readouterr()

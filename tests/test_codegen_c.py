@@ -139,6 +139,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "incline_from": 0.1,
                 "stair_placement": 0.06,
                 "terrain_level_start": 1.0,
+                "slope_start": 0.1,
             },
         ),
     ],

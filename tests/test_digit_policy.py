@@ -154,3 +154,35 @@ def test_digit_slopes_climbs_4_cm_stairs_on_the_real_geometry(monkeypatch):
     old = run("0:1,stairs:10:0.04:0.3,0:3")
     fell = old["fell"] & (old["distance_m"] < 3.0)
     assert fell.sum() >= 3, (old["fell"], old["distance_m"])
+
+
+def test_digit_slopes_started_on_a_slope_does_not_read_it_as_sensor_bias():
+    """policies/digit_slopes.json (in-sample): its level-start calibrations take a start
+    on ground sloped beyond slope_start (6 deg; a slope no two sensor biases of at most
+    4 deg make) as a slope, not as IMU and terrain-sensor bias. Without slope_start,
+    started on an 8 deg incline it stalled (1.8 m in 20 s) and on an 8 deg cross-slope it
+    fell at 3.5 s; a level start is the same walk to the bit."""
+    import dataclasses
+
+    import numpy as np
+
+    from lmpc_jax.policy_file import load_policy, robot_of, shipped_policies
+
+    pol = load_policy(shipped_policies()["digit_slopes"])
+    robot = robot_of(pol)
+    assert robot.controller.slope_start == pytest.approx(np.radians(6.0))
+    off = dataclasses.replace(
+        robot, controller=dataclasses.replace(robot.controller, slope_start=0.0)
+    )
+    on_runner, off_runner = Runner(robot, pol.params), Runner(off, pol.params)
+    up = terrain.parse_track("8:20").starting_at(5.0)
+    cross = terrain.parse_track("0:20:8").starting_at(5.0)
+    a, b = on_runner.run(up, 6.0), off_runner.run(up, 6.0)
+    assert not a.fell and a.distance_m > 1.5
+    assert not b.fell and b.distance_m < 0.8  # stalled: the incline read as bias
+    a, b = on_runner.run(cross, 6.0), off_runner.run(cross, 6.0)
+    assert not a.fell and a.distance_m > 1.5
+    assert b.fell
+    a = on_runner.run("0:1,10:5", 4.0, record=True)
+    b = off_runner.run("0:1,10:5", 4.0, record=True)
+    np.testing.assert_array_equal(np.asarray(a.trace["x"]), np.asarray(b.trace["x"]))

@@ -151,6 +151,14 @@ class DigitController(Controller):
     #: the mean over the stand's second half) and take it off every terrain reading
     #: (under the torso and under each foot); 0 = off (the readings as they are)
     terrain_level_start: float = 0.0
+    #: with level_start and terrain_level_start = 1: a start on a slope (rad; 0 = off).
+    #: Standing, the IMU-vs-soles reading is (ground slope + IMU bias) and the terrain
+    #: sensor's (ground slope + its bias): only their biases' difference is known. Where
+    #: the ground slope both imply (their common part) exceeds this, more than two
+    #: sensors' biases make (each at most max_imu_bias), the start is taken as a slope
+    #: of that size and it is taken off both readings (each then holds the mean of the two
+    #: biases); below it the start is level, as without it (readings within max_imu_bias)
+    slope_start: float = 0.0
     #: added to the gait's peak swing-foot lift h_sf (GAIT.swing_height, 0.055 m) (m):
     #: clearance for the swing sole where an incline starts. 0 = the tuned gait's
     #: ellipse
@@ -183,6 +191,7 @@ class DigitController(Controller):
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
+            "slope_start": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
             "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
             "roll_shear": (0.0, 1.0, "in [0, 1]"),
             "roll_lift": (0.0, 0.3, "in [0, 0.3] m/rad"),
@@ -229,12 +238,21 @@ class DigitController(Controller):
         clock = ctrl_state["clock"]
         both = xp.all(s["contact"], axis=-1)
         args = (both, clock, self.stand_time, dt)
-        pitch_off = imu_calibration.stand_mean(
-            ctrl_state["pitch_offset"], s["pitch"] - true_pitch, *args
-        )
-        roll_off = imu_calibration.stand_mean(
-            ctrl_state["roll_offset"], s["roll"] - true_roll, *args
-        )
+        read_pitch, read_roll = s["pitch"] - true_pitch, s["roll"] - true_roll
+        if self.terrain_level_start != 0.0:
+            read_terrain = xp.stack([s["terrain_roll"], s["terrain_pitch"]], axis=-1)
+        if self.slope_start != 0.0 and self.terrain_level_start != 0.0:  # a constant
+            # the ground's pitch and roll both readings imply: on a slope g the IMU-vs-soles
+            # pitch reads -g + bias and the terrain sensor +g + bias; both roll readings +g
+            g_pitch = 0.5 * (s["terrain_pitch"] - read_pitch)
+            g_roll = 0.5 * (s["terrain_roll"] + read_roll)
+            g_pitch = xp.where(xp.abs(g_pitch) > self.slope_start, g_pitch, 0.0)
+            g_roll = xp.where(xp.abs(g_roll) > self.slope_start, g_roll, 0.0)
+            read_pitch = read_pitch + g_pitch
+            read_roll = read_roll - g_roll
+            read_terrain = read_terrain - xp.stack([g_roll, g_pitch], axis=-1)
+        pitch_off = imu_calibration.stand_mean(ctrl_state["pitch_offset"], read_pitch, *args)
+        roll_off = imu_calibration.stand_mean(ctrl_state["roll_offset"], read_roll, *args)
         pitch_off = xp.clip(pitch_off, -self.max_imu_bias, self.max_imu_bias)
         roll_off = xp.clip(roll_off, -self.max_imu_bias, self.max_imu_bias)
         standing = clock < self.stand_time
@@ -248,9 +266,8 @@ class DigitController(Controller):
         s = {**s, "pitch": s["pitch"] - pitch_off, "roll": s["roll"] - roll_off}
         if self.terrain_level_start != 0.0:  # a constant: off, bit for bit without it
             off = ctrl_state["terrain_offset"]
-            read = xp.stack([s["terrain_roll"], s["terrain_pitch"]], axis=-1)
             off = imu_calibration.stand_mean(
-                off, read, both[..., None], clock[..., None], self.stand_time, dt
+                off, read_terrain, both[..., None], clock[..., None], self.stand_time, dt
             )
             off = xp.clip(off, -self.max_imu_bias, self.max_imu_bias)
             state = {**state, "terrain_offset": off}
