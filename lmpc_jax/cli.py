@@ -66,14 +66,14 @@ def start_not_level(robot, track) -> str | None:
     bp = terrain.breakpoints(track)
     xs = np.linspace(-START_SPAN_M, START_SPAN_M, 25)
     rise = float(np.ptp(terrain.height(bp, xs)))
-    slope = float(np.degrees(np.max(np.abs(terrain.slope_at(bp, xs)))))
-    roll = float(np.degrees(np.max(np.abs(terrain.roll_at(bp, xs)))))
+    slopes, rolls = terrain.slope_at(bp, xs), terrain.roll_at(bp, xs)
+    slope = float(np.degrees(np.max(np.abs(slopes))))
+    roll = float(np.degrees(np.max(np.abs(rolls))))
     if rise <= 1e-3 and roll <= 0.1:
         return None
     c = robot.controller
-    handled = getattr(c, "slope_start", 0.0) > 0.0 and getattr(c, "terrain_level_start", 0.0)
-    if handled:  # a uniform slope well beyond slope_start is taken as a slope (calibrate)
-        uniform = np.ptp(terrain.slope_at(bp, xs)) < 1e-9 and np.ptp(terrain.roll_at(bp, xs)) < 1e-9
+    if getattr(c, "calibrates_slope_starts", False):  # a uniform slope well beyond
+        uniform = np.ptp(slopes) < 1e-9 and np.ptp(rolls) < 1e-9  # slope_start: a slope
         if uniform and max(slope, roll) >= np.degrees(c.slope_start) + SLOPE_START_MARGIN_DEG:
             return None
     return (

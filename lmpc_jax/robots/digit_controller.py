@@ -206,6 +206,12 @@ class DigitController(Controller):
     def calibrates(self) -> bool:
         return self.level_start != 0.0
 
+    @property
+    def calibrates_slope_starts(self) -> bool:
+        """Whether a start on a slope beyond slope_start is calibrated as a slope (it needs
+        both the IMU and the terrain sensor's level-start readings)."""
+        return self.calibrates and self.slope_start != 0.0 and self.terrain_level_start != 0.0
+
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU roll and pitch with the estimated bias removed, and the estimates
         updated (level_start = 1; off, no change, otherwise).
@@ -241,7 +247,7 @@ class DigitController(Controller):
         read_pitch, read_roll = s["pitch"] - true_pitch, s["roll"] - true_roll
         if self.terrain_level_start != 0.0:
             read_terrain = xp.stack([s["terrain_roll"], s["terrain_pitch"]], axis=-1)
-        if self.slope_start != 0.0 and self.terrain_level_start != 0.0:  # a constant
+        if self.calibrates_slope_starts:  # constants
             # the ground's pitch and roll both readings imply: on a slope g the IMU-vs-soles
             # pitch reads -g + bias and the terrain sensor +g + bias; both roll readings +g
             g_pitch = 0.5 * (s["terrain_pitch"] - read_pitch)
