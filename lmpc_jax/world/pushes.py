@@ -81,7 +81,10 @@ def parse_push(spec: str) -> Push:
         if key in values:
             raise PushSpecError(f"push key {key!r} given twice in {spec[:60]!r}")
         if not _NUMBER_RE.match(val):  # ASCII decimal only (float() also takes '١', '1_0')
-            raise PushSpecError(f"push {key}={val[:40]!r} is not a number")
+            raise PushSpecError(
+                f"push {key}={val[:40]!r} is not a number; use a finite ASCII decimal, "
+                "e.g. t=2.0,fx=10,fy=0,dur=0.25"
+            )
         values[key] = float(val)
     if "t" not in values:
         raise PushSpecError(f"push spec {spec[:60]!r} needs a start time t=...")
