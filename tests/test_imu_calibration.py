@@ -416,3 +416,32 @@ def test_digit_terrain_level_start_reads_the_terrain_sensors_bias_and_keeps_the_
     assert raw["distance"][0] < 0.7 * raw["distance"][1]
     assert raw["distance"][2] > 1.3 * raw["distance"][1]
     np.testing.assert_array_equal(raw["distance"][1], d[1])  # no bias: the same walk
+
+
+def test_rabbit_without_level_start_does_not_stand_and_walks_off_a_slope_start():
+    """The stand before the walk belongs to the level-start reading: with rabbit_slopes's
+    controller and level_start 0 (what `lmpc evaluate`'s level-start note advises for a
+    start on a slope) the gait's phase runs from the first step, and starts on -8 / +10
+    deg slopes walk 8 s; with the level start they are read as IMU bias and, standing on
+    the slope, fall within 4 s."""
+    from lmpc_jax import terrain
+    from lmpc_jax.deploy import Runner
+
+    pol = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+    assert pol.controller.level_start == 1.0 and pol.controller.stand_time > 0.0
+    shipped = robot_of(pol)
+    plain = dataclasses.replace(
+        shipped, controller=dataclasses.replace(shipped.controller, level_start=0.0)
+    )
+    st = {**control.initial_state(2, xp=np), **{"clock": np.asarray(0.0)}}
+    s = plain.sensors(np.r_[0.0, 0.7, 0.0, 0.3, -0.6, -0.3, -0.6], np.zeros(7), np.ones(2, bool))
+    st1, s1 = plain.controller.calibrate(st, s, 0.01)
+    assert not bool(s1["standing"])
+    _, s_cal = shipped.controller.calibrate(st, s, 0.01)
+    assert bool(s_cal["standing"])
+    for spec in ("-8:10", "10:10"):
+        track = terrain.parse_track(spec).starting_at(3.0)
+        walked = Runner(plain, pol.params).run(track, 8.0)
+        assert not walked.fell and walked.distance_m > 3.0, (spec, walked)
+        fell = Runner(shipped, pol.params).run(track, 8.0)
+        assert fell.fell and fell.time_s < 4.0, (spec, fell)

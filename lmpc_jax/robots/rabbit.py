@@ -110,11 +110,11 @@ class RabbitController(Controller):
     max_pitch_bias: float = math.radians(4.0)
     #: the kinematic speed is clipped to +-this before the filter (m/s)
     max_speed: float = 2.0
-    #: with level_start = 1: stand this long (s) in the start pose (the gait's phase held
-    #: at 0, both feet down) before walking, and read the offset as the mean apparent
-    #: slope of the feet's line over the second half of it, when the start's joint offsets
-    #: have settled (a robot zeroing its IMU before it walks). 0 = no standing: one reading
-    #: at the first step
+    #: with level_start = 1 (without it there is no stand): stand this long (s) in the
+    #: start pose (the gait's phase held at 0, both feet down) before walking, and read
+    #: the offset as the mean apparent slope of the feet's line over the second half of
+    #: it, when the start's joint offsets have settled (a robot zeroing its IMU before it
+    #: walks). 0 = no standing: one reading at the first step
     stand_time: float = 0.0
     #: while standing, the feet are held this far ahead of the start pose's (m): the whole
     #: robot's centre of mass is 3.4 cm ahead of the hip in the start pose, near the
@@ -234,6 +234,8 @@ class RabbitController(Controller):
         if not self.calibrates:
             return ctrl_state, s
         xp = namespace(s["pitch"], ctrl_state["pitch_offset"], s["q"])
+        # the stand belongs to the level start's reading: without level_start, no stand
+        stand_time = self.stand_time if self.level_start != 0.0 else 0.0
         clock = ctrl_state["clock"]
         offset = ctrl_state["pitch_offset"]
         # level start: in the start pose (both feet down) the apparent slope of the line
@@ -249,21 +251,21 @@ class RabbitController(Controller):
         )
         slope = xp.arctan((z[..., 0] - z[..., 1]) / xp.where(level, dx, 1.0))
         reading = -self.level_weight * slope  # (exactly -slope at the default 1)
-        offset = imu_calibration.stand_mean(offset, reading, level, clock, self.stand_time, dt)
-        standing = clock < self.stand_time
+        offset = imu_calibration.stand_mean(offset, reading, level, clock, stand_time, dt)
+        standing = clock < stand_time
         s = {**s, "pitch": s["pitch"] - offset, "standing": standing}
         x, _ = kinematics.rotate_pitch(fx, fz, s["pitch"][..., None])
         # walking: a foot counts when it was in contact at the last step and still is
         planted = xp.where(s["contact"] & ctrl_state["contact"], 1.0, 0.0)
         n_planted = xp.sum(planted, axis=-1)
-        started = clock > self.stand_time
+        started = clock > stand_time
         speed = -xp.sum((x - ctrl_state["feet_x"]) * planted, axis=-1) / xp.maximum(n_planted, 1.0)
         speed = xp.clip(speed / dt, -self.max_speed, self.max_speed)
         v = ctrl_state["velocity"][..., 0]
         moving = xp.where(started & (n_planted > 0.0), 1.0, 0.0)  # (both filters' gate)
         v = v + self.speed_filter * moving * (speed - v)
         walking = xp.where(
-            (clock < self.stand_time + self.pitch_bias_delay)
+            (clock < stand_time + self.pitch_bias_delay)
             | (xp.abs(ctrl_state["support_pitch"]) > self.pitch_bias_max_slope),
             0.0,
             1.0,
@@ -276,7 +278,7 @@ class RabbitController(Controller):
             "velocity": xp.stack([v, xp.zeros_like(v)], axis=-1),
             "pitch_offset": xp.clip(offset, -self.max_pitch_bias, self.max_pitch_bias),
             "feet_x": x,
-            "clock": xp.minimum(clock + dt, self.stand_time + self.pitch_bias_delay + dt),
+            "clock": xp.minimum(clock + dt, stand_time + self.pitch_bias_delay + dt),
         }
         if self.overspeed_step != 0.0:  # a constant: off, every walk is bit for bit without it
             fast = ctrl_state["speed_fast"]
