@@ -433,10 +433,10 @@ def test_rabbit_without_level_start_does_not_stand_and_walks_off_a_slope_start()
     plain = dataclasses.replace(
         shipped, controller=dataclasses.replace(shipped.controller, level_start=0.0)
     )
-    st = {**control.initial_state(2, xp=np), **{"clock": np.asarray(0.0)}}
+    st = control.initial_state(2, xp=np)  # (clock 0: the first step)
     s = plain.sensors(np.r_[0.0, 0.7, 0.0, 0.3, -0.6, -0.3, -0.6], np.zeros(7), np.ones(2, bool))
-    st1, s1 = plain.controller.calibrate(st, s, 0.01)
-    assert not bool(s1["standing"])
+    _, s_plain = plain.controller.calibrate(st, s, 0.01)
+    assert not bool(s_plain["standing"])
     _, s_cal = shipped.controller.calibrate(st, s, 0.01)
     assert bool(s_cal["standing"])
     for spec in ("-8:10", "10:10"):
