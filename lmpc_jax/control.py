@@ -27,6 +27,11 @@ def initial_state(n_legs: int, xp=None):
         "support_pitch": zero,
         "support_roll": zero,
         "contact": xp.ones((n_legs,), dtype=bool),
+        # for controllers that confirm a landing at the next step (Rabbit's
+        # landing_check): the support-plane pitch the last step's landing gives (rad),
+        # and the feet that landed then (n_legs,)
+        "support_next": zero,
+        "landing": xp.zeros((n_legs,), dtype=bool),
         # the state estimator's horizontal base velocity (m/s, heading frame: x forward,
         # y left), for robots whose controller estimates it (Digit); unused by the others
         "velocity": xp.zeros((2,)),

@@ -64,6 +64,9 @@ def _random_batch(robot, rng, n):
     st["support_pitch"] = rng.uniform(-0.3, 0.3, n)
     st["contact"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
     st["speed_fast"] = rng.uniform(-0.5, 2.0, n)  # (Rabbit's overspeed step reads it)
+    # (Rabbit's landing check reads them)
+    st["landing"] = rng.uniform(size=(n, robot.n_legs)) < 0.3
+    st["support_next"] = rng.uniform(-0.3, 0.3, n)
     st["support_roll"] = rng.uniform(-0.3, 0.3, n)  # (Digit's cross-slope shear and lift)
     return s, st
 
@@ -123,6 +126,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "overspeed_threshold": 0.2,
                 "fast_speed_filter": 0.3,
                 "level_weight": 0.7,
+                "landing_check": 1.0,
             },
         ),
         (
@@ -147,9 +151,9 @@ def test_digit_control_step_matches_numpy(c_digit):
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; with a swing lift and the overspeed step, and for Digit the cross-slope
-    shear and lift, the lateral foot placement, the incline lead, the stair placement and the
-    terrain sensor's calibration) in the generated C:
+    integrator; with a swing lift, the overspeed step and the landing check, and for
+    Digit the cross-slope shear and lift, the lateral foot placement, the incline lead,
+    the stair placement and the terrain sensor's calibration) in the generated C:
     numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)

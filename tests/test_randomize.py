@@ -295,3 +295,51 @@ def test_encoder_bias_is_a_constant_per_joint_drawn_after_every_older_factor():
         np.testing.assert_array_equal(out["pitch"], s["pitch"])
     with pytest.raises(randomize.RandomizeSpecError, match="encoder_bias_deg"):
         randomize.load({"encoder_bias_deg": [-20, 20]})
+
+
+def test_contact_errors_flip_each_switch_at_the_drawn_rate_alike_in_numpy_and_jax():
+    """contact_error_prob: at each control step each contact switch reads the opposite of
+    the truth with the episode's drawn chance, on a noise stream of its own (the other
+    readings unchanged), the same in numpy and jax; adding it to a spec changes no older
+    factor's draw; 0 (nominal) flips nothing."""
+    spec = randomize.load("moderate")
+    with_it = {**spec, "contact_error_prob": (0.1, 0.1)}
+    a, b = _draws(spec, n=40), _draws(with_it, n=40)
+    assert np.all(a["contact_error"] == 0.0) and np.allclose(b["contact_error"], 0.1)
+    for k in a:
+        if k != "contact_error":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    ja = randomize.sample_jax(spec, jax.random.PRNGKey(3), (40,), DT, 8)
+    jb = randomize.sample_jax(with_it, jax.random.PRNGKey(3), (40,), DT, 8)
+    for k in ja:
+        if k != "contact_error":
+            np.testing.assert_array_equal(np.asarray(ja[k]), np.asarray(jb[k]), err_msg=k)
+    n, steps = 40, 200
+    truth = np.zeros((n, 2), bool)
+    truth[:, 0] = True  # one foot down, one in the air
+    s = {
+        "pitch": np.zeros(n),
+        "pitch_rate": np.zeros(n),
+        "q": np.zeros((n, 4)),
+        "contact": truth,
+    }
+    flips, clean = [], []
+    for step in range(steps):
+        line = sensors.delay_line(np.ones((n, 2)), 0, np)
+        _, out = sensors.measure(s, b, step, line)
+        flips.append(out["contact"] != truth)
+        _, base = sensors.measure(s, a, step, line)
+        clean.append(base["contact"] != truth)
+        np.testing.assert_array_equal(out["q"], base["q"])
+        if step % 50 == 0:  # jax reads the same
+            jd = jax.tree_util.tree_map(jnp.asarray, b)
+            js = jax.tree_util.tree_map(jnp.asarray, s)
+            _, jout = sensors.measure(js, jd, step, jnp.asarray(line))
+            np.testing.assert_array_equal(np.asarray(jout["contact"]), out["contact"])
+    flips = np.array(flips)
+    assert not np.any(clean)
+    assert abs(flips.mean() - 0.1) < 0.01  # 16000 readings
+    assert 0.05 < flips[:, :, 0].mean() < 0.15 and 0.05 < flips[:, :, 1].mean() < 0.15
+    assert not np.all(flips[:, 0] == flips[:, 1])  # episodes differ
+    with pytest.raises(randomize.RandomizeSpecError, match="contact_error_prob"):
+        randomize.load({"contact_error_prob": [0.0, 0.9]})

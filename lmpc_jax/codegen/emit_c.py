@@ -64,6 +64,8 @@ DOCS = {
     "feet_x": ("m", "feet's x in the gravity frame at the last step (kinematic speed)"),
     "clock": ("s", "time since the start, capped (calibration: stand, integrator delay)"),
     "speed_fast": ("m/s", "fast forward speed estimate (Rabbit's overspeed step)"),
+    "support_next": ("rad", "support-plane pitch of the last step's landing, to confirm"),
+    "landing": ("bool", "feet that landed at the last step (Rabbit's landing_check)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
     "fault_count": ("1", "consecutive bad input steps (fault fallback)"),
 }

@@ -137,6 +137,12 @@ class RabbitController(Controller):
     #: the reading). Below 1 it averages the alternating readings of stairs (a riser
     #: between the feet or not), at the cost of a lag where a slope starts
     support_filter: float = 1.0
+    #: 1 = a landing updates the support-plane estimate only once confirmed: the reading
+    #: (the kinematics at the landing) is taken at the next control step if the feet that
+    #: landed still read down. One wrong contact reading (a bounce, a spurious closing in
+    #: swing) is then not a landing; a true one is seen one step (10 ms) later. 0 = every
+    #: landing counts at once (the paper's estimate)
+    landing_check: float = 0.0
     #: step length added per m/s by which the fast speed estimate exceeds
     #: overspeed_threshold (s): a forward push speeds the robot up faster than the
     #: policy's pitch feedback lengthens the step (the step length saturates, the torso
@@ -197,6 +203,7 @@ class RabbitController(Controller):
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "swing_lift": (-0.05, 0.1, "in [-0.05, 0.1] m"),
             "handover_update": (0.0, 1.0, self.SWITCH),
+            "landing_check": (0.0, 1.0, self.SWITCH),
             "support_filter": (0.01, 1.0, "in [0.01, 1]"),
             "overspeed_step": (0.0, 1.0, "in [0, 1] s"),
             "overspeed_threshold": (0.0, 5.0, "in [0, 5] m/s"),
@@ -293,13 +300,20 @@ class RabbitController(Controller):
         support-plane pitch (positive uphill); with handover_update = 1 also when a foot
         lands at the step at which the other lifts. The estimate moves support_filter of
         the way to that reading. Kept when the feet are too close along x to tell
-        (stepping in place) and between updates.
+        (stepping in place) and between updates. With landing_check = 1 the new estimate
+        (state support_next, from the kinematics at the landing) is taken at the next
+        step, and only if the feet that landed (state landing) still read down.
         """
         xp = namespace(s["q"], ctrl_state["support_pitch"])
         was = ctrl_state["contact"]  # the contact switches at the step before
+        old = ctrl_state["support_pitch"]
+        if self.landing_check > 0.0:  # the last step's landing, confirmed or not
+            landing = ctrl_state["landing"]
+            held = xp.any(landing, axis=-1) & ~xp.any(landing & ~s["contact"], axis=-1)
+            old = xp.where(held, ctrl_state["support_next"], old)
+        landed = s["contact"] & ~was
         touchdown = xp.all(s["contact"], axis=-1) & ~xp.all(was, axis=-1)
         if self.handover_update > 0.0:
-            landed = s["contact"] & ~was
             other_was = xp.stack([was[..., 1], was[..., 0]], axis=-1)
             touchdown = touchdown | xp.any(landed & other_was, axis=-1)
         x, z = feet_in_gravity_frame(s)
@@ -309,11 +323,18 @@ class RabbitController(Controller):
         estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
         estimate = xp.clip(estimate, -self.max_support_pitch, self.max_support_pitch)
         update = touchdown & ok
-        old = ctrl_state["support_pitch"]
         if self.support_filter != 1.0:  # (1: the reading itself, bit for bit)
             estimate = old + self.support_filter * (estimate - old)
         new = xp.where(update, estimate, old)
-        return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
+        if self.landing_check == 0.0:
+            return {**ctrl_state, "support_pitch": new, "contact": s["contact"]}
+        return {
+            **ctrl_state,
+            "support_pitch": old,
+            "support_next": new,
+            "landing": landed & update[..., None],
+            "contact": s["contact"],
+        }
 
 
 def torso_pose(qpos, qvel):

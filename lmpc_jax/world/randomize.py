@@ -59,10 +59,13 @@ FACTORS = {
     "encoder_bias_deg": Factor(
         0.0, -10.0, 10.0, "deg", "constant joint-angle error (each joint its own draw)"
     ),
+    "contact_error_prob": Factor(
+        0.0, 0.0, 0.5, "", "chance that a contact switch reads wrong at a control step"
+    ),
 }
 #: factors added after the noise seed's draw (their jax streams and numpy draws come
 #: after it, so that every older factor's draw stays what it was)
-_LATER = ("terrain_detect_offset_m", "encoder_bias_deg")
+_LATER = ("terrain_detect_offset_m", "encoder_bias_deg", "contact_error_prob")
 #: joints whose encoder bias is drawn (the first nq are used: every robot has fewer)
 MAX_ENCODERS = 32
 PRESETS = ("none", "moderate", "hard")
@@ -164,6 +167,7 @@ def sample(spec: dict, uniform, dt: float, n_body: int, xp):
         # (drawn last, in this order: see _LATER)
         "detect_offset": draw("terrain_detect_offset_m"),
         "encoder_bias": draw("encoder_bias_deg", (MAX_ENCODERS,)) * rad,
+        "contact_error": draw("contact_error_prob"),
     }
 
 

@@ -104,6 +104,7 @@ _TERRAIN = (("terrain_roll", 0), ("terrain_pitch", 1), ("foot_roll", 0), ("foot_
 #: encoder readings this far apart (s): their noise is sqrt(2) encoder_noise / window
 ENCODER_RATE_WINDOW = 0.01
 _QD_SALT = 0x5BD1E995  # seeds the rates' noise stream, apart from the other channels
+_CONTACT_SALT = 0x27D4EB2F  # and the contact switches' errors
 
 
 def corrupt(s, draw, step):
@@ -161,12 +162,19 @@ def detect_offset(draw):
 
 
 def measure(s, draw, step, contact_line):
-    """What an imperfect robot reads (`corrupt`), with its contact switches delayed by the
-    episode's contact delay: (new contact line, sensors)."""
+    """What an imperfect robot reads (`corrupt`), with its contact switches wrong at a
+    control step with the episode's contact_error chance (each switch on its own: a
+    bouncing, missed or spurious reading), then delayed by the episode's contact delay:
+    (new contact line, sensors)."""
+    from lmpc_jax.world import noise
+
     xp = namespace(s["q"], draw["imu_noise"])
     s = corrupt(s, draw, step)
-    c = xp.asarray(s["contact"]).astype(contact_line.dtype)
-    line, c = delayed(contact_line, c, draw["contact_delay"])
+    c = xp.asarray(s["contact"])
+    seed = xp.bitwise_xor(xp.asarray(draw["noise_seed"], dtype=xp.uint32), _CONTACT_SALT)
+    u = noise.uniform(seed, step, c.shape[-1], xp)
+    c = xp.where(u < xp.asarray(draw["contact_error"])[..., None], ~c, c)
+    line, c = delayed(contact_line, c.astype(contact_line.dtype), draw["contact_delay"])
     return line, {**s, "contact": c > 0.5}
 
 
