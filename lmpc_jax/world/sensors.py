@@ -170,7 +170,7 @@ def measure(s, draw, step, contact_line):
 
     xp = namespace(s["q"], draw["imu_noise"])
     s = corrupt(s, draw, step)
-    c = xp.asarray(s["contact"])
+    c = xp.asarray(s["contact"]) > 0.5  # (bool)
     seed = xp.bitwise_xor(xp.asarray(draw["noise_seed"], dtype=xp.uint32), _CONTACT_SALT)
     u = noise.uniform(seed, step, c.shape[-1], xp)
     c = xp.where(u < xp.asarray(draw["contact_error"])[..., None], ~c, c)
