@@ -50,6 +50,9 @@ def initial_state(n_legs: int, xp=None):
         # kinematics, for controllers that lengthen the step when pushed (Rabbit's
         # overspeed_step); 0 and unused otherwise
         "speed_fast": zero,
+        # the complementary filter's IMU pitch at the last step (rad), for controllers
+        # that filter it (Rabbit's imu_filter)
+        "pitch_filtered": zero,
     }
 
 

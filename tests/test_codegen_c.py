@@ -67,6 +67,7 @@ def _random_batch(robot, rng, n):
     # (Rabbit's landing check reads them)
     st["landing"] = rng.uniform(size=(n, robot.n_legs)) < 0.3
     st["support_next"] = rng.uniform(-0.3, 0.3, n)
+    st["pitch_filtered"] = rng.uniform(-0.3, 0.3, n)  # (Rabbit's IMU filter reads it)
     st["support_roll"] = rng.uniform(-0.3, 0.3, n)  # (Digit's cross-slope shear and lift)
     return s, st
 
@@ -127,6 +128,7 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "fast_speed_filter": 0.3,
                 "level_weight": 0.7,
                 "landing_check": 1.0,
+                "imu_filter": 0.9,
             },
         ),
         (
@@ -151,10 +153,10 @@ def test_digit_control_step_matches_numpy(c_digit):
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
-    integrator; with a swing lift, the overspeed step and the landing check, and for
-    Digit the cross-slope shear and lift, the lateral foot placement, the incline lead,
-    the stair placement and the terrain sensor's calibration) in the generated C:
-    numpy's step on random states standing and walking."""
+    integrator; with a swing lift, the overspeed step, the landing check and the IMU
+    filter, and for Digit the cross-slope shear and lift, the lateral foot placement,
+    the incline lead, the stair placement and the terrain sensor's calibration) in the
+    generated C: numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)
     )

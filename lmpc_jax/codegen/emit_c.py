@@ -66,6 +66,7 @@ DOCS = {
     "speed_fast": ("m/s", "fast forward speed estimate (Rabbit's overspeed step)"),
     "support_next": ("rad", "support-plane pitch of the last step's landing, to confirm"),
     "landing": ("bool", "feet that landed at the last step (Rabbit's landing_check)"),
+    "pitch_filtered": ("rad", "the IMU pitch filter's last output (Rabbit's imu_filter)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
     "fault_count": ("1", "consecutive bad input steps (fault fallback)"),
 }

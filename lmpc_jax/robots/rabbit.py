@@ -143,6 +143,12 @@ class RabbitController(Controller):
     #: swing) is then not a landing; a true one is seen one step (10 ms) later. 0 = every
     #: landing counts at once (the paper's estimate)
     landing_check: float = 0.0
+    #: weight of the gyro-propagated estimate in a complementary filter of the IMU pitch
+    #: (state pitch_filtered): pitch <- a (last + pitch_rate dt) + (1 - a) reading, taken
+    #: before every other use of the pitch. Noise on the IMU's angle goes into the
+    #: policy's input and into the ellipse frame's levelling; the gyro's rate is the
+    #: cleaner channel. 0 = the reading as it is (the paper's input)
+    imu_filter: float = 0.0
     #: step length added per m/s by which the fast speed estimate exceeds
     #: overspeed_threshold (s): a forward push speeds the robot up faster than the
     #: policy's pitch feedback lengthens the step (the step length saturates, the torso
@@ -204,6 +210,7 @@ class RabbitController(Controller):
             "swing_lift": (-0.05, 0.1, "in [-0.05, 0.1] m"),
             "handover_update": (0.0, 1.0, self.SWITCH),
             "landing_check": (0.0, 1.0, self.SWITCH),
+            "imu_filter": (0.0, 0.99, "in [0, 0.99]"),
             "support_filter": (0.01, 1.0, "in [0.01, 1]"),
             "overspeed_step": (0.0, 1.0, "in [0, 1] s"),
             "overspeed_threshold": (0.0, 5.0, "in [0, 5] m/s"),
@@ -213,7 +220,8 @@ class RabbitController(Controller):
 
     @property
     def calibrates(self) -> bool:
-        return self.pitch_bias_gain != 0.0 or self.level_start != 0.0 or self.overspeed_step != 0.0
+        hooks = (self.pitch_bias_gain, self.level_start, self.overspeed_step, self.imu_filter)
+        return any(v != 0.0 for v in hooks)
 
     def calibrate(self, ctrl_state, s, dt: float):
         """The IMU pitch with the estimated offset removed, and the estimates updated.
@@ -235,8 +243,10 @@ class RabbitController(Controller):
 
         The offset stays within +-max_pitch_bias. With overspeed_step > 0 the same
         kinematic speed also feeds a fast estimate (state speed_fast, fast_speed_filter of
-        the way per step), read by `joint_targets`. Off (no change) when level_start,
-        pitch_bias_gain and overspeed_step are all 0. dt: control period (s).
+        the way per step), read by `joint_targets`. With imu_filter > 0 the pitch read is
+        first the complementary filter's (state pitch_filtered), for every use after it.
+        Off (no change) when level_start, pitch_bias_gain, overspeed_step and imu_filter
+        are all 0. dt: control period (s).
         """
         if not self.calibrates:
             return ctrl_state, s
@@ -244,6 +254,11 @@ class RabbitController(Controller):
         # the stand belongs to the level start's reading: without level_start, no stand
         stand_time = self.stand_time if self.level_start != 0.0 else 0.0
         clock = ctrl_state["clock"]
+        if self.imu_filter != 0.0:  # the complementary filter, from the first reading
+            a = self.imu_filter
+            last = ctrl_state["pitch_filtered"] + s["pitch_rate"] * dt
+            pitch = xp.where(clock > 0.0, a * last + (1.0 - a) * s["pitch"], s["pitch"])
+            s = {**s, "pitch": pitch}
         offset = ctrl_state["pitch_offset"]
         # level start: in the start pose (both feet down) the apparent slope of the line
         # through both feet, with the raw IMU pitch, is the bias
@@ -287,6 +302,8 @@ class RabbitController(Controller):
             "feet_x": x,
             "clock": xp.minimum(clock + dt, stand_time + self.pitch_bias_delay + dt),
         }
+        if self.imu_filter != 0.0:
+            state["pitch_filtered"] = pitch
         if self.overspeed_step != 0.0:  # a constant: off, every walk is bit for bit without it
             fast = ctrl_state["speed_fast"]
             state["speed_fast"] = fast + self.fast_speed_filter * moving * (speed - fast)

@@ -1,0 +1,86 @@
+"""Rabbit's IMU filter (`RabbitController.imu_filter`): a complementary filter of the IMU
+pitch with the gyro's rate, before every use of the pitch. Off by default (every walk bit
+for bit as before); the same in numpy and JAX (the generated C: tests/test_codegen_c.py);
+it walks through IMU angle noise that topples the unfiltered controller."""
+
+import dataclasses
+import os
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lmpc_jax import control, stats
+from lmpc_jax.policy_file import load_policy, robot_of
+from lmpc_jax.robots import get_robot
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RABBIT = get_robot("rabbit")
+SLOPES = load_policy(os.path.join(ROOT, "policies", "rabbit_slopes.json"))
+DT = 0.01
+
+
+def _with(robot, **kw):
+    return dataclasses.replace(robot, controller=dataclasses.replace(robot.controller, **kw))
+
+
+def test_off_by_default():
+    assert RABBIT.controller.imu_filter == 0.0 and robot_of(SLOPES).controller.imu_filter == 0.0
+    assert control.initial_state(2, xp=np)["pitch_filtered"] == 0.0
+    assert _with(RABBIT, imu_filter=0.9).controller.calibrates
+    with pytest.raises(ValueError, match="imu_filter=1.0 is out of range"):
+        _with(RABBIT, imu_filter=1.0).controller.check()
+
+
+@pytest.mark.parametrize("xp", [np, jnp], ids=["numpy", "jax"])
+def test_the_filter_is_the_complementary_law_and_cuts_the_angle_noise(xp):
+    """The first reading as it is, then a (last + rate dt) + (1 - a) reading; on a torso
+    pitching at a constant rate, read with 2 deg of white noise on the angle and a clean
+    rate, the filtered pitch errs by under a third of the noise (sqrt((1 - a) / (1 + a)) =
+    0.23 of it in theory) and without a bias (its mean within 0.3 deg: 2.5 standard
+    errors of a mean of 350 steps correlated over about 10)."""
+    a = 0.9
+    ctrl = _with(RABBIT, imu_filter=a).controller
+    rng = np.random.default_rng(4)
+    rate, noise = 0.2, np.radians(2.0)
+    st = control.initial_state(2, xp=xp)
+    q = xp.asarray([0.3, -0.5, -0.2, -0.4])
+    errs, last = [], None
+    for k in range(400):
+        true = 0.05 + rate * k * DT
+        reading = true + noise * rng.normal()
+        s = {
+            "pitch": xp.asarray(reading),
+            "pitch_rate": xp.asarray(rate),
+            "q": q,
+            "contact": xp.asarray([True, True]),
+        }
+        st, out = ctrl.calibrate(st, s, DT)
+        got = float(out["pitch"])
+        want = reading if k == 0 else a * (last + rate * DT) + (1 - a) * reading
+        assert got == pytest.approx(want, abs=1e-6)
+        assert float(st["pitch_filtered"]) == pytest.approx(got, abs=1e-12)
+        last = got
+        errs.append(got - true)
+    errs = np.array(errs[50:])
+    assert np.std(errs) < noise / 3 and abs(np.mean(errs)) < np.radians(0.3)
+
+
+def _success(robot, noise_deg, n=16):
+    spec = {"imu_noise_deg": [0.0, noise_deg]}
+    out = stats.evaluate_many(
+        robot, SLOPES.params, n, 1001, 20.0, random_tracks="random:15:0.5:3", randomize=spec
+    )
+    return out["success_rate"]
+
+
+def test_it_walks_through_imu_angle_noise_that_topples_the_unfiltered_controller():
+    """TUNE seed 1001, 16 episodes of 20 s on random slopes to 15 deg, IMU angle noise of up
+    to 4 deg (std, drawn per episode): the shipped `rabbit_slopes` falls in most
+    episodes, with the filter (a = 0.9) it walks nearly all; without noise both walk
+    every episode."""
+    base = robot_of(SLOPES)
+    filtered = _with(base, imu_filter=0.9)
+    assert _success(base, 0.0) == 1.0 and _success(filtered, 0.0) == 1.0
+    assert _success(base, 4.0) <= 0.5
+    assert _success(filtered, 4.0) >= 0.85
