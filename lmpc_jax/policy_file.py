@@ -141,9 +141,11 @@ def safe_name(name) -> str:
 def save_policy(
     path: str, robot, params, name: str | None = None, meta: dict | None = None, model=None
 ) -> tuple[str, str]:
-    """Write `path` (.json) and its .npz twin atomically (temporary files in the same folder,
-    removed whatever happens, then os.replace). Returns both paths."""
-    from lmpc_jax.safeio import atomic_write
+    """Write `path` (.json) and its .npz twin atomically: both are written in full to
+    temporary files in the same folder first (removed whatever happens), and only then
+    renamed over the old pair, so a failed write (a full disk) leaves the old pair as it
+    was, never one new file beside one old. Returns both paths."""
+    from lmpc_jax.safeio import atomic_output, writing
 
     path = str(path)
     if not path.endswith(".json"):
@@ -157,8 +159,13 @@ def save_policy(
     npz = path[:-5] + ".npz"
     buf = io.BytesIO()
     np.savez(buf, **{k: np.asarray(params[k], np.float64) for k in ARRAYS})
-    atomic_write(npz, buf.getvalue())
-    atomic_write(path, json.dumps(doc, indent=2) + "\n")
+    text = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
+    with atomic_output(npz) as tmp_npz, atomic_output(path) as tmp_json:
+        for final, tmp, data in ((npz, tmp_npz, buf.getvalue()), (path, tmp_json, text)):
+            with writing(None, final), open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
     return path, npz
 
 

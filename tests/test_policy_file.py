@@ -199,6 +199,16 @@ def test_version_1_file_loads_with_the_default_controller(saved):
             lambda d: d["controller"].update(support_filter=0.0),
             r"support_filter=0.0 is out of range: in \[0.01, 1\]",
         ),
+        (
+            lambda d: d["controller"].update(level_fraction=-50.0),
+            r"level_fraction=-50.0 is out of range: in \[0, 1\]",
+        ),
+        (
+            lambda d: d["controller"].update(speed_reference=1e30),
+            r"speed_reference=1e\+30 is out of range: in \[-5, 5\] m/s",
+        ),
+        (lambda d: d["controller"].update(landing_check=0.5), "landing_check=0.5 is out of"),
+        (lambda d: d["controller"].update(imu_filter=1.0), "imu_filter=1.0 is out of range"),
     ],
 )
 def test_bad_controller_sections_are_refused(saved, mutation, message):
@@ -241,9 +251,9 @@ def test_missing_controller_constants_take_the_defaults(saved):
     _, path, _ = saved
     _mutate(path, lambda d: d["controller"].pop("slope_follow"))
     assert load_policy(path).controller == ROBOT.controller
-    _mutate(path, lambda d: d["controller"].update(min_contact_spacing=1))  # an int is a number
+    _mutate(path, lambda d: d["controller"].update(level_fraction=1))  # an int is a number
     c = load_policy(path).controller
-    assert c.min_contact_spacing == 1.0 and isinstance(c.min_contact_spacing, float)
+    assert c.level_fraction == 1.0 and isinstance(c.level_fraction, float)
 
 
 def test_shipped_policies_load_with_their_recorded_constants():
@@ -362,3 +372,21 @@ def test_safe_name_keeps_files_in_their_folder(name, expected):
     from lmpc_jax.policy_file import safe_name
 
     assert safe_name(name) == expected
+
+
+@pytest.mark.parametrize("name", ["rabbit", "digit"])
+def test_every_controller_constant_has_a_range(name):
+    """Each of a controller's constants is range-checked (a policy file's controller
+    section is refused with one line naming it): 1e30, -1e30 and NaN are refused for
+    every one (a Digit velocity_filter of 1e30 once ran, and its walk went NaN)."""
+    import dataclasses
+
+    from lmpc_jax.robots import get_robot
+
+    ctrl = get_robot(name).controller
+    ctrl.check()
+    for f in dataclasses.fields(ctrl):
+        for bad in (1e30, -1e30, float("nan")):
+            with pytest.raises(ValueError, match=f"controller constant {f.name}=") as e:
+                dataclasses.replace(ctrl, **{f.name: bad}).check()
+            assert "\n" not in str(e.value)

@@ -212,10 +212,10 @@ def test_read_only_run_folder_is_one_line(tmp_path, monkeypatch, capsys):
 
 
 def test_full_disk_is_exit_3_naming_the_path(tmp_path, seed_file, monkeypatch, capsys):
-    def full(path, data, fsync=True):
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(safeio, "atomic_write", full)
+    monkeypatch.setattr(os, "fsync", full)
     code = cli.main(["export", seed_file, "--out", str(tmp_path / "x.json")])
     err = capsys.readouterr().err
     assert code == 3 and err.count("\n") == 1, err
@@ -392,3 +392,34 @@ def test_progress_goes_to_stderr(capsys, monkeypatch):
     monkeypatch.setenv("LMPC_QUIET", "1")
     progress("hidden")
     assert capsys.readouterr().err == ""
+
+
+def test_a_failed_policy_write_leaves_the_old_pair_whole(tmp_path, monkeypatch):
+    """save_policy writes the .json and its .npz in full before renaming either: a disk
+    that fills while the second is written leaves the old pair as it was (not a new .npz
+    beside an old .json) and no temporary file; into an empty folder, nothing."""
+    rabbit, digit = get_robot("rabbit"), get_robot("digit")
+    path = str(tmp_path / "p.json")
+    save_policy(path, rabbit, policy.seed_params(rabbit))
+    before = {n: (tmp_path / n).read_bytes() for n in ("p.json", "p.npz")}
+    real_fsync = os.fsync
+    calls = []
+
+    def full_on_second(fd):
+        calls.append(fd)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", full_on_second)
+    with pytest.raises(OSError, match="No space"):
+        save_policy(path, digit, policy.seed_params(digit))
+    assert sorted(os.listdir(tmp_path)) == ["p.json", "p.npz"]
+    assert {n: (tmp_path / n).read_bytes() for n in before} == before
+    assert load_policy(path).robot == "rabbit"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    calls.clear()
+    with pytest.raises(OSError, match="No space"):
+        save_policy(str(empty / "q.json"), rabbit, policy.seed_params(rabbit))
+    assert os.listdir(empty) == []

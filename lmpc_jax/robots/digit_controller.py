@@ -184,8 +184,30 @@ class DigitController(Controller):
     incline_from: float = 0.0
 
     def check(self) -> None:
-        """The calibration's constants in range (ValueError, one line, otherwise)."""
+        """Every constant in range (ValueError, one line, otherwise)."""
+        share = "in [0, 1]"
         ranges = {
+            "swing_level": (0.0, 1.0, share),
+            "stance_level": (0.0, 1.0, share),
+            "stance_hip_roll": (-0.3, 0.3, "in [-0.3, 0.3] rad"),
+            "stance_servo": (0.0, 1.0, share),
+            "velocity_placement": (0.0, 1.0, "in [0, 1] s"),
+            "lateral_placement": (0.0, 1.0, "in [0, 1] s"),
+            "ramp": (0.01, 0.5, "in [0.01, 0.5] (leg phase)"),
+            "ankle_level": (0.0, 1.0, share),
+            "support_filter": (0.01, 1.0, "in [0.01, 1]"),
+            "ellipse_tilt": (0.0, 1.0, share),
+            "ellipse_shear": (0.0, 1.0, share),
+            "yaw_steering": (0.0, 2.0, "in [0, 2]"),
+            "passive_ankle_gain": (0.0, 1.0, share),
+            "passive_before": (0.0, 0.5, "in [0, 0.5] (leg phase)"),
+            "passive_after": (0.0, 0.5, "in [0, 0.5] (leg phase)"),
+            "stance_hip_lead": (0.0, 0.2, "in [0, 0.2] s"),
+            "velocity_filter": (0.0, 1.0, share),
+            "max_velocity": (0.0, 20.0, "in [0, 20] m/s"),
+            "terrain_from_contacts": (0.0, 2.0, "0 (perceived terrain), 1 or 2"),
+            "min_contact_spacing": (0.0, 0.5, "in [0, 0.5] m"),
+            "max_contact_slope": (0.0, 0.5 * math.pi, "in [0, pi/2] rad"),
             "level_start": (0.0, 1.0, self.SWITCH),
             "terrain_level_start": (0.0, 1.0, self.SWITCH),
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
@@ -201,6 +223,12 @@ class DigitController(Controller):
             "uneven_placement": (0.0, 0.3, "in [0, 0.3] s"),
         }
         self.check_ranges(ranges)
+        if self.terrain_from_contacts not in (0.0, 1.0, 2.0):
+            v = self.terrain_from_contacts
+            raise ValueError(
+                f"controller constant terrain_from_contacts={v!r} is out of range: "
+                "0 (perceived terrain), 1 or 2"
+            )
 
     @property
     def calibrates(self) -> bool:

@@ -195,8 +195,13 @@ class RabbitController(Controller):
         return xp.stack([q_hip[..., 0], q_knee[..., 0], q_hip[..., 1], q_knee[..., 1]], axis=-1)
 
     def check(self) -> None:
-        """The calibration's constants in range (ValueError, one line, otherwise)."""
+        """Every constant in range (ValueError, one line, otherwise)."""
         ranges = {
+            "level_fraction": (0.0, 1.0, "in [0, 1]"),
+            "slope_follow": (0.0, 1.0, "in [0, 1]"),
+            "max_support_pitch": (0.0, 0.5 * math.pi, "in [0, pi/2] rad"),
+            "min_contact_spacing": (0.0, 0.5, "in [0, 0.5] m"),
+            "speed_reference": (-5.0, 5.0, "in [-5, 5] m/s"),
             "level_start": (0.0, 1.0, self.SWITCH),
             "level_weight": (0.0, 1.0, "in [0, 1]"),
             "pitch_bias_gain": (0.0, 1.0, "in [0, 1] (rad/s)/(m/s)"),
