@@ -28,13 +28,14 @@ def joint_noise(seed, nu: int):
     return None if seed is None else seeded_joint_noise(seed, nu)
 
 
-def check_seconds(seconds) -> float:
+def check_seconds(seconds, option: str = "--seconds") -> float:
+    """seconds as a float in (0, MAX_SECONDS], or ValueError (one line naming `option`)."""
     try:
         s = float(seconds)
     except (TypeError, ValueError):
-        raise ValueError(f"--seconds {seconds!r} is not a number") from None
+        raise ValueError(f"{option} {seconds!r} is not a number") from None
     if not math.isfinite(s) or s <= 0 or s > MAX_SECONDS:
-        raise ValueError(f"--seconds {seconds!r} must be a finite number in (0, {MAX_SECONDS:g}]")
+        raise ValueError(f"{option} {seconds!r} must be a finite number in (0, {MAX_SECONDS:g}]")
     return s
 
 

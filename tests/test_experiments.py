@@ -15,6 +15,8 @@ import pytest
 from lmpc_jax import behaviours, codegen_c, policy
 from lmpc_jax.experiments import acceptance, defaults, present, push_recovery, report, slope_sweep
 from lmpc_jax.experiments import behaviours as beh_exp
+from lmpc_jax.experiments import digit_slopes as digit_slopes_exp
+from lmpc_jax.experiments import rabbit_slopes as rabbit_slopes_exp
 from lmpc_jax.experiments.present import push_recovery as present_push
 from lmpc_jax.policy_file import load_policy, save_policy
 from lmpc_jax.robots import ROBOTS, get_robot
@@ -640,6 +642,24 @@ def test_bad_cli_input_exits_2_with_one_line(module, args, capsys):
     err = capsys.readouterr().err.strip()
     assert err and len(err.splitlines()) == 1, err
     assert "error" in err
+
+
+@pytest.mark.parametrize(
+    "module, args, named",
+    [
+        (acceptance, ["--compare-seconds", "-1"], "--compare-seconds -1.0 must be"),
+        (acceptance, ["--seconds", "0"], "--seconds 0.0 must be"),
+        (digit_slopes_exp, ["--check-seconds", "-1"], "--check-seconds -1.0 must be"),
+        (rabbit_slopes_exp, ["--check-seconds", "-1"], "--check-seconds -1.0 must be"),
+        # an experiment that ships one robot's files trains that robot only
+        (rabbit_slopes_exp, ["--train.robot", "digit"], "this experiment trains rabbit"),
+    ],
+)
+def test_a_bad_option_is_named_in_its_one_line(module, args, named, capsys):
+    with pytest.raises(SystemExit) as e:
+        module.main(args)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and len(err.splitlines()) == 1 and named in err, err
 
 
 def test_shim_runs_as_a_module():

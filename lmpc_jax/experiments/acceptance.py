@@ -52,7 +52,7 @@ class Acceptance:
         from lmpc_jax.evaluate import check_seconds
 
         check_seconds(self.seconds)
-        check_seconds(self.compare_seconds)
+        check_seconds(self.compare_seconds, "--compare-seconds")
         for s in self.slopes:
             if not 0 <= abs(s) <= 35:
                 raise ValueError(f"slope {s!r} deg is out of range; allowed 0..35")

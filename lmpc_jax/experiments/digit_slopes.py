@@ -63,7 +63,12 @@ class DigitSlopes:
         from lmpc_jax.evaluate import BACKENDS, check_seconds
 
         self.train.validate()
-        check_seconds(self.check_seconds)
+        if self.train.robot != "digit":
+            raise ValueError(
+                f"--train.robot {self.train.robot!r}: this experiment trains digit (its tracks, "
+                "seed policy and output files are digit's)"
+            )
+        check_seconds(self.check_seconds, "--check-seconds")
         for b in self.backends:
             if b not in BACKENDS:
                 raise ValueError(f"backend {b!r} is unknown; choose from {', '.join(BACKENDS)}")

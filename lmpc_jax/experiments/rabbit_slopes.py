@@ -36,8 +36,14 @@ class RabbitSlopes:
 
     def validate(self):
         self.train.validate()
-        if not (0 < self.check_seconds <= 3600):
-            raise ValueError(f"check_seconds={self.check_seconds!r} must be in (0, 3600] s")
+        if self.train.robot != "rabbit":
+            raise ValueError(
+                f"--train.robot {self.train.robot!r}: this experiment trains rabbit (its tracks, "
+                "seed policy and output files are rabbit's)"
+            )
+        from lmpc_jax.evaluate import check_seconds
+
+        check_seconds(self.check_seconds, "--check-seconds")
 
 
 def acceptance_tracks(slopes=(7, 11, 13)):
