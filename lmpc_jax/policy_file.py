@@ -145,7 +145,7 @@ def save_policy(
     temporary files in the same folder first (removed whatever happens), and only then
     renamed over the old pair, so a failed write (a full disk) leaves the old pair as it
     was, never one new file beside one old. Returns both paths."""
-    from lmpc_jax.safeio import atomic_output, writing
+    from lmpc_jax.safeio import atomic_write_all
 
     path = str(path)
     if not path.endswith(".json"):
@@ -159,13 +159,7 @@ def save_policy(
     npz = path[:-5] + ".npz"
     buf = io.BytesIO()
     np.savez(buf, **{k: np.asarray(params[k], np.float64) for k in ARRAYS})
-    text = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
-    with atomic_output(npz) as tmp_npz, atomic_output(path) as tmp_json:
-        for final, tmp, data in ((npz, tmp_npz, buf.getvalue()), (path, tmp_json, text)):
-            with writing(None, final), open(tmp, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
+    atomic_write_all({npz: buf.getvalue(), path: json.dumps(doc, indent=2) + "\n"})
     return path, npz
 
 

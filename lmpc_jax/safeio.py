@@ -3,6 +3,7 @@
     text = read_text(path, "policy file", error=PolicyFileError)   # <= 16 MB, regular file
     doc = read_json(path, "config", error=ValueError)              # + JSON, nesting, UTF-8
     atomic_write(path, text)        # tmp file in the same folder + os.replace; no tmp left
+    atomic_write_all({a: x, b: y})  # both written in full before either is renamed
     check_writable_file(path, "--export")  # before a long job: the path can be written
     check_output_file(path, "--out", (".png",), "curves.png")  # a file the user named
     check_output_path(path, "--export", "my_policy.json")  # its missing folders made later
@@ -258,16 +259,34 @@ def atomic_write(path, data: str | bytes, fsync: bool = True, what: str | None =
     try:
         with writing(what, path):
             with os.fdopen(fd, "wb") as f:
-                f.write(data.encode("utf-8") if isinstance(data, str) else data)
-                f.flush()
-                if fsync:
-                    os.fsync(f.fileno())
+                _fill(f, data, fsync)
             os.chmod(tmp, _mode_for(path))
             os.replace(tmp, path)
     except BaseException:
         _unlink_quietly(tmp)
         raise
     return path
+
+
+def atomic_write_all(files: dict, fsync: bool = True, what: str | None = None) -> list[str]:
+    """`atomic_write` of several files as one ({path: data}): each is written in full to
+    a temporary file in its folder before any is renamed, so a failed write (a full disk)
+    leaves every old file as it was, never some new beside some old; the temporary files
+    are removed whatever happens. Returns the paths."""
+    paths = [os.fspath(p) for p in files]
+    with contextlib.ExitStack() as stack:
+        tmps = [stack.enter_context(atomic_output(p, what)) for p in paths]
+        for path, tmp, data in zip(paths, tmps, files.values(), strict=True):
+            with writing(what, path), open(tmp, "wb") as f:
+                _fill(f, data, fsync)
+    return paths
+
+
+def _fill(f, data: str | bytes, fsync: bool) -> None:
+    f.write(data.encode("utf-8") if isinstance(data, str) else data)
+    f.flush()
+    if fsync:
+        os.fsync(f.fileno())
 
 
 def check_writable_folder(folder, what: str, named=None, named_what: str | None = None) -> None:

@@ -73,6 +73,17 @@ def read_json(path: str):
         return json.load(f)
 
 
+def check_trains(train, robot_name: str) -> None:
+    """ValueError (one line) unless the experiment's training config trains `robot_name`:
+    an experiment that ships one robot's files (its tracks, seed policy and output names)
+    must not train the other."""
+    if train.robot != robot_name:
+        raise ValueError(
+            f"--train.robot {train.robot!r}: this experiment trains {robot_name} (its tracks, "
+            f"seed policy and output files are {robot_name}'s)"
+        )
+
+
 def is_planar(robot) -> bool:
     """True for a robot without roll (a planar biped: pushes along x only, no roll plots)."""
     return "roll" not in " ".join(robot.obs_names)

@@ -19,6 +19,7 @@ import sys
 import numpy as np
 
 from lmpc_jax.ars import ARSConfig
+from lmpc_jax.experiments._common import check_trains
 from lmpc_jax.tracks import TrackConfig
 from lmpc_jax.train import TrainConfig
 from lmpc_jax.world.pushes import PushConfig
@@ -63,11 +64,7 @@ class DigitSlopes:
         from lmpc_jax.evaluate import BACKENDS, check_seconds
 
         self.train.validate()
-        if self.train.robot != "digit":
-            raise ValueError(
-                f"--train.robot {self.train.robot!r}: this experiment trains digit (its tracks, "
-                "seed policy and output files are digit's)"
-            )
+        check_trains(self.train, "digit")
         check_seconds(self.check_seconds, "--check-seconds")
         for b in self.backends:
             if b not in BACKENDS:

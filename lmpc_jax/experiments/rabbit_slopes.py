@@ -15,6 +15,7 @@ import json
 import sys
 
 from lmpc_jax.ars import ARSConfig
+from lmpc_jax.experiments._common import check_trains
 from lmpc_jax.train import TrainConfig
 
 
@@ -36,11 +37,7 @@ class RabbitSlopes:
 
     def validate(self):
         self.train.validate()
-        if self.train.robot != "rabbit":
-            raise ValueError(
-                f"--train.robot {self.train.robot!r}: this experiment trains rabbit (its tracks, "
-                "seed policy and output files are rabbit's)"
-            )
+        check_trains(self.train, "rabbit")
         from lmpc_jax.evaluate import check_seconds
 
         check_seconds(self.check_seconds, "--check-seconds")

@@ -56,11 +56,12 @@ class Controller:
 
     def check_ranges(self, ranges: dict) -> None:
         """ValueError (one line) for the first constant outside its range: ranges maps a
-        field name to (low, high, what is allowed); a switch (allowed == SWITCH) must be
-        exactly 0 or 1."""
-        for name, (lo, hi, allowed) in ranges.items():
+        field name to (low, high, what is allowed) or (low, high, what is allowed, the
+        only values allowed); a switch (allowed == SWITCH) must be exactly 0 or 1."""
+        for name, (lo, hi, allowed, *values) in ranges.items():
             v = getattr(self, name)
-            if not lo <= v <= hi or (allowed == self.SWITCH and v not in (0.0, 1.0)):
+            exact = values[0] if values else (0.0, 1.0) if allowed == self.SWITCH else None
+            if not lo <= v <= hi or (exact is not None and v not in exact):
                 raise ValueError(f"controller constant {name}={v!r} is out of range: {allowed}")
 
     def joint_targets(self, action, phase, s):

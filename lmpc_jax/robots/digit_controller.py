@@ -205,7 +205,7 @@ class DigitController(Controller):
             "stance_hip_lead": (0.0, 0.2, "in [0, 0.2] s"),
             "velocity_filter": (0.0, 1.0, share),
             "max_velocity": (0.0, 20.0, "in [0, 20] m/s"),
-            "terrain_from_contacts": (0.0, 2.0, "0 (perceived terrain), 1 or 2"),
+            "terrain_from_contacts": (0.0, 2.0, "0 (perceived terrain), 1 or 2", (0.0, 1.0, 2.0)),
             "min_contact_spacing": (0.0, 0.5, "in [0, 0.5] m"),
             "max_contact_slope": (0.0, 0.5 * math.pi, "in [0, pi/2] rad"),
             "level_start": (0.0, 1.0, self.SWITCH),
@@ -223,12 +223,6 @@ class DigitController(Controller):
             "uneven_placement": (0.0, 0.3, "in [0, 0.3] s"),
         }
         self.check_ranges(ranges)
-        if self.terrain_from_contacts not in (0.0, 1.0, 2.0):
-            v = self.terrain_from_contacts
-            raise ValueError(
-                f"controller constant terrain_from_contacts={v!r} is out of range: "
-                "0 (perceived terrain), 1 or 2"
-            )
 
     @property
     def calibrates(self) -> bool:
