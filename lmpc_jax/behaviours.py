@@ -121,12 +121,20 @@ class Criterion:
     """|x - x_start| stays below this for the whole walk (m)"""
 
     def check(self, fell: bool, distance: float, excursion: float) -> bool:
-        ok = not fell
-        if self.max_distance is not None:
-            ok = ok and distance <= self.max_distance
-        if self.max_excursion is not None:
-            ok = ok and excursion <= self.max_excursion
-        return bool(ok)
+        return not self.failures(fell, distance, excursion)
+
+    def failures(self, fell: bool, distance: float, excursion: float, time_s=None) -> list[str]:
+        """What the walk missed, each 'WHAT MEASURED, needs THRESHOLD' (empty: it passed;
+        a NaN misses its threshold); time_s: when it fell (s), for the message."""
+        out = []
+        if fell:
+            when = "" if time_s is None else f" after {time_s:g} s"
+            out.append(f"fell{when}, needs no fall")
+        if self.max_distance is not None and not distance <= self.max_distance:
+            out.append(f"distance {distance:g} m, needs <= {self.max_distance:g} m")
+        if self.max_excursion is not None and not excursion <= self.max_excursion:
+            out.append(f"excursion {excursion:g} m, needs <= {self.max_excursion:g} m")
+        return out
 
 
 CRITERIA = {

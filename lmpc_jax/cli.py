@@ -158,14 +158,18 @@ def run_export(cfg: Export):
         robot, params = policy_file.robot_of(pol), pol.params
         name = cfg.name or pol.name or os.path.splitext(os.path.basename(source))[0]
         meta, what = {**pol.meta, "exported_from": source}, source
+        json_in = policy_file.resolve_policy_path(source)
+        inputs = {json_in: "the policy file", json_in[: -len(".json")] + ".npz": "the .npz twin"}
     else:
         robot, params, step = _restore_run(source)
         name = cfg.name or os.path.basename(os.path.normpath(source))
         meta, what = {"iterations": int(step), "run_dir": source}, f"iteration {step} of {source}"
+        inputs = {os.path.join(source, "config.json"): "the run config"}
     # the name never picks where files go: '../../evil' or '/abs' stay inside policies/
     file_name = policy_file.safe_name(name)
-    # an --out the user gave was checked (Export.validate): its folder exists; the default
-    # one is policies/ (made if missing). Write errors name --out and its path, not a
+    # an --out the user gave was checked (Export.validate): it can be written, its missing
+    # folders are made when writing (as the default policies/ is). It is never a file the
+    # export reads (_check_not_input). Write errors name --out and its path, not a
     # temporary file.
     option = "--out" if cfg.out is not None else "default --out"
     if cfg.format == "c":
@@ -177,10 +181,31 @@ def run_export(cfg: Export):
         print(f"exported {what} as C99 to {header} and {src}")
         return 0
     out = cfg.out if cfg.out is not None else os.path.join("policies", f"{file_name}.json")
+    _check_not_input(option, out, inputs, source, file_name)
     with safeio.writing(option, out):
         path, npz = policy_file.save_policy(out, robot, params, name=name, meta=meta)
     print(f"exported {what} to {path} and {npz}")
     return 0
+
+
+def _check_not_input(option: str, out: str, inputs: dict, source: str, name: str) -> None:
+    """BadInputError (one line) when the .json or .npz that `lmpc export --out OUT` writes
+    is one of the files it reads (`inputs`, path: what it is: the policy pair, or the
+    run's config.json): the export would replace its own source."""
+    from lmpc_jax.commands import json_out_path
+
+    path = json_out_path(out)
+    for written in (path, path[: -len(".json")] + ".npz"):
+        for read, what in inputs.items():
+            try:
+                same = os.path.samefile(written, read)
+            except OSError:  # one of them does not exist (or cannot be looked at)
+                same = False
+            if same:
+                raise BadInputError(
+                    f"{option} {out!r} would overwrite {read!r}, {what} of {source!r} being "
+                    f"exported; give another --out (e.g. {name}_copy.json)"
+                )
 
 
 def _restore_run(run_dir):

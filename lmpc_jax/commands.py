@@ -172,9 +172,9 @@ class Export:
     """json: policies/<name>.json (+ .npz); c: a C99 header and source in the folder --out"""
     out: str | None = None
     """json: the .json file to write ('.json' added if missing; its .npz twin beside it;
-    not a folder, not ending in '/'), c: the folder of lmpc_controller.h and .c (made if
-    missing); either way in a folder that exists (None: policies/<name>.json or
-    policies/<name>_c, policies/ made if missing)"""
+    not a folder, not ending in '/', not a file it exports from), c: the folder of
+    lmpc_controller.h and .c; either way missing parent folders are made (None:
+    policies/<name>.json or policies/<name>_c)"""
     name: str | None = None
     """policy name (None: the run folder's name, or the policy's)"""
 
@@ -235,18 +235,18 @@ def json_out_path(out: str) -> str:
 
 def check_export_out(out: str, fmt: str, name: str = "policy") -> None:
     """ValueError (one line naming --out, the path and what is allowed) unless `lmpc
-    export --format FMT --out OUT` can write there; creates nothing. json: a file (and its
-    .npz twin) in a folder that exists; c: a folder that exists or can be made in one
-    that exists."""
+    export --format FMT --out OUT` can write there; creates nothing (missing parent
+    folders are made when it writes, as `lmpc train --export` does). json: a file (and
+    its .npz twin), not a folder nor under a file; c: a folder, not under a file."""
     import os
 
     from lmpc_jax import safeio
 
     if fmt != "c":
-        safeio.check_output_file(out, "--out", (), f"{name}.json")
         path = json_out_path(out)
-        for p in (path, path[: -len(".json")] + ".npz"):
-            safeio.check_output_file(p, "--out", (), f"{name}.json")
+        for p in (out, path, path[: -len(".json")] + ".npz"):
+            safeio.check_output_path(p, "--out", f"{name}.json")
+            safeio.check_writable_file(p, "--out")
         return
     from lmpc_jax.codegen.emit_c import HEADER_NAME, SOURCE_NAME
 
@@ -257,7 +257,9 @@ def check_export_out(out: str, fmt: str, name: str = "policy") -> None:
             f"--out {out!r} is a file; --format c writes a folder ({HEADER_NAME} and "
             f"{SOURCE_NAME}): give a folder path (e.g. {name}_c)"
         )
-    safeio.check_existing_folder(os.path.dirname(os.path.normpath(out)) or ".", f"--out {out!r}:")
+    parent = safeio.first_existing_parent(os.path.normpath(out))
+    if not os.path.isdir(parent):  # (as the user spells it; check_writable_folder's is absolute)
+        raise ValueError(f"--out {out!r}: {parent!r} is a file, not a folder")
     safeio.check_writable_folder(out, "--out")
     if os.path.isdir(out):
         for file in (HEADER_NAME, SOURCE_NAME):

@@ -94,6 +94,22 @@ def parse_metrics(data: bytes) -> tuple[list[dict], list[tuple[int, str]]]:
     return rows, problems
 
 
+def cut_off_bytes(data: bytes) -> int:
+    """The length (bytes) of the cut-off last line of a metrics.jsonl's bytes that
+    `parse_metrics` leaves out (a last line without its newline that is not JSON), 0 if
+    there is none."""
+    tail = data.rpartition(b"\n")[2]
+    if not tail.strip():
+        return 0
+    try:
+        json.loads(tail.decode("utf-8"))
+    except json.JSONDecodeError:
+        return len(tail)
+    except (ValueError, RecursionError):  # not UTF-8, a huge integer: damage, not a cut
+        return 0
+    return 0
+
+
 def _problem_line(path: str, problems) -> str:
     """'metrics file PATH line N WHAT' of the first problem (and how many more)."""
     no, why = problems[0]
@@ -104,10 +120,13 @@ def _problem_line(path: str, problems) -> str:
 def read_metrics_file(path: str) -> tuple[list[dict], list[tuple[int, str]]]:
     """`parse_metrics` of the file `path` (a regular file of at most MAX_METRICS_BYTES,
     else MetricsFileError)."""
+    return parse_metrics(_read_bytes(path))
+
+
+def _read_bytes(path: str) -> bytes:
     from lmpc_jax.safeio import read_bytes
 
-    data = read_bytes(path, "metrics file", MetricsFileError, MAX_METRICS_BYTES)
-    return parse_metrics(data)
+    return read_bytes(path, "metrics file", MetricsFileError, MAX_METRICS_BYTES)
 
 
 def read_metrics(run_dir: str) -> list[dict]:
@@ -147,14 +166,16 @@ class MetricsLog:
 
     A resumed run's metrics.jsonl with damaged lines (`parse_metrics`) is set aside as
     'metrics.jsonl.damaged-<time>', as a damaged checkpoint is, with one warning line
-    (`log`); the run goes on with the file's valid rows."""
+    (`log`); the run goes on with the file's valid rows. A cut-off last line (a row whose
+    writing was interrupted) is dropped with one note line."""
 
     def __init__(self, run_dir: str, resume_from: int | None, log=_stderr):
         self.jsonl = os.path.join(run_dir, "metrics.jsonl")
         self.csv = os.path.join(run_dir, "metrics.csv")
         rows = []
         if resume_from is not None and os.path.exists(self.jsonl):
-            found, problems = read_metrics_file(self.jsonl)
+            data = _read_bytes(self.jsonl)
+            found, problems = parse_metrics(data)
             if problems:
                 aside = set_aside(self.jsonl)
                 kept = sum(r["iteration"] <= resume_from for r in found)
@@ -162,6 +183,11 @@ class MetricsLog:
                     f"warning: {_problem_line(self.jsonl, problems)}: set it "
                     f"aside as {aside}; the resumed run keeps its {kept} valid row(s) up "
                     f"to iteration {resume_from}"
+                )
+            elif cut := cut_off_bytes(data):  # (the file set aside above keeps it)
+                log(
+                    f"note: dropped a cut-off last line of {self.jsonl} ({cut} bytes) "
+                    "written when the run was interrupted"
                 )
             rows = [r for r in found if r["iteration"] <= resume_from]
         self.rows = rows

@@ -119,6 +119,61 @@ def test_criteria():
     assert back.check(False, -2.5, 2.5) and not back.check(False, -1.5, 1.5)
     assert not back.check(True, -5.0, 5.0)
     assert here.check(False, 0.1, 0.25) and not here.check(False, 0.0, 0.31)
+    assert back.failures(False, -2.5, 2.5) == []
+    assert back.failures(True, -1.5, 1.5, time_s=0.84) == [
+        "fell after 0.84 s, needs no fall",
+        "distance -1.5 m, needs <= -2 m",
+    ]
+    assert here.failures(False, 0.0, float("nan")) == ["excursion nan m, needs <= 0.3 m"]
+    assert not here.check(False, 0.0, float("nan"))
+
+
+def test_failed_checks_name_the_behaviour_the_walk_and_what_it_missed():
+    row = {"robot": "rabbit", "seconds": 20.0, "time_s": 20.0, "max_abs_pitch_deg": 1.0}
+    ok = dict(row, behaviour="in_place", backend="mujoco", seed=None, fell=False)
+    ok.update(distance_m=0.1, excursion_m=0.1, passed=True)
+    assert beh_exp.failed_checks([ok]) is None
+    fell = dict(ok, backend="mjx", seed=None, fell=True, time_s=3.5, excursion_m=0.5)
+    off = dict(ok, seed=2, excursion_m=0.4)
+    for r in (fell, off):
+        r["passed"] = False
+    assert beh_exp.failed_checks([ok, off, fell]) == (
+        "in_place failed 2 of 3 walk(s) (first: mujoco, 20 s, joint-offset seed 2: "
+        "excursion 0.4 m, needs <= 0.3 m)"
+    )
+    back = dict(fell, behaviour="backward", distance_m=-1.0, excursion_m=1.0)
+    assert beh_exp.failed_checks([fell, back]) == (
+        "in_place failed 1 of 1 walk(s) (first: mjx, 20 s, no joint offsets: fell after "
+        "3.5 s, needs no fall and excursion 0.5 m, needs <= 0.3 m); backward failed 1 of 1 "
+        "walk(s) (first: mjx, 20 s, no joint offsets: fell after 3.5 s, needs no fall and "
+        "distance -1 m, needs <= -2 m)"
+    )
+
+
+def test_a_failed_behaviour_check_exits_1_with_one_line(tmp_path, capsys):
+    """2 s walking backwards cannot reach the criterion's 2 m: `lmpc experiment
+    behaviours` exits 1 with one line naming the behaviour, the walk, the distance it
+    walked and the threshold (in place passes, unnamed); the results are still saved."""
+    import re
+
+    from lmpc_jax import cli
+
+    args = ["--out-dir", str(tmp_path), "--seconds", "2", "--backends", "mujoco"]
+    args += ["--noise-seeds", "1", "--results", str(tmp_path / "res")]
+    code = cli.main(["experiment", "behaviours", *args])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 1 and len(err) == 1, err
+    m = re.fullmatch(
+        r"lmpc experiment behaviours: check failed: backward failed 2 of 2 walk\(s\) "
+        r"\(first: mujoco, 2 s, no joint offsets: distance (\S+) m, needs <= -2 m\)",
+        err[0],
+    )
+    assert m, err[0]
+    rows = json.loads((tmp_path / "res.json").read_text())["rows"]
+    first = rows[0]
+    assert first["behaviour"] == "backward" and not first["passed"]
+    assert float(m.group(1)) == first["distance_m"] and -2.0 < first["distance_m"] < 0
+    assert [r["passed"] for r in rows if r["behaviour"] == "in_place"] == [True, True]
 
 
 # -- push recovery --------------------------------------------------------------------------

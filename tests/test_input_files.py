@@ -279,6 +279,28 @@ def test_a_resume_sets_a_damaged_metrics_file_aside_and_keeps_its_rows(run_dir):
     assert float(log.rows[-1]["wall_s"]) == 6.0
 
 
+def test_a_resume_says_it_drops_a_cut_off_last_line(run_dir, capsys):
+    cut = '{"iteration": 4, "wall_'  # the write of iteration 4, killed before its newline
+    _append(run_dir, cut)
+    log = runlog.MetricsLog(str(run_dir), resume_from=3)  # (lmpc train's: on stderr)
+    out, err = capsys.readouterr()
+    path = os.path.join(str(run_dir), "metrics.jsonl")
+    assert out == "" and _one_line(err) == (
+        f"note: dropped a cut-off last line of {path} ({len(cut)} bytes) written when "
+        "the run was interrupted"
+    )
+    assert [r["iteration"] for r in log.rows] == [1, 2, 3]
+    assert (run_dir / "metrics.jsonl").read_text().endswith("}\n")  # the cut line gone
+    assert set(os.listdir(run_dir)) == {"metrics.jsonl", "metrics.csv"}
+    # with damaged lines the file is set aside whole (the cut line in it): one warning
+    _append(run_dir, "[1,2]\n" + cut)
+    messages = []
+    runlog.MetricsLog(str(run_dir), resume_from=3, log=messages.append)
+    assert len(messages) == 1 and messages[0].startswith("warning: ") and "line 4" in messages[0]
+    assert runlog.cut_off_bytes(b'{"iteration": 1, "wall_s": 1}') == 0  # whole: a row
+    assert runlog.cut_off_bytes(b"\n\n") == runlog.cut_off_bytes(b"") == 0
+
+
 def test_an_intact_metrics_file_resumes_silently(run_dir):
     messages = []
     log = runlog.MetricsLog(str(run_dir), resume_from=2, log=messages.append)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from lmpc_jax import cli, render, safeio, video
+from lmpc_jax.policy_file import load_policy
 
 POLICY = "rabbit_slopes"  # a shipped policy: `lmpc export NAME` loads it in well under 1 s
 HAS_PROC = sys.platform.startswith("linux") and os.path.isdir("/proc/self")
@@ -139,8 +140,8 @@ REFUSED_EXPORT = [
     ("", "--out is empty"),
     ("adir/", "'adir/' ends with '/'"),
     ("adir", "'adir' is a folder"),  # an existing folder: refused, the file path suggested
-    ("missing/x.json", "'missing' does not exist"),  # no mkdir -p of the parent
     ("afile/x.json", "'afile' is a file"),
+    ("afile/sub/x.json", "'afile' is a file"),  # a folder to make under a file
 ]
 
 
@@ -162,9 +163,82 @@ def test_export_refusal_suggests_the_file_name(capsys, scratch):
     assert f"adir/{POLICY}.json" in err[0]
 
 
+def test_export_makes_the_missing_folders_of_out(capsys, scratch, umask022):
+    """As `lmpc train --export` does: the parent folders of --out are made (mkdir -p)."""
+    code, out, err = run(capsys, "export", POLICY, "--out", "new/deeper/p")
+    assert code == 0 and err == [], err
+    assert tree("new") == ["deeper", "deeper/p.json", "deeper/p.npz"]
+    assert load_policy("new/deeper/p.json").name == POLICY
+    assert mode("new/deeper") == 0o755 and mode("new/deeper/p.json") == 0o644
+    code, out, err = run(capsys, "export", POLICY, "--format", "c", "--out", "c/new/gen")
+    assert code == 0 and err == [], err
+    assert tree("c") == ["new", "new/gen", "new/gen/lmpc_controller.c", "new/gen/lmpc_controller.h"]
+
+
+@pytest.mark.skipif(not HAS_PROC, reason="needs Linux's /proc (a folder that takes no files)")
+@pytest.mark.parametrize("fmt", ["json", "c"])
+def test_export_refuses_missing_folders_in_an_unwritable_place(capsys, scratch, fmt):
+    out = "/proc/no/such/p.json" if fmt == "json" else "/proc/no/such/c"
+    code, _, err = run(capsys, "export", POLICY, "--format", fmt, "--out", out)
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith(f"lmpc export: error: --out {out!r}"), err
+    assert "cannot write" in err[0] and not os.path.exists("/proc/no")
+
+
+def _pair(path):
+    return {p: open(p, "rb").read() for p in (path, path[:-5] + ".npz") if os.path.exists(p)}
+
+
+@pytest.mark.parametrize("out", ["p.json", "p", "sub/../p.json", "link.json", "linked"])
+def test_export_refuses_to_write_over_the_policy_it_exports(capsys, scratch, out):
+    assert run(capsys, "export", POLICY, "--out", "p.json")[0] == 0
+    os.mkdir("sub")
+    os.symlink("p.json", "link.json")  # the same file under another name
+    os.symlink("p.npz", "linked.npz")  # --out linked: its .npz twin is p's
+    before, files = _pair("p.json"), tree(".")
+    code, out_, err = run(capsys, "export", "p.json", "--out", out)
+    assert code == 2 and out_ == ""
+    assert len(err) == 1 and err[0].startswith(f"lmpc export: error: --out {out!r} would "), err
+    assert "of 'p.json' being exported; give another --out (e.g. " in err[0], err
+    assert _pair("p.json") == before and tree(".") == files  # untouched, nothing new
+    # the default --out, policies/<name>.json, of the file policies/<name>.json itself
+    assert run(capsys, "export", "p.json", "--out", "policies/mine")[0] == 0
+    code, _, err = run(capsys, "export", "policies/mine.json", "--name", "mine")
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("lmpc export: error: default --out 'policies/mine.json' would ")
+    # another file, and the C of the policy beside it, are fine
+    assert run(capsys, "export", "p.json", "--out", "p2.json")[0] == 0
+    assert run(capsys, "export", "p.json", "--format", "c", "--out", ".")[0] == 0
+
+
+def test_export_refuses_to_rewrite_a_shipped_policy_in_place(capsys, scratch, monkeypatch):
+    from lmpc_jax import policy_file
+
+    # a copy of the installed policies/ (a failing test must not rewrite the real one)
+    real = policy_file.resolve_policy_path(POLICY)
+    os.makedirs("pkg/policies")
+    shipped = os.path.abspath(f"pkg/policies/{POLICY}.json")
+    with open(real, "rb") as f, open(shipped, "wb") as g:
+        g.write(f.read())
+    monkeypatch.setattr(policy_file, "shipped_policies", lambda: {POLICY: shipped})
+    before = _pair(shipped)
+    for source in (shipped, POLICY):
+        code, _, err = run(capsys, "export", source, "--format", "json", "--out", shipped)
+        assert code == 2 and len(err) == 1, err
+        assert f"would overwrite {shipped!r}, the policy file of {source!r}" in err[0], err
+    os.chdir(os.path.dirname(os.path.dirname(shipped)))  # the default --out there: itself
+    code, _, err = run(capsys, "export", POLICY)
+    assert code == 2 and len(err) == 1 and "default --out" in err[0], err
+    assert _pair(shipped) == before
+
+
 @pytest.mark.parametrize(
     "out, needle",
-    [("", "--out is empty"), ("afile", "'afile' is a file"), ("no/c", "'no' does not exist")],
+    [
+        ("", "--out is empty"),
+        ("afile", "'afile' is a file"),
+        ("afile/c", "'afile' is a file, not a folder"),
+    ],
 )
 def test_export_c_refuses_out(capsys, scratch, out, needle):
     open("afile", "w").close()

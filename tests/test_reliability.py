@@ -91,6 +91,12 @@ def test_refused_trainings_do_not_touch_the_run(tmp_path, capsys):
     for p, data in before.items():
         assert (run / p).read_bytes() == data, p
     assert not (run / ".lock").exists()
+    # an export onto the run's own config.json ('.json' added) is refused, the run kept
+    code = cli.main(["export", str(run), "--out", str(run / "config")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"would overwrite {str(run / 'config.json')!r}, the run config of" in err, err
+    assert (run / "config.json").read_bytes() == before["config.json"]
     assert cli.main(["export", str(run), "--out", str(tmp_path / "out.json")]) == 0
 
 

@@ -198,6 +198,31 @@ def check_policy(robot, params, name: str, backends=("mujoco",), seconds=None, n
     return rows
 
 
+def failed_checks(rows) -> str | None:
+    """One line naming each behaviour whose walks failed its criterion: how many walks
+    failed, and the first one's backend, length, seed and what it missed (the measured
+    value and the threshold); None when every walk passed."""
+    from lmpc_jax import behaviours
+
+    parts = []
+    for name in dict.fromkeys(r["behaviour"] for r in rows):
+        walks = [r for r in rows if r["behaviour"] == name]
+        bad = [r for r in walks if not r["passed"]]
+        if not bad:
+            continue
+        r = bad[0]
+        fell_at = r["time_s"] if r["fell"] else None
+        missed = behaviours.CRITERIA[name].failures(
+            r["fell"], r["distance_m"], r["excursion_m"], fell_at
+        )
+        seed = "no joint offsets" if r["seed"] is None else f"joint-offset seed {r['seed']}"
+        parts.append(
+            f"{name} failed {len(bad)} of {len(walks)} walk(s) (first: {r['backend']}, "
+            f"{r['seconds']:g} s, {seed}: {' and '.join(missed)})"
+        )
+    return "; ".join(parts) or None
+
+
 def run(cfg: BehavioursConfig, log=print) -> list[dict]:
     """Ship and check the behaviour policies, save `<results>.json`, then draw
     `<results>.md` from it (`present.behaviours.write`). Returns the rows."""
@@ -249,9 +274,13 @@ def command_line(cfg: BehavioursConfig) -> str:
 def main(argv=None):
     from lmpc_jax import config_cli
 
-    cfg = config_cli.parse(BehavioursConfig, argv, prog="python -m lmpc_jax.experiments.behaviours")
-    rows = run(cfg)
-    return 0 if all(r["passed"] for r in rows) else 1
+    prog = "python -m lmpc_jax.experiments.behaviours"
+    cfg = config_cli.parse(BehavioursConfig, argv, prog=prog)
+    failed = failed_checks(run(cfg))
+    if failed is None:
+        return 0
+    print(f"{config_cli._prog(prog)}: check failed: {failed}", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":
