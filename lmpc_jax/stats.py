@@ -64,23 +64,10 @@ MIN_RISE_MAX_M = 2 * terrain.MIN_RISE_M
 #: the random streams of an episode: default_rng([seed, i, stream])
 STREAM_JOINTS, STREAM_TRACK, STREAM_RANDOMIZE = 0, 1, 2
 
-_SPEC_HELP = (
-    "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...] with "
-    f"0 <= slope <= {terrain.MAX_SLOPE_DEG:g}, {terrain.MIN_SEGMENT_M:g} <= min <= max <= "
-    f"{terrain.MAX_TRACK_LENGTH_M:g}; keys: "
-    "stairs=P, rough=P "
-    "(shares of stairs / rough segments, P >= 0, sum <= 1), roll=DEG (cross-slopes of slope "
-    f"segments within +-DEG <= {terrain.MAX_ROLL_DEG:g}), rise=M (stair rises of M/2..M, "
-    f"{MIN_RISE_MAX_M:g} <= M <= {terrain.MAX_RISE_M:g}), run=M (tread), "
-    f"steps=N (1..{terrain.MAX_STEPS}), amp=M "
-    f"(rough amplitude <= {terrain.MAX_ROUGH_M:g})"
-)
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_SPEC_RE = re.compile(
-    rf"^\s*random\s*:\s*({_NUM})\s*:\s*({_NUM})\s*:\s*({_NUM})\s*((?::\s*[a-z]+\s*=\s*{_NUM}\s*)*)$",
-    re.ASCII,
-)
-_KEY_RE = re.compile(rf"\s*([a-z]+)\s*=\s*({_NUM})\s*", re.ASCII)
+_SPEC_FORM = "random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]"
+_KEYS_HELP = "keys: stairs=P, rough=P, roll=DEG, rise=M, run=M, steps=N, amp=M"
+_NUM_RE = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?", re.ASCII)
+_WS = " \t\n\r\f\v"
 #: the optional keys of a random-track spec: RandomTracks field, default
 _MIX_KEYS = {
     "stairs": ("stairs_share", 0.0),
@@ -91,6 +78,67 @@ _MIX_KEYS = {
     "steps": ("steps_max", 10),
     "amp": ("amplitude_m", 0.02),
 }
+#: each part of a random-track spec, by RandomTracks field: its name in a refusal, the
+#: range it allows and what the refusal says is allowed
+_SEGMENTS_OK = (
+    f"use {terrain.MIN_SEGMENT_M:g} <= SEG_MIN_M <= SEG_MAX_M <= {terrain.MAX_TRACK_LENGTH_M:g} m"
+)
+_SHARE_OK = "use a share 0 <= P <= 1 (stairs + rough <= 1)"
+_PARTS = {
+    "slope_max_deg": ("SLOPE_MAX_DEG ", 0.0, terrain.MAX_SLOPE_DEG),
+    "seg_min_m": ("SEG_MIN_M ", terrain.MIN_SEGMENT_M, terrain.MAX_TRACK_LENGTH_M),
+    "seg_max_m": ("SEG_MAX_M ", terrain.MIN_SEGMENT_M, terrain.MAX_TRACK_LENGTH_M),
+    "stairs_share": ("stairs=", 0.0, 1.0),
+    "rough_share": ("rough=", 0.0, 1.0),
+    "roll_max_deg": ("roll=", 0.0, terrain.MAX_ROLL_DEG),
+    "rise_max_m": ("rise=", MIN_RISE_MAX_M, terrain.MAX_RISE_M),
+    "run_m": ("run=", terrain.MIN_RUN_M, terrain.MAX_RUN_M),
+    "steps_max": ("steps=", 1, terrain.MAX_STEPS),
+    "amplitude_m": ("amp=", 0.0, terrain.MAX_ROUGH_M),
+}
+_OK = {
+    "slope_max_deg": f"use 0 <= SLOPE_MAX_DEG <= {terrain.MAX_SLOPE_DEG:g} deg",
+    "seg_min_m": _SEGMENTS_OK,
+    "seg_max_m": _SEGMENTS_OK,
+    "stairs_share": _SHARE_OK,
+    "rough_share": _SHARE_OK,
+    "roll_max_deg": (
+        f"use 0 <= DEG <= {terrain.MAX_ROLL_DEG:g} (cross-slopes of slope segments within +-DEG)"
+    ),
+    "rise_max_m": (
+        f"use {MIN_RISE_MAX_M:g} <= M <= {terrain.MAX_RISE_M:g} m (stair rises of M/2..M)"
+    ),
+    "run_m": f"use {terrain.MIN_RUN_M:g} <= M <= {terrain.MAX_RUN_M:g} m (the stairs' treads)",
+    "steps_max": f"use an integer 1 <= N <= {terrain.MAX_STEPS} (most steps of one stairs)",
+    "amplitude_m": f"use 0 <= M <= {terrain.MAX_ROUGH_M:g} m (the rough ground's amplitude)",
+}
+
+
+def _refusal(v: dict, typed: dict | None = None) -> str | None:
+    """Why the RandomTracks fields `v` (name -> value) are not allowed, naming the part of
+    the spec, its value (as `typed` has it, else its repr) and what it allows; None when
+    they are."""
+    show = {f: repr(x) for f, x in v.items()} | (typed or {})
+    for f, (name, lo, hi) in _PARTS.items():
+        x = v[f]
+        ok = isinstance(x, (int, float)) and math.isfinite(x) and lo <= x <= hi
+        if not ok or (f == "steps_max" and not float(x).is_integer()):
+            return f"{name}{show[f]} is not allowed; {_OK[f]}"
+    if v["seg_max_m"] < v["seg_min_m"]:
+        return (
+            f"SEG_MAX_M {show['seg_max_m']} is below SEG_MIN_M {show['seg_min_m']}; {_SEGMENTS_OK}"
+        )
+    if v["stairs_share"] + v["rough_share"] > 1.0:
+        return (
+            f"stairs={show['stairs_share']} + rough={show['rough_share']} is not allowed; "
+            "the shares sum to at most 1"
+        )
+    if v["rough_share"] > 0.0 and v["seg_max_m"] < terrain.ROUGH_FACET_M:
+        return (
+            f"rough={show['rough_share']} needs SEG_MAX_M >= {terrain.ROUGH_FACET_M:g} m (rough "
+            f"ground is facets of {terrain.ROUGH_FACET_M:g} m), not {show['seg_max_m']}"
+        )
+    return None
 
 
 class RandomTrackSpecError(terrain.TrackSpecError):
@@ -118,37 +166,9 @@ class RandomTracks:
     amplitude_m: float = 0.02
 
     def __post_init__(self):
-        vals = (
-            self.slope_max_deg,
-            self.seg_min_m,
-            self.seg_max_m,
-            self.stairs_share,
-            self.rough_share,
-            self.roll_max_deg,
-            self.rise_max_m,
-            self.run_m,
-            self.amplitude_m,
-        )
-        ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals)
-        if not (
-            ok
-            and 0.0 <= self.slope_max_deg <= terrain.MAX_SLOPE_DEG
-            and terrain.MIN_SEGMENT_M
-            <= self.seg_min_m
-            <= self.seg_max_m
-            <= terrain.MAX_TRACK_LENGTH_M
-            and self.stairs_share >= 0.0
-            and self.rough_share >= 0.0
-            and self.stairs_share + self.rough_share <= 1.0
-            and 0.0 <= self.roll_max_deg <= terrain.MAX_ROLL_DEG
-            and MIN_RISE_MAX_M <= self.rise_max_m <= terrain.MAX_RISE_M
-            and terrain.MIN_RUN_M <= self.run_m <= terrain.MAX_RUN_M
-            and float(self.steps_max).is_integer()
-            and 1 <= self.steps_max <= terrain.MAX_STEPS
-            and 0.0 <= self.amplitude_m <= terrain.MAX_ROUGH_M
-            and (self.rough_share == 0.0 or self.seg_max_m >= terrain.ROUGH_FACET_M)
-        ):
-            raise RandomTrackSpecError(f"--tracks {self.spec()!r}: {_SPEC_HELP}")
+        why = _refusal(vars(self))
+        if why is not None:
+            raise RandomTrackSpecError(f"--tracks {self.spec()!r}: {why}")
 
     @property
     def mixed(self) -> bool:
@@ -224,27 +244,44 @@ class RandomTracks:
         return terrain.Track(tuple(segs), tuple(rolls) if has_roll else ())
 
 
-def parse_random_tracks(spec: str) -> RandomTracks:
+def parse_random_tracks(spec: str, where: str = "--tracks") -> RandomTracks:
     """`"random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]"` -> RandomTracks
-    (RandomTrackSpecError with one line otherwise)."""
-    m = _SPEC_RE.match(spec) if isinstance(spec, str) else None
-    if m is None:
-        raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
-    kw = {}
-    for item in m.group(4).split(":")[1:]:
-        km = _KEY_RE.fullmatch(item)
-        if km is None or km.group(1) not in _MIX_KEYS or km.group(1) in kw:
-            raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
-        kw[km.group(1)] = float(km.group(2))
-    if "steps" in kw:
-        if not kw["steps"].is_integer():
-            raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}")
-        kw["steps"] = int(kw["steps"])
-    fields = {_MIX_KEYS[k][0]: v for k, v in kw.items()}
-    try:
-        return RandomTracks(*(float(g) for g in m.groups()[:3]), **fields)
-    except RandomTrackSpecError:
-        raise RandomTrackSpecError(f"--tracks {spec!r}: {_SPEC_HELP}") from None
+    (RandomTrackSpecError otherwise: one line, `where` and the spec, naming the bad part
+    and what it allows)."""
+
+    def refuse(why: str):
+        raise RandomTrackSpecError(f"{where} {spec!r}: {why}")
+
+    head, *rest = spec.split(":") if isinstance(spec, str) else ("",)
+    if head.strip(_WS) != "random":
+        refuse(f"expected {_SPEC_FORM}")
+    nums = [t.strip(_WS) for t in rest[:3]]
+    if len(nums) < 3 or any("=" in t for t in nums):
+        n = next((i for i, t in enumerate(nums) if "=" in t), len(nums))
+        refuse(f"expected 3 numbers after 'random:', not {n} ({_SPEC_FORM})")
+    v, typed = {f: d for f, d in _MIX_KEYS.values()}, {}
+    for f, tok in zip(("slope_max_deg", "seg_min_m", "seg_max_m"), nums, strict=True):
+        if not _NUM_RE.fullmatch(tok):
+            refuse(f"{_PARTS[f][0]}{tok!r} is not a number; {_OK[f]}")
+        v[f], typed[f] = float(tok), tok
+    given = set()
+    for item in rest[3:]:
+        key, eq, tok = (t.strip(_WS) for t in item.partition("="))
+        if not eq:
+            refuse(f"{item.strip(_WS)!r} is not KEY=VALUE; {_KEYS_HELP}")
+        if key not in _MIX_KEYS:
+            refuse(f"key {key!r} is unknown; {_KEYS_HELP}")
+        if key in given:
+            refuse(f"key {key!r} is given twice")
+        given.add(key)
+        f = _MIX_KEYS[key][0]
+        if not _NUM_RE.fullmatch(tok):
+            refuse(f"{key}={tok!r} is not a number; {_OK[f]}")
+        v[f], typed[f] = float(tok), tok
+    why = _refusal(v, typed)
+    if why is not None:
+        refuse(why)
+    return RandomTracks(**{**v, "steps_max": int(v["steps_max"])})
 
 
 def as_random_tracks(random_tracks) -> RandomTracks | None:

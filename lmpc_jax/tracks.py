@@ -7,6 +7,7 @@ and a start position along each (inside the jitted iteration).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -28,7 +29,8 @@ class TrackConfig:
     variants: int = 4
     """tracks per (slope, order) with different lengths"""
     start_range_m: tuple[float, float] = (-1.0, 1.2)
-    """start position along the track, relative to the beginning of the run-up (m)"""
+    """start position along the track, relative to the beginning of the run-up (m; at most
+    where the pool's shortest track ends: shortest_end_m)"""
     include_flat: bool = False
     """also train on flat ground (the paper does not)"""
     random_tracks: str | None = None
@@ -37,9 +39,9 @@ class TrackConfig:
     roll=DEG, rise=M, run=M, steps=N, amp=M mix in stairs, rough ground and cross-slopes;
     see lmpc_jax.stats.RandomTracks), drawn with `seed`"""
     random_count: int = 24
-    """how many random tracks join the pool (with random_tracks)"""
+    """how many random tracks join the pool (only with random_tracks)"""
     random_cover_s: float = 12.0
-    """random tracks cover a walk of this long at 2 m/s (s)"""
+    """random tracks cover a walk of this long at 2 m/s (s; only with random_tracks)"""
     seed: int = 0
     terrain: str = "patches"
     """how the robot touches the tracks: patches (a support plane under each foot) or
@@ -75,7 +77,7 @@ class TrackConfig:
                     f"tracks.{name}={(lo, hi)!r} is not allowed; use finite "
                     f"{lo_m:g} <= low <= high m"
                 )
-        longest = r + 2 * self.slope_length_m[1] + self.plateau_length_m[1] + 20.0
+        longest = r + 2 * self.slope_length_m[1] + self.plateau_length_m[1] + TAIL_M
         if longest > terrain.MAX_TRACK_LENGTH_M:
             raise ValueError(
                 f"training tracks of up to {longest:g} m (run_up_m + 2 x slope_length_m high "
@@ -98,10 +100,20 @@ class TrackConfig:
         if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
             raise ValueError(f"tracks.seed={v!r} is not allowed; use an integer in [0, 2**32)")
         pool = 2 * len(self.slopes_deg) * self.variants + int(self.include_flat)
-        if self.random_tracks is not None:
+        if self.random_tracks is None:  # random_count / random_cover_s set: a no-op
+            defaults = {f.name: f.default for f in dataclasses.fields(self)}
+            for name in ("random_count", "random_cover_s"):
+                v = getattr(self, name)
+                if v != defaults[name]:
+                    raise ValueError(
+                        f"tracks.{name}={v!r} does nothing without tracks.random_tracks; give "
+                        "--tracks.random-tracks random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M too, "
+                        f"or leave it at its default {defaults[name]!r}"
+                    )
+        else:
             from lmpc_jax.stats import parse_random_tracks
 
-            parse_random_tracks(self.random_tracks)
+            parse_random_tracks(self.random_tracks, "tracks.random_tracks")
             n = self.random_count
             if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1000:
                 raise ValueError(
@@ -117,9 +129,41 @@ class TrackConfig:
                 f"the training pool would hold {pool} tracks (2 x {len(self.slopes_deg)} "
                 f"slopes x {self.variants} variants + flat + random_count); at most {max_pool}"
             )
+        end = math.floor(shortest_end_m(self) * 1000) / 1000  # to the mm, as printed
+        if self.start_range_m[1] > end:
+            raise ValueError(
+                f"tracks.start_range_m={self.start_range_m!r} reaches beyond the training "
+                f"tracks; use {first:g} <= low <= high <= {end:g} m (the end of the shortest, "
+                "from the run-up's beginning)"
+            )
 
 
 N_SEGMENTS = 5  # run-up, slope, plateau, slope, flat
+#: the flat after a slope track's last slope, and the flat track (include_flat) (m)
+TAIL_M, FLAT_M = 20.0, 50.0
+
+
+def shortest_end_m(cfg: TrackConfig) -> float:
+    """Where (m, from the run-up's beginning) the shortest track of the pool can end: a
+    slope track of the steepest slope with every length at its low end, the flat track,
+    the random tracks as drawn."""
+    ends = [FLAT_M] if cfg.include_flat else []
+    if cfg.slopes_deg:
+        slopes = 2 * cfg.slope_length_m[0] * math.cos(math.radians(max(cfg.slopes_deg)))
+        ends.append(cfg.run_up_m + slopes + cfg.plateau_length_m[0] + TAIL_M)
+    ends += [t.end_x for t in _random_tracks(cfg)]
+    return min(ends)
+
+
+def _random_tracks(cfg: TrackConfig) -> list[terrain.Track]:
+    """The pool's random tracks (none without random_tracks), drawn with `seed`."""
+    if cfg.random_tracks is None:
+        return []
+    from lmpc_jax.stats import parse_random_tracks
+
+    spec = parse_random_tracks(cfg.random_tracks, "tracks.random_tracks")
+    rng_r = np.random.default_rng([cfg.seed, 1])  # the TRAIN set (lmpc_jax.protocol)
+    return [spec.sample(rng_r, cfg.random_cover_s) for _ in range(cfg.random_count)]
 
 
 def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
@@ -138,19 +182,13 @@ def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
                             (sign * s, l1),
                             (0.0, lp),
                             (-sign * s, l2),
-                            (0.0, 20.0),
+                            (0.0, TAIL_M),
                         )
                     )
                 )
     if cfg.include_flat:
-        tracks.append(terrain.Track(((0.0, 50.0),)))
-    if cfg.random_tracks is not None:
-        from lmpc_jax.stats import parse_random_tracks
-
-        spec = parse_random_tracks(cfg.random_tracks)
-        rng_r = np.random.default_rng([cfg.seed, 1])  # the TRAIN set (lmpc_jax.protocol)
-        tracks += [spec.sample(rng_r, cfg.random_cover_s) for _ in range(cfg.random_count)]
-    return tracks
+        tracks.append(terrain.Track(((0.0, FLAT_M),)))
+    return tracks + _random_tracks(cfg)
 
 
 def track_pool(cfg: TrackConfig) -> dict[str, np.ndarray]:

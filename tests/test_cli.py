@@ -261,7 +261,7 @@ def test_train_flags_parse_into_the_robots_recipe(capsys):
         (
             ["evaluate", "P", "--tracks", "random:9:0.5:1e300:rough=1", "--seconds", "1"]
             + ["--episodes", "1"],
-            "'random:9:0.5:1e300:rough=1': expected",
+            "'random:9:0.5:1e300:rough=1': SEG_MAX_M 1e300 is not allowed; use 0.01 <= SEG_MIN_M",
         ),
         (["experiment", "acceptance", "--min-distance", "nan"], "--min-distance nan"),
         (["experiment", "behaviours", "--noise-seeds", "-1", "--no-ship"], "--noise-seeds -1"),

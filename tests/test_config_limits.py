@@ -3,14 +3,15 @@ bound, and bad input is one line naming the option, the value as typed and what 
 (the configs raise ValueError; the CLI exits 2 with one stderr line and writes nothing)."""
 
 import dataclasses
+import math
 import os
 
 import pytest
 
-from lmpc_jax import ars, cli, clikit, safeio, terrain, train
+from lmpc_jax import ars, cli, clikit, safeio, terrain, tracks, train
 from lmpc_jax.ars import ARSConfig
 from lmpc_jax.experiments.slope_sweep import SlopeSweepConfig
-from lmpc_jax.tracks import TrackConfig
+from lmpc_jax.tracks import TrackConfig, shortest_end_m
 from lmpc_jax.world.pushes import PushSpecError, parse_push
 
 # ---- training counts ----------------------------------------------------------------------
@@ -93,6 +94,28 @@ NAN, INF = float("nan"), float("inf")
         ({"variants": 1001}, "tracks.variants=1001 is not allowed; use an integer in [1, 1000]"),
         ({"slopes_deg": (5.0,) * 101}, "tracks.slopes_deg has 101 values; at most 100"),
         ({"slopes_deg": (5.0,) * 10, "variants": 501}, "the training pool would hold 10020"),
+        # a no-op refused: random_count / random_cover_s without random tracks
+        (
+            {"random_count": 5},
+            "tracks.random_count=5 does nothing without tracks.random_tracks; give "
+            "--tracks.random-tracks random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M too, or leave it "
+            "at its default 24",
+        ),
+        ({"random_cover_s": 3.0}, "tracks.random_cover_s=3.0 does nothing without"),
+        # starts beyond the end of the shortest track (1.5 + 2 x 2 cos 13 deg + 1.5 + 20 m)
+        (
+            {"start_range_m": (-1.0, 30.0)},
+            "tracks.start_range_m=(-1.0, 30.0) reaches beyond the training tracks; use "
+            "-20 <= low <= high <= 26.897 m (the end of the shortest, from the run-up's "
+            "beginning)",
+        ),
+        ({"start_range_m": (26.898, 26.898)}, "<= 26.897 m"),
+        ({"slopes_deg": (), "include_flat": True, "start_range_m": (0.0, 50.5)}, "<= 50 m"),
+        (
+            {"random_tracks": "random:15:0.5:3", "random_cover_s": 1.0, "start_range_m": (0, 7)},
+            "tracks.start_range_m=(0, 7) reaches beyond the training tracks; use "
+            "-20 <= low <= high <= 6.932 m",
+        ),
     ],
 )
 def test_track_config_ranges(kw, says):
@@ -102,9 +125,58 @@ def test_track_config_ranges(kw, says):
 
 
 def test_track_config_edges_are_allowed():
-    TrackConfig(start_range_m=(-20.0, 1000.0), seed=2**32 - 1, run_up_m=0.01)
+    # the start range's high end: where the shortest track can end, to the mm (0.01 m
+    # run-up, 2 x 2 m of 13 deg, 1.5 m plateau, 20 m of flat: 25.407..)
+    TrackConfig(start_range_m=(-20.0, 25.407), seed=2**32 - 1, run_up_m=0.01)
+    longest = {
+        "slopes_deg": (0.0,),
+        "slope_length_m": (300, 300),
+        "plateau_length_m": (378.5, 378.5),
+    }
+    assert shortest_end_m(TrackConfig(**longest)) == 1000.0
+    TrackConfig(start_range_m=(-20.0, 1000.0), **longest)
     TrackConfig(slope_length_m=(0.01, 0.01), plateau_length_m=(0.01, 0.01), variants=1000)
     TrackConfig(start_range_m=(0.5, 0.5))  # one start position
+
+
+def test_random_count_and_cover_need_random_tracks():
+    """Set without random tracks they did nothing (refused: test_track_config_ranges); at
+    their defaults, or with random tracks, they are allowed and act."""
+    TrackConfig(random_count=24, random_cover_s=12.0)  # the defaults, given explicitly
+    cfg = TrackConfig(random_tracks="random:15:0.5:3", random_count=5, random_cover_s=3.0)
+    pool = tracks.track_pool(cfg)
+    assert pool["x"].shape[0] == 2 * 3 * 4 + 5
+    # 3 s at 2 m/s + 5 m: the random tracks end at 11 m (horizontally a little less)
+    ends = [t.end_x for t in tracks.training_tracks(cfg)[-5:]]
+    assert all(9.0 < e <= 11.0 + 3.0 for e in ends), ends
+    cmd, default = cli.command("train")
+    for argv in (
+        ["--tracks.random-count", "5", "--tracks.random-tracks", "random:15:0.5:3"],
+        ["--tracks.random-tracks", "random:15:0.5:3", "--tracks.random-count", "5"],
+    ):
+        assert cmd.parse(["rabbit", *argv], default).tracks.random_count == 5
+
+
+def test_start_range_ends_where_the_shortest_track_can_end():
+    """The start range's high end may reach the end of the shortest track the pool can
+    hold (to the mm, as the refusal prints it) and no further; every shipped recipe's is
+    inside."""
+    from lmpc_jax.experiments import defaults
+
+    cfg = TrackConfig()
+    end = 1.5 + 2 * 2.0 * math.cos(math.radians(13.0)) + 1.5 + 20.0
+    assert shortest_end_m(cfg) == pytest.approx(end) and round(end, 3) == 26.897
+    assert min(t.end_x for t in tracks.training_tracks(cfg)) >= end  # every draw is longer
+    TrackConfig(start_range_m=(-20.0, 26.897))
+    with pytest.raises(ValueError, match=r"<= 26\.897 m"):
+        TrackConfig(start_range_m=(-20.0, 26.898))
+    # random tracks as drawn: the pool's shortest is theirs
+    rnd = TrackConfig(random_tracks="random:15:0.01:0.02", start_range_m=(0.0, 1.0))
+    shortest = min(t.end_x for t in tracks.training_tracks(rnd))
+    assert shortest_end_m(rnd) == shortest and 1.5 < shortest < 2.3
+    for robot in ("rabbit", "digit"):
+        defaults.train_config(robot).validate()
+    assert defaults.train_config("digit").tracks.start_range_m == (-0.5, 0.8)
 
 
 # ---- track and push specs -----------------------------------------------------------------
@@ -311,6 +383,18 @@ def test_lmpc_train_refuses_bad_limits_before_making_the_run_folder(capsys, tmp_
         (["--tracks.run-up-m", "-1"], "tracks.run_up_m=-1.0 is not allowed"),
         (["--ars.n-directions", "100000000"], "ars.n_directions=100000000 is not allowed"),
         (["--tracks.start-range-m", "nan", "1"], "tracks.start_range_m=(nan, 1.0)"),
+        (["--tracks.random-count", "5"], "tracks.random_count=5 does nothing without"),
+        (["--tracks.random-cover-s", "30"], "tracks.random_cover_s=30.0 does nothing without"),
+        (
+            ["--tracks.start-range-m", "0", "40"],
+            "tracks.start_range_m=(0.0, 40.0) reaches beyond the training tracks; use "
+            "-20 <= low <= high <= 26.897 m",
+        ),
+        (
+            ["--tracks.random-tracks", "random:15:0.5:3:run=100"],
+            "tracks.random_tracks 'random:15:0.5:3:run=100': run=100 is not allowed; use "
+            "0.05 <= M <= 10 m",
+        ),
         (["--seed", "9" * 5000], "--seed 9999999999999999999999999999999999999999... (5000"),
     ):
         err = _lmpc(capsys, "train", "rabbit", *argv, "--run-dir", str(run))
@@ -432,8 +516,12 @@ def test_random_track_segments_are_at_least_the_minimum_length():
     from lmpc_jax.stats import RandomTrackSpecError, parse_random_tracks
 
     parse_random_tracks(f"random:10:{terrain.MIN_SEGMENT_M}:1")
-    with pytest.raises(RandomTrackSpecError, match=r"0\.01 <= min <= max"):
+    with pytest.raises(RandomTrackSpecError) as e:
         parse_random_tracks("random:5:1e-9:1e-9")
+    assert str(e.value) == (
+        "--tracks 'random:5:1e-9:1e-9': SEG_MIN_M 1e-9 is not allowed; use "
+        "0.01 <= SEG_MIN_M <= SEG_MAX_M <= 1000 m"
+    )
 
 
 def test_experiment_result_prefixes_are_checked_before_any_walk(tmp_path):

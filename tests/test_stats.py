@@ -86,12 +86,20 @@ def test_random_tracks_respect_the_spec():
 
 
 @pytest.mark.parametrize(
-    "spec",
-    ["random:x:1:2", "random:40:1:2", "random:-1:1:2", "random:10:0:1", "random:10:2:1", "0:1"],
+    "spec,says",
+    [
+        ("random:x:1:2", "SLOPE_MAX_DEG 'x' is not a number; use 0 <= SLOPE_MAX_DEG <= 35 deg"),
+        ("random:40:1:2", "SLOPE_MAX_DEG 40 is not allowed; use 0 <= SLOPE_MAX_DEG <= 35 deg"),
+        ("random:-1:1:2", "SLOPE_MAX_DEG -1 is not allowed"),
+        ("random:10:0:1", "SEG_MIN_M 0 is not allowed; use 0.01 <= SEG_MIN_M <= SEG_MAX_M <= 1000"),
+        ("random:10:2:1", "SEG_MAX_M 1 is below SEG_MIN_M 2; use 0.01 <= SEG_MIN_M <= SEG_MAX_M"),
+        ("0:1", "expected random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]"),
+    ],
 )
-def test_bad_random_track_specs(spec):
-    with pytest.raises(terrain.TrackSpecError, match="expected random:SLOPE_MAX_DEG"):
+def test_bad_random_track_specs(spec, says):
+    with pytest.raises(terrain.TrackSpecError) as e:
         stats.parse_random_tracks(spec)
+    assert str(e.value).startswith(f"--tracks {spec!r}: {says}"), str(e.value)
 
 
 def test_episodes_are_reproducible_and_independent_of_n():
@@ -195,8 +203,14 @@ def test_cli_prints_one_json_line_with_the_statistics(seed_file):
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["--tracks", "random:x:1:2", "--episodes", "2"], "--tracks 'random:x:1:2': expected"),
-        (["--tracks", "random:10:3:1", "--episodes", "2"], "0.01 <= min <= max"),
+        (
+            ["--tracks", "random:x:1:2", "--episodes", "2"],
+            "--tracks 'random:x:1:2': SLOPE_MAX_DEG 'x' is not a number",
+        ),
+        (
+            ["--tracks", "random:10:3:1", "--episodes", "2"],
+            "SEG_MAX_M 1 is below SEG_MIN_M 3; use 0.01 <= SEG_MIN_M <= SEG_MAX_M",
+        ),
         (["--track", "0:2", "--episodes", "0"], "--episodes 0 must be an integer in [1, 100000]"),
         (["--track", "0:2", "--episodes", "100001"], "--episodes 100001"),
         (["--track", "0:2", "--tracks", "random:5:1:2", "--episodes", "2"], "mutually exclusive"),

@@ -191,7 +191,8 @@ def test_extended_specs_parse_or_refuse_in_one_line(items):
     [
         (["--track", "0:1,10:2", "--start-x", "9"], "--start-x 9"),
         (["--track", "0:1,stairs:3:0.5:0.3"], "rise 0.5 m is not allowed"),
-        (["--tracks", "random:10:1:2:foo=1", "--episodes", "2"], "keys: stairs=P"),
+        (["--tracks", "random:10:1:2:foo=1", "--episodes", "2"], "key 'foo' is unknown; keys:"),
+        (["--tracks", "random:15:0.5:3:run=100", "--episodes", "2"], "run=100 is not allowed"),
         (["--track", "0:1", "--terrain", "geometry"], "needs --episodes"),
     ],
 )
@@ -236,24 +237,138 @@ def test_random_track_mix_of_segment_types():
     }
 
 
+KEYS = "keys: stairs=P, rough=P, roll=DEG, rise=M, run=M, steps=N, amp=M"
+
+
 @pytest.mark.parametrize(
-    "spec",
+    "spec,says",
     [
-        "random:10:1:2:stairs=2",
-        "random:10:1:2:foo=1",
-        "random:10:1:2:steps=2.5",
-        "random:10:1:2:stairs=0.5:rough=0.6",
-        "random:10:1:2:roll=40",
-        "random:10:1:2:rise=0.5",
-        "random:10:1:2:stairs=0.1:stairs=0.2",
+        ("random:10:1:2:stairs=2", "stairs=2 is not allowed; use a share 0 <= P <= 1"),
+        ("random:10:1:2:foo=1", f"key 'foo' is unknown; {KEYS}"),
+        ("random:10:1:2:steps=2.5", "steps=2.5 is not allowed; use an integer 1 <= N <= 100"),
+        (
+            "random:10:1:2:stairs=0.5:rough=0.6",
+            "stairs=0.5 + rough=0.6 is not allowed; the shares sum to at most 1",
+        ),
+        ("random:10:1:2:roll=40", "roll=40 is not allowed; use 0 <= DEG <= 25"),
+        ("random:10:1:2:rise=0.5", "rise=0.5 is not allowed; use 0.002 <= M <= 0.3 m"),
+        ("random:10:1:2:stairs=0.1:stairs=0.2", "key 'stairs' is given twice"),
     ],
 )
-def test_bad_random_mix_is_refused_in_one_line(spec):
+def test_bad_random_mix_is_refused_in_one_line(spec, says):
     from lmpc_jax import stats
 
-    with pytest.raises(stats.RandomTrackSpecError, match="keys: stairs=P") as e:
+    with pytest.raises(stats.RandomTrackSpecError) as e:
         stats.parse_random_tracks(spec)
+    assert str(e.value).startswith(f"--tracks {spec!r}: {says}"), str(e.value)
     assert "\n" not in str(e.value)
+
+
+FORM = "random:SLOPE_MAX_DEG:SEG_MIN_M:SEG_MAX_M[:KEY=VALUE...]"
+
+
+@pytest.mark.parametrize(
+    "spec,says",
+    [
+        ("random:15:0.5:3:bogus=1", f"key 'bogus' is unknown; {KEYS}"),
+        (
+            "random:15:0.5:3:run=100",
+            "run=100 is not allowed; use 0.05 <= M <= 10 m (the stairs' treads)",
+        ),
+        (
+            "random:15:0.5:3:run=0.01",
+            "run=0.01 is not allowed; use 0.05 <= M <= 10 m (the stairs' treads)",
+        ),
+        (
+            "random:9:0.1:0.2:rough=0.5",
+            "rough=0.5 needs SEG_MAX_M >= 0.25 m (rough ground is facets of 0.25 m), not 0.2",
+        ),
+        ("random:40:1:2", "SLOPE_MAX_DEG 40 is not allowed; use 0 <= SLOPE_MAX_DEG <= 35 deg"),
+        (
+            "random:1e999:1:2",
+            "SLOPE_MAX_DEG 1e999 is not allowed; use 0 <= SLOPE_MAX_DEG <= 35 deg",
+        ),
+        ("random:15:0.5", f"expected 3 numbers after 'random:', not 2 ({FORM})"),
+        ("random:15:0.5:stairs=1", f"expected 3 numbers after 'random:', not 2 ({FORM})"),
+        ("rand:15:0.5:3", f"expected {FORM}"),
+        ("random:15:0.5:3:4", f"'4' is not KEY=VALUE; {KEYS}"),
+        (
+            "random:15:0.5:3:amp=x",
+            "amp='x' is not a number; use 0 <= M <= 0.1 m (the rough ground's amplitude)",
+        ),
+        (
+            "random:15:0.5:3:amp=0.2",
+            "amp=0.2 is not allowed; use 0 <= M <= 0.1 m (the rough ground's amplitude)",
+        ),
+        (
+            "random:15:0.5:3:steps=1e400",
+            "steps=1e400 is not allowed; use an integer 1 <= N <= 100 (most steps of one stairs)",
+        ),
+        (
+            "random:15:0.5:3:roll=-1",
+            "roll=-1 is not allowed; use 0 <= DEG <= 25 "
+            "(cross-slopes of slope segments within +-DEG)",
+        ),
+    ],
+)
+def test_random_track_refusals_name_the_part_and_what_it_allows(spec, says):
+    """One line: the spec, its bad part with its value, and what that part allows (before:
+    the whole 430-character grammar for every mistake); training names its own option."""
+    from lmpc_jax import stats, tracks
+
+    with pytest.raises(stats.RandomTrackSpecError) as e:
+        stats.parse_random_tracks(spec)
+    assert str(e.value) == f"--tracks {spec!r}: {says}"
+    with pytest.raises(stats.RandomTrackSpecError) as e:
+        tracks.TrackConfig(random_tracks=spec)
+    assert str(e.value) == f"tracks.random_tracks {spec!r}: {says}"
+
+
+def test_random_track_key_limits_are_allowed():
+    from lmpc_jax import stats
+
+    for run in ("0.05", "10"):
+        rt = stats.parse_random_tracks(f"random:10:0.5:1:stairs=1:run={run}:steps=2")
+        assert rt.run_m == float(run)
+        treads = {L for s, L in rt.sample(np.random.default_rng(0), 2.0).segments[1:] if s == 0}
+        assert treads == {float(run)}
+    rt = stats.parse_random_tracks("random:10:0.25:0.25:rough=1:amp=0.1")
+    assert rt.rough_share == 1.0 and rt.seg_max_m == terrain.ROUGH_FACET_M
+    assert stats.parse_random_tracks(" random : 10 : 1 : 2 : stairs = 0.5 ").stairs_share == 0.5
+
+
+part = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-5, 2000).map(str),
+    st.text(st.sampled_from(list("0123456789.-e=x :")), max_size=6),
+)
+key = st.tuples(
+    st.sampled_from(["stairs", "rough", "roll", "rise", "run", "steps", "amp", "foo", ""]),
+    st.sampled_from(["=", "", "=="]),
+    part,
+).map("".join)
+
+
+@FAST
+@given(st.lists(part, max_size=4), st.lists(key, max_size=4))
+def test_random_specs_parse_or_name_one_bad_part(nums, keys):
+    from lmpc_jax import stats
+
+    spec = ":".join(["random", *nums, *keys])
+    try:
+        rt = stats.parse_random_tracks(spec)
+    except stats.RandomTrackSpecError as e:
+        msg = str(e)
+        prefix = f"--tracks {spec!r}: "
+        assert msg.startswith(prefix) and "\n" not in msg
+        why = msg[len(prefix) :]
+        # one part, not the whole grammar: at most the key list or the spec's form
+        assert len(why) < 150, why
+        assert why.startswith(("expected", "SLOPE_MAX_DEG ", "SEG_M", "key '", "'")) or (
+            why.split("=", 1)[0] in ("stairs", "rough", "roll", "rise", "run", "steps", "amp")
+        ), why
+        return
+    assert stats.parse_random_tracks(rt.spec()) == rt
 
 
 def test_training_pool_samples_keep_the_roll():
@@ -307,8 +422,11 @@ def test_random_tracks_never_draw_a_rise_below_the_minimum():
     for spec in ("random:10:1:2:stairs=1:rise=1e-9", "random:10:1:2:stairs=1:rise=0.0019"):
         with pytest.raises(stats.RandomTrackSpecError) as e:
             stats.parse_random_tracks(spec)
-        assert str(e.value).startswith(f"--tracks {spec!r}: expected random:")
-        assert "rise=M (stair rises of M/2..M, 0.002 <= M <= 0.3)" in str(e.value)
+        rise = spec.rsplit("=", 1)[1]
+        assert str(e.value) == (
+            f"--tracks {spec!r}: rise={rise} is not allowed; use 0.002 <= M <= 0.3 m "
+            "(stair rises of M/2..M)"
+        )
         with pytest.raises(stats.RandomTrackSpecError, match="0.002 <= M <= 0.3"):
             tracks.TrackConfig(random_tracks=spec)
     with pytest.raises(stats.RandomTrackSpecError, match="0.002 <= M <= 0.3"):
