@@ -53,6 +53,8 @@ def initial_state(n_legs: int, xp=None):
         # the complementary filter's IMU pitch at the last step (rad), for controllers
         # that filter it (Rabbit's imu_filter)
         "pitch_filtered": zero,
+        # the gyro's pitch rate at the last step (rad/s), for that filter's trapezoid
+        "pitch_rate_last": zero,
     }
 
 

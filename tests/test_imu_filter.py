@@ -34,36 +34,63 @@ def test_off_by_default():
 
 @pytest.mark.parametrize("xp", [np, jnp], ids=["numpy", "jax"])
 def test_the_filter_is_the_complementary_law_and_cuts_the_angle_noise(xp):
-    """The first reading as it is, then a (last + rate dt) + (1 - a) reading; on a torso
-    pitching at a constant rate, read with 2 deg of white noise on the angle and a clean
-    rate, the filtered pitch errs by under a third of the noise (sqrt((1 - a) / (1 + a)) =
-    0.23 of it in theory) and without a bias (its mean within 0.3 deg: 2.5 standard
-    errors of a mean of 350 steps correlated over about 10)."""
+    """The first reading as it is, then a (last + rate dt) + (1 - a) reading, rate the
+    trapezoid of the gyro's last two samples; on a torso pitching at a varying rate, read
+    with 2 deg of white noise on the angle and a clean rate, the filtered pitch errs by
+    under a third of the noise (sqrt((1 - a) / (1 + a)) = 0.23 of it in theory) and
+    without a bias (its mean within 0.3 deg: 2.5 standard errors of a mean of 350 steps
+    correlated over about 10)."""
     a = 0.9
     ctrl = _with(RABBIT, imu_filter=a).controller
     rng = np.random.default_rng(4)
     rate, noise = 0.2, np.radians(2.0)
     st = control.initial_state(2, xp=xp)
     q = xp.asarray([0.3, -0.5, -0.2, -0.4])
-    errs, last = [], None
+    errs, last, rate_last = [], None, None
     for k in range(400):
-        true = 0.05 + rate * k * DT
+        t = k * DT  # pitch 0.05 + 0.2 t + 0.3 sin(2 t) (rad), its rate exact
+        true = 0.05 + rate * t + 0.3 * np.sin(2.0 * t)
+        rate_k = rate + 0.6 * np.cos(2.0 * t)
         reading = true + noise * rng.normal()
         s = {
             "pitch": xp.asarray(reading),
-            "pitch_rate": xp.asarray(rate),
+            "pitch_rate": xp.asarray(rate_k),
             "q": q,
             "contact": xp.asarray([True, True]),
         }
         st, out = ctrl.calibrate(st, s, DT)
         got = float(out["pitch"])
-        want = reading if k == 0 else a * (last + rate * DT) + (1 - a) * reading
+        mean_rate = None if k == 0 else 0.5 * (rate_last + rate_k)
+        want = reading if k == 0 else a * (last + mean_rate * DT) + (1 - a) * reading
         assert got == pytest.approx(want, abs=1e-6)
         assert float(st["pitch_filtered"]) == pytest.approx(got, abs=1e-12)
-        last = got
+        assert float(st["pitch_rate_last"]) == pytest.approx(rate_k, abs=1e-6)
+        last, rate_last = got, rate_k
         errs.append(got - true)
     errs = np.array(errs[50:])
     assert np.std(errs) < noise / 3 and abs(np.mean(errs)) < np.radians(0.3)
+
+
+def test_the_trapezoid_follows_a_rate_jump_that_the_last_sample_alone_overshoots():
+    """Clean readings of a torso whose pitch rate jumps from 0 to 1 rad/s halfway through
+    a control step (an impact): the trapezoid of the gyro's two samples, 0.5 rad/s over
+    the step, propagates the pitch exactly; the last sample alone (1 rad/s over the
+    whole step) would overshoot by a x dt / 2 (0.26 deg at a = 0.9, dt = 10 ms)."""
+    a = 0.9
+    ctrl = _with(RABBIT, imu_filter=a).controller
+    st = control.initial_state(2, xp=np)
+    q = np.asarray([0.3, -0.5, -0.2, -0.4])
+
+    def step(st, pitch, rate):
+        s = {"pitch": np.asarray(pitch), "pitch_rate": np.asarray(rate), "q": q}
+        return ctrl.calibrate(st, {**s, "contact": np.asarray([True, True])}, DT)
+
+    st, _ = step(st, 0.1, 0.0)
+    true = 0.1 + 0.5 * DT  # rate 0 for half the step, then 1 rad/s
+    st, out = step(st, true, 1.0)
+    assert float(out["pitch"]) == pytest.approx(true, abs=1e-12)
+    last_sample_only = a * (0.1 + 1.0 * DT) + (1 - a) * true
+    assert last_sample_only - true == pytest.approx(a * DT / 2, rel=1e-9)
 
 
 def _success(robot, noise_deg, n=16):

@@ -67,6 +67,7 @@ DOCS = {
     "support_next": ("rad", "support-plane pitch of the last step's landing, to confirm"),
     "landing": ("bool", "feet that landed at the last step (Rabbit's landing_check)"),
     "pitch_filtered": ("rad", "the IMU pitch filter's last output (Rabbit's imu_filter)"),
+    "pitch_rate_last": ("rad/s", "the gyro's pitch rate at the last step (Rabbit's imu_filter)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
     "fault_count": ("1", "consecutive bad input steps (fault fallback)"),
 }

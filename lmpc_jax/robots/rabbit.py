@@ -144,7 +144,8 @@ class RabbitController(Controller):
     #: landing counts at once (the paper's estimate)
     landing_check: float = 0.0
     #: weight of the gyro-propagated estimate in a complementary filter of the IMU pitch
-    #: (state pitch_filtered): pitch <- a (last + pitch_rate dt) + (1 - a) reading, taken
+    #: (state pitch_filtered): pitch <- a (last + rate dt) + (1 - a) reading, rate the mean
+    #: of this step's and the last step's pitch_rate (state pitch_rate_last), taken
     #: before every other use of the pitch. Noise on the IMU's angle goes into the
     #: policy's input and into the ellipse frame's levelling; the gyro's rate is the
     #: cleaner channel. 0 = the reading as it is (the paper's input)
@@ -261,7 +262,10 @@ class RabbitController(Controller):
         clock = ctrl_state["clock"]
         if self.imu_filter != 0.0:  # the complementary filter, from the first reading
             a = self.imu_filter
-            last = ctrl_state["pitch_filtered"] + s["pitch_rate"] * dt
+            # the gyro's rate over the last control period: the trapezoid of its two
+            # samples (the last step's alone lags an impact's jump by a whole step)
+            rate = 0.5 * (ctrl_state["pitch_rate_last"] + s["pitch_rate"])
+            last = ctrl_state["pitch_filtered"] + rate * dt
             pitch = xp.where(clock > 0.0, a * last + (1.0 - a) * s["pitch"], s["pitch"])
             s = {**s, "pitch": pitch}
         offset = ctrl_state["pitch_offset"]
@@ -309,6 +313,7 @@ class RabbitController(Controller):
         }
         if self.imu_filter != 0.0:
             state["pitch_filtered"] = pitch
+            state["pitch_rate_last"] = s["pitch_rate"]
         if self.overspeed_step != 0.0:  # a constant: off, every walk is bit for bit without it
             fast = ctrl_state["speed_fast"]
             state["speed_fast"] = fast + self.fast_speed_filter * moving * (speed - fast)
