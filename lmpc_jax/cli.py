@@ -88,17 +88,31 @@ def start_not_level(robot, track) -> str | None:
 def rolls_ignored(robot, track) -> str | None:
     """A one-line note when a planar robot (no free joint: it moves in the x-z plane) is
     given a track with cross-slopes, which cannot act on it. None otherwise."""
-    import mujoco
+    from lmpc_jax.commands import is_planar_model
 
     if not any(r != 0.0 for r in getattr(track, "rolls", ())):
         return None
-    model = robot.load_model()
-    if int(mujoco.mjtJoint.mjJNT_FREE) in {int(t) for t in model.jnt_type}:
+    if not is_planar_model(robot.load_model()):
         return None
     peak = max(abs(r) for r in track.rolls)
     return (
         f"note: {robot.name} is planar (it moves in the x-z plane only), so this track's "
         f"cross-slopes (roll up to {peak:g} deg) do not act on it: it walks the centreline"
+    )
+
+
+def lateral_pushes_ignored(robot, pushes) -> str | None:
+    """A one-line note when a planar robot is given pushes with a sideways part (fy),
+    which cannot act on it (their fx does). None otherwise."""
+    from lmpc_jax.commands import is_planar_model
+
+    sideways = [p for p in pushes if p.fy != 0.0]
+    if not sideways or not is_planar_model(robot.load_model()):
+        return None
+    return (
+        f"note: {robot.name} is planar (it moves in the x-z plane only), so the sideways "
+        f"force of {len(sideways)} push(es) (fy up to {max(abs(p.fy) for p in sideways):g} N) "
+        "does not act on it: only fx pushes it"
     )
 
 
@@ -109,10 +123,12 @@ def run_evaluate(cfg: Evaluate):
     track, seconds, pushes = cfg.episode()
     pol = load_policy(cfg.policy)
     robot = robot_of(pol)
+    notes = [lateral_pushes_ignored(robot, pushes)]
     if cfg.track is not None:
-        for note in (rolls_ignored(robot, track), start_not_level(robot, track)):
-            if note is not None:
-                print(note, file=sys.stderr)
+        notes += [rolls_ignored(robot, track), start_not_level(robot, track)]
+    for note in notes:
+        if note is not None:
+            print(note, file=sys.stderr)
     if cfg.episodes is None:
         from lmpc_jax.codegen.runtime import NoCompilerError
 

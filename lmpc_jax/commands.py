@@ -277,11 +277,16 @@ def _robot_and_model(policy_path: str):
 def check_pushes_act(robot, model, pushes, seconds: float) -> None:
     """ValueError (one line) for a push under which no physics step of `robot` (`model`'s
     time step) starts (a push acts on the substeps that start within [t, t + dur), before
-    the episode's end): it would never act."""
+    the episode's end), or a sideways-only push on a planar robot: it would never act."""
     import math
 
     dt = float(model.opt.timestep)
     for p in pushes:
+        if p.fx == 0.0 and is_planar_model(model):
+            raise ValueError(
+                f"--push t={p.t:g},fx=0,fy={p.fy:g}: {robot.name} is planar (it moves in the "
+                "x-z plane only), so a sideways force (fy) never acts on it; give fx=N, nonzero"
+            )
         first = math.ceil(p.t / dt - 1e-9) * dt  # the first substep starting at or after t
         if not (first < p.t + p.dur - 1e-12 and first < seconds - 1e-12):
             raise ValueError(
@@ -289,6 +294,13 @@ def check_pushes_act(robot, model, pushes, seconds: float) -> None:
                 f"{dt:g} s) starts within it before the episode's end, so it would never act; "
                 f"give dur >= {dt:g} s and t at least {dt:g} s before --seconds {seconds:g}"
             )
+
+
+def is_planar_model(model) -> bool:
+    """True for a model without a free joint: its robot moves in the x-z plane only."""
+    import mujoco
+
+    return int(mujoco.mjtJoint.mjJNT_FREE) not in {int(t) for t in model.jnt_type}
 
 
 def check_control_steps(robot, model, seconds: float) -> None:

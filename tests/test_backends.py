@@ -212,11 +212,18 @@ def test_sampled_pushes_respect_the_config():
         ({"fx_n": (50.0, -50.0)}, "fx_n=\\(50.0, -50.0\\)"),
         ({"duration_s": (0.0, 0.2)}, "duration_s"),
         ({"start_s": (-1.0, 2.0)}, "start_s"),
+        # pushes without force would never act
+        ({"probability": 0.5, "fx_n": (0.0, 0.0), "fy_n": (0.0, 0.0)}, "no force"),
     ],
 )
 def test_bad_push_config_names_the_value(kwargs, match):
     with pytest.raises(ValueError, match=match):
         world_pushes.PushConfig(**kwargs)
+
+
+def test_a_push_config_without_force_is_allowed_when_nothing_is_pushed():
+    assert world_pushes.PushConfig(fx_n=(0.0, 0.0), fy_n=(0.0, 0.0)).probability == 0.0
+    assert world_pushes.PushConfig(probability=0.5, fx_n=(0.0, 0.0)).fy_n == (-50.0, 50.0)
 
 
 def test_training_with_pushes_differs_only_by_the_pushes():

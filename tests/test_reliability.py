@@ -270,6 +270,8 @@ def test_plot_without_matplotlib_is_exit_3(tmp_path, monkeypatch, capsys):
         # too short to cover the start of a physics step (every 2 ms): it would never act
         (["--track", "0:2", "--seconds", "1", "--push", "t=0.5005,fx=30,dur=1e-9"], "never act"),
         (["--track", "0:2", "--seconds", "1", "--push", "t=0.9995,fx=30"], "never act"),
+        # Rabbit is planar: a sideways-only push never acts on it
+        (["--track", "0:2", "--seconds", "1", "--push", "t=0.5,fy=30"], "planar"),
         (["--track", "0:2", "--seconds", "1e-9"], "control step"),
         (["--track", "0:2", "--seconds", "1", "--push", "t=０.５,fx=10"], "not a number"),
     ],
@@ -278,6 +280,15 @@ def test_evaluate_validation_gaps(capsys, seed_file, args, needle):
     assert cli.main(["evaluate", seed_file, *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
+
+
+def test_a_push_with_a_sideways_part_on_planar_rabbit_gets_a_note(capsys, seed_file):
+    args = ["--track", "0:2", "--seconds", "0.6", "--push", "t=0.2,fx=5,fy=30", "--json"]
+    assert cli.main(["evaluate", seed_file, *args]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "planar" in err and "fy up to 30 N" in err, err
+    assert cli.main(["evaluate", seed_file, "--track", "0:2", "--seconds", "0.6"]) == 0
+    assert "planar" not in capsys.readouterr().err  # no push, no note
 
 
 def test_train_seed_must_be_non_negative_naming_the_flag(capsys):

@@ -155,6 +155,12 @@ class PushConfig:
         _check_range("pushes.fy_n", self.fy_n, -1000.0, 1000.0, "N")
         _check_range("pushes.duration_s", self.duration_s, 1e-3, 60.0, "s")
         _check_range("pushes.start_s", self.start_s, 0.0, 600.0, "s")
+        if self.probability > 0.0 and not any(self.fx_n) and not any(self.fy_n):
+            raise ValueError(
+                f"pushes.probability={self.probability!r} with pushes.fx_n and pushes.fy_n "
+                "both (0, 0): the pushes would have no force and never act; give a nonzero "
+                "range (within [-1000, 1000] N) or leave pushes.probability at 0"
+            )
 
 
 def sample_pushes(cfg: PushConfig, key, shape):
