@@ -9,13 +9,25 @@ written for another robot or optimizer, never treated as damage); a damaged step
 it and, with `set_aside=True` (a training that resumes), renamed to
 `<step>.damaged-<time>` so that the step can be written again. Orbax's long errors are
 folded into one short line (`CheckpointError`).
+
+Ctrl-C: while a step is written, Ctrl-C is held until the step is complete and raised
+then (`_ctrl_c_after`); after a Ctrl-C that stops an orbax call all the same (one pressed
+FORCE_AFTER_S after the first, for a write that hangs; one outside the main thread; any
+while steps are read), the threads orbax started in the call are waited for, what they
+log is not shown and a step's partial temporary folder is removed
+(`_settled_on_interrupt`): no orbax traceback after the command's one line, no
+`<step>.orbax-checkpoint-tmp` left.
 """
 
 from __future__ import annotations
 
 import contextlib
+import glob
 import logging
 import os
+import shutil
+import signal
+import threading
 import time
 
 import jax
@@ -90,6 +102,105 @@ def _drop_closed_loop_reports() -> None:
     sys.unraisablehook = hook
 
 
+#: longest wait (s), after a Ctrl-C that stops an orbax call, for the threads it started
+SETTLE_S = 10.0
+#: a Ctrl-C this long (s) after the first one that a checkpoint write holds stops the
+#: write at once (it seems to hang); those before it are held as the first one is
+FORCE_AFTER_S = 5.0
+
+
+def _orbax_threads(before) -> list:
+    """The live threads of orbax that are not in `before` (a set of threads)."""
+    return [
+        t
+        for t in threading.enumerate()
+        if t not in before and type(t).__module__.split(".")[0] == "orbax"
+    ]
+
+
+class _DropThreads(logging.Filter):
+    """Drops the log records of the given threads (orbax's, of an interrupted call)."""
+
+    def __init__(self, threads):
+        super().__init__()
+        self.threads = frozenset(threads)
+
+    def filter(self, record) -> bool:
+        return threading.current_thread() not in self.threads
+
+
+def _settle(before) -> bool:
+    """After a Ctrl-C stopped an orbax call: wait (up to SETTLE_S s; another Ctrl-C ends
+    the wait) for the threads that orbax started in it (those not in `before`), which
+    would otherwise go on writing while the process ends and fail with a traceback of
+    their own ("cannot schedule new futures after shutdown"); what those threads log from
+    now on is not shown (the command's one line says what happened). Logs of any other
+    thread are untouched. True when none of them is left."""
+    threads = _orbax_threads(before)
+    if not threads:
+        return True
+    logging.getLogger("absl").addFilter(_DropThreads(threads))
+    deadline = time.monotonic() + SETTLE_S
+    with contextlib.suppress(KeyboardInterrupt):
+        for t in threads:
+            t.join(max(0.0, deadline - time.monotonic()))
+    return not any(t.is_alive() for t in threads)
+
+
+def _remove_partial(directory: str, step: int) -> None:
+    """Remove the temporary folders of an unfinished write of `step` in `directory`
+    (orbax renames `<step>.orbax-checkpoint-tmp...` to `<step>` only when it is complete)."""
+    pattern = os.path.join(glob.escape(os.path.abspath(directory)), f"{step}.orbax-checkpoint-tmp*")
+    for path in glob.glob(pattern):
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _settled_on_interrupt(directory: str | None = None, step: int | None = None):
+    """Around an orbax call: a KeyboardInterrupt out of it passes on once orbax's threads
+    of the call are settled (`_settle`) and, given `step`, that step's partial temporary
+    folder is removed (when no thread of orbax may still write into it)."""
+    before = set(threading.enumerate())
+    try:
+        yield
+    except KeyboardInterrupt:
+        if _settle(before) and step is not None:
+            _remove_partial(directory, step)
+        raise
+
+
+@contextlib.contextmanager
+def _ctrl_c_after():
+    """Inside, Ctrl-C is held and raised (KeyboardInterrupt) when the block ends: a step
+    is written whole, not left half-written with orbax's threads still at work (a Ctrl-C
+    landing in orbax's or tensorstore's machinery can even abort the process). One
+    pressed FORCE_AFTER_S or more after the first raises at once: a write that hangs can
+    still be stopped. Only in the main thread under Python's own Ctrl-C handler
+    (elsewhere nothing changes); a failure of the block passes unchanged."""
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    held = []  # the time of the first Ctrl-C
+
+    def hold(signum, frame):
+        if not held:
+            held.append(time.monotonic())
+        elif time.monotonic() - held[0] >= FORCE_AFTER_S:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held:
+        raise KeyboardInterrupt
+
+
 def _manager(directory: str, max_to_keep: int = 3):
     import orbax.checkpoint as ocp
 
@@ -119,7 +230,10 @@ def _tree(state):
 def save(directory: str, state, max_to_keep: int = 3) -> int:
     """Save `state` (an ARSState) as step state.iteration. Returns the step.
 
-    Failures are one short CheckpointError line (exit code 3 for a full disk)."""
+    Failures are one short CheckpointError line (exit code 3 for a full disk). A Ctrl-C
+    is raised once the step is written (`_ctrl_c_after`); one that stops the write
+    (FORCE_AFTER_S after the first) leaves the steps before it and no partial folder
+    (`_settled_on_interrupt`)."""
     import orbax.checkpoint as ocp
 
     from lmpc_jax.safeio import ENVIRONMENT_ERRNOS, EXIT_ENVIRONMENT, os_error_message
@@ -129,7 +243,7 @@ def save(directory: str, state, max_to_keep: int = 3) -> int:
     try:
         # (quiet: orbax logs what it works around in the older steps, e.g. a missing
         # metadata file of one, while it decides which to keep; a failure is raised below)
-        with _quiet_absl():
+        with _settled_on_interrupt(directory, step), _ctrl_c_after(), _quiet_absl():
             mgr = _manager(directory, max_to_keep)
             try:
                 mgr.save(step, args=ocp.args.StandardSave(tree), force=True)
@@ -157,7 +271,7 @@ def steps(directory: str) -> list[int]:
     """The checkpoint steps in `directory`, oldest first (none if it does not exist)."""
     if not os.path.isdir(directory):
         return []
-    with _quiet_absl():
+    with _settled_on_interrupt(), _quiet_absl():
         mgr = _manager(directory)
         try:
             return sorted(int(s) for s in mgr.all_steps())
@@ -253,7 +367,7 @@ def restore(directory: str, template, log=print, set_aside_damaged: bool = False
         lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), _tree(template)
     )
     expected = _leaves(abstract)
-    with _quiet_absl():
+    with _settled_on_interrupt(), _quiet_absl():
         restored, damaged = _newest_readable(directory, abstract, expected)
     if restored is None:
         if damaged:  # none readable: nothing is set aside (it may be our reader, not them)

@@ -15,7 +15,7 @@ Errors end with one line on stderr, never a traceback, and one exit code scheme:
        files and folders, unknown robots, a run folder in use by another training
   3    the environment lacks something: an optional dependency (matplotlib, Pillow,
        imageio-ffmpeg), a display or OpenGL, a working C compiler, disk space
-  130  interrupted (Ctrl-C)
+  130  interrupted (Ctrl-C; for lmpc render also SIGTERM, its partial video removed)
 """
 
 from __future__ import annotations
@@ -383,6 +383,9 @@ def overview() -> str:
 
 
 def main(argv=None):
+    # before the commands' imports: a Ctrl-C landing in JAX's garbage-collector callback
+    # while they run was dropped (a traceback, then the whole command ran on)
+    safeio.keep_interrupts()
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(overview())

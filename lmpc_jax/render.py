@@ -311,7 +311,20 @@ def render_video(
     path, frames, backend and the episode's metrics. joint_noise: as in `Runner.run`.
 
     `out` is checked, and its temporary file made (`video.write_video`), before the
-    episode is simulated; the video appears under `out` only when it is complete."""
+    episode is simulated; the video appears under `out` only when it is complete. A
+    SIGTERM in here is a `safeio.Terminated` (a KeyboardInterrupt) as in write_video:
+    the command ends as interrupted (one line), whatever step it was at; a Ctrl-C landing
+    in a garbage-collector callback is not dropped (`safeio.keep_interrupts`)."""
+    from lmpc_jax import safeio
+
+    safeio.keep_interrupts()
+    with safeio.terminate_as_interrupt():
+        return _render_video(
+            robot, params, track, seconds, out, pushes, fps, width, height, joint_noise
+        )
+
+
+def _render_video(robot, params, track, seconds, out, pushes, fps, width, height, joint_noise):
     from lmpc_jax import terrain
 
     _check_out(out)

@@ -8,6 +8,8 @@
     check_output_file(path, "--out", (".png",), "curves.png")  # a file the user named
     check_output_path(path, "--export", "my_policy.json")  # its missing folders made later
     with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
+    with terminate_as_interrupt(): ...  # SIGTERM cleans up as Ctrl-C does (Terminated)
+    keep_interrupts()               # a Ctrl-C landing in a gc callback is not lost
     with writing("--out", path): ...  # OSErrors as one line naming the option and the path
 
 Files written through a temporary file get the mode a plain open() would give: an
@@ -245,6 +247,70 @@ def atomic_output(path, what: str | None = None):
     except BaseException:
         _unlink_quietly(tmp)
         raise
+
+
+class Terminated(KeyboardInterrupt):
+    """A SIGTERM inside `terminate_as_interrupt`: a KeyboardInterrupt, so that the clean-up
+    a Ctrl-C gets runs for it too and the command ends as an interrupted one (one line,
+    exit 130)."""
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """Inside, SIGTERM raises `Terminated` in the main thread instead of ending the process
+    on the spot (which leaves `atomic_output`'s temporary file behind): the block's
+    clean-up runs as for Ctrl-C. A SIGTERM more while that clean-up runs is ignored; after
+    the block, SIGTERM ends the process again. Nothing changes outside the main thread or
+    where SIGTERM already has a handler of its own (an outer block's, say)."""
+    import signal
+    import threading
+
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    ):
+        yield
+        return
+    received = []
+
+    def handler(signum, frame):
+        if not received:
+            received.append(signum)
+            raise Terminated("terminated (SIGTERM)")
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def keep_interrupts() -> None:
+    """Install (once) a sys.unraisablehook that passes on a KeyboardInterrupt which Python
+    would otherwise drop: one raised where exceptions cannot propagate (a garbage
+    collector callback, JAX has one; a __del__; a weakref callback) is printed as
+    "Exception ignored in ..." with a traceback, and the program goes on as if Ctrl-C
+    had not been pressed. Here it is raised again in the main thread a moment later
+    (`_thread.interrupt_main` from a timer thread: raised in the hook it would be dropped
+    too), with no traceback. Everything else goes to the hook that was there."""
+    import _thread
+    import sys
+    import threading
+
+    previous = sys.unraisablehook
+    if getattr(previous, "_lmpc_keeps_interrupts", False):
+        return
+
+    def hook(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            again = threading.Timer(0.01, _thread.interrupt_main)
+            again.daemon = True
+            again.start()
+            return
+        previous(unraisable)
+
+    hook._lmpc_keeps_interrupts = True
+    sys.unraisablehook = hook
 
 
 def atomic_write(path, data: str | bytes, fsync: bool = True, what: str | None = None) -> str:

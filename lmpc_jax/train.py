@@ -350,9 +350,15 @@ def train(cfg: TrainConfig, log=print):
 
     With `distributed`, every process joins the cluster (`lmpc_jax.distributed`); only
     process 0 checks, locks and writes the run folder (the others need none: on resume
-    process 0 restores and broadcasts the state), and its verdict stops them all."""
+    process 0 restores and broadcasts the state), and its verdict stops them all.
+
+    Ctrl-C stops it as KeyboardInterrupt (the lock released, the steps saved before
+    kept): one landing in a garbage-collector callback is raised again, not dropped
+    (`safeio.keep_interrupts`); one while a checkpoint is written is raised once the step
+    is complete (`checkpoint.save`)."""
     from lmpc_jax import runlock, safeio
 
+    safeio.keep_interrupts()
     cfg.validate()
     cluster = None
     if cfg.distributed:  # first: every process must join before anyone computes

@@ -118,3 +118,190 @@ def test_a_step_without_its_metadata_file_resumes_without_orbax_log_lines(tmp_pa
     _equal(restored, _state(2))
     assert checkpoint.steps(str(tmp_path)) == [1, 2, 3]
     assert not [r for r in caplog.records if r.name == "absl" and r.levelno >= logging.WARNING]
+
+
+# --- Ctrl-C while a step is written -------------------------------------------------------
+# A fresh Python saves step 0, then step 1 with a Ctrl-C (a real SIGINT to itself) sent
+# from orbax's own worker thread just before it renames the first of step 1's temporary
+# folders: the moment a Ctrl-C used to stop the write half-way (the step lost, its
+# `1.orbax-checkpoint-tmp` left) and leave orbax's threads writing while the process
+# ended (their tracebacks after the one line). argv: folder, how many Ctrl-Cs, and the
+# seconds after which a Ctrl-C more stops the write (checkpoint.FORCE_AFTER_S).
+_CTRL_C_MID_WRITE = r"""
+import os, signal, sys, threading, time
+import jax
+from lmpc_jax import ars, checkpoint, policy
+from lmpc_jax.robots import get_robot
+
+directory, presses, force_after = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+checkpoint.FORCE_AFTER_S = force_after
+st = ars.init_state(policy.seed_params(get_robot("rabbit")), jax.random.PRNGKey(0), 0.03)
+checkpoint.save(directory, st)
+real_rename, sent = os.rename, []
+
+def rename(src, dst, *args, **kwargs):
+    if not sent and threading.current_thread() is not threading.main_thread():
+        sent.append(True)
+        for _ in range(presses):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)  # the main thread has it by now
+        time.sleep(0.3)
+    return real_rename(src, dst, *args, **kwargs)
+
+os.rename = rename
+try:
+    checkpoint.save(directory, st.replace(iteration=st.iteration + 1))
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+print("not interrupted", file=sys.stderr)
+"""
+
+
+def _ctrl_c_mid_write(directory, presses, force_after=5.0):
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _CTRL_C_MID_WRITE, str(directory), str(presses), str(force_after)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.stderr == "interrupted\n", r.stderr[-3000:]  # no orbax traceback after it
+    assert r.returncode == 130
+    return sorted(os.listdir(directory))
+
+
+def test_a_ctrl_c_while_a_step_is_written_waits_for_the_step(tmp_path):
+    """The Ctrl-C is raised once step 1 is complete: step 1 is kept (and restores), no
+    partial folder is left, nothing follows the one line."""
+    assert _ctrl_c_mid_write(tmp_path, presses=1) == ["0", "1"]
+    restored, step = checkpoint.restore(str(tmp_path), _state(0))
+    assert step == 1 and int(restored.iteration) == 1
+
+
+def test_a_ctrl_c_that_stops_a_write_leaves_the_steps_before_it_and_no_tmp_folder(tmp_path):
+    """A second Ctrl-C FORCE_AFTER_S after the first (here 0.1 s: a write that seems to
+    hang) stops the write at once: orbax's threads are waited for, step 1's partial
+    folder is removed, step 0 is kept, and nothing follows the one line."""
+    assert _ctrl_c_mid_write(tmp_path, presses=2, force_after=0.1) == ["0"]
+    restored, step = checkpoint.restore(str(tmp_path), _state(0))
+    assert step == 0
+    checkpoint.save(str(tmp_path), _state(1))  # and step 1 can be written again
+    assert checkpoint.steps(str(tmp_path)) == [0, 1]
+
+
+def test_ctrl_c_is_held_only_in_the_main_thread_under_pythons_handler():
+    import signal
+    import threading
+
+    import pytest
+
+    # held, then raised at the end of the block
+    with pytest.raises(KeyboardInterrupt), checkpoint._ctrl_c_after():
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # a Ctrl-C lands
+        done = True
+    assert done and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(ValueError), checkpoint._ctrl_c_after():  # a failure passes unchanged
+        raise ValueError("x")
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    seen = []
+
+    def elsewhere():
+        with checkpoint._ctrl_c_after():
+            seen.append(signal.getsignal(signal.SIGINT))
+
+    t = threading.Thread(target=elsewhere)
+    t.start()
+    t.join()
+    assert seen == [signal.default_int_handler]  # (another thread changes nothing)
+
+
+# A fresh Python where a Ctrl-C lands in a garbage-collector callback (JAX installs one):
+# Python reports it as "Exception ignored in ..." with a traceback and goes on, as if the
+# Ctrl-C had not been pressed (a training ran to its end that way).
+_CTRL_C_IN_GC_CALLBACK = r"""
+import gc, sys, time
+from lmpc_jax import safeio
+
+safeio.keep_interrupts()
+landed = []
+
+def callback(phase, info):
+    if not landed:
+        landed.append(True)
+        raise KeyboardInterrupt  # where a Ctrl-C lands during a collection
+
+gc.callbacks.append(callback)
+try:
+    gc.collect()
+    for _ in range(500):
+        time.sleep(0.01)
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+print("the Ctrl-C was lost", file=sys.stderr)
+"""
+
+
+def test_a_ctrl_c_in_a_gc_callback_is_not_lost():
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _CTRL_C_IN_GC_CALLBACK], capture_output=True, text=True, timeout=60
+    )
+    assert (r.returncode, r.stderr) == (130, "interrupted\n"), r.stderr[-3000:]
+
+
+# `lmpc train` in a fresh Python, with the Ctrl-C of _CTRL_C_MID_WRITE landing while its
+# first checkpoint (step 2) is written; the rest of argv is `lmpc`'s.
+_TRAIN_CTRL_C_MID_WRITE = r"""
+import os, signal, sys, threading, time
+from lmpc_jax import cli
+
+real_rename, sent = os.rename, []
+
+def rename(src, dst, *args, **kwargs):
+    if not sent and threading.current_thread() is not threading.main_thread():
+        if ".orbax-checkpoint-tmp" in str(src):
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.5)
+    return real_rename(src, dst, *args, **kwargs)
+
+os.rename = rename
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+TINY_TRAIN = [
+    "--iterations", "4", "--checkpoint-every", "2", "--ars.n-directions", "2",
+    "--ars.tracks-per-direction", "1", "--ars.episode-seconds", "0.4",
+    "--warmup-rollouts", "2", "--no-progress", "--validation-episodes", "0",
+]  # fmt: skip
+
+
+def test_lmpc_train_interrupted_while_checkpointing_is_one_line_and_keeps_the_step(tmp_path):
+    """One line, exit 130, the step being written when Ctrl-C came kept whole (the run
+    resumes from it: `lmpc train --resume` restores the newest readable step), no partial
+    folder, no lock left."""
+    import subprocess
+    import sys
+
+    from lmpc_jax.iteration import seed_state_template
+
+    run = tmp_path / "run"
+    argv = ["train", "rabbit", "--run-dir", str(run), *TINY_TRAIN]
+    r = subprocess.run(
+        [sys.executable, "-c", _TRAIN_CTRL_C_MID_WRITE, *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.stderr == "lmpc train: interrupted\n", r.stderr[-3000:]
+    assert r.returncode == 130
+    assert sorted(os.listdir(run / "checkpoints")) == ["2"]
+    assert not (run / ".lock").exists() and not (run / "policy.json").exists()
+    restored, step = checkpoint.restore(str(run / "checkpoints"), seed_state_template(ROBOT))
+    assert step == 2 and int(restored.iteration) == 2

@@ -179,3 +179,133 @@ def test_cli_view_headless_is_one_line(seed_file):
     assert r.returncode == 3  # the environment lacks a display (lmpc --help: exit codes)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "desktop" in lines[0] and "lmpc render" in lines[0]
+
+
+# --- a render stopped by SIGTERM or Ctrl-C ------------------------------------------------
+# `lmpc render` in a fresh Python with a frame source that needs no OpenGL: the episode
+# and the renderer are stand-ins that yield a small frame every 10 ms for ever (the real
+# ones: test_cli_render_stopped_by_sigterm). The first frame touches the file argv[1], so
+# the test knows the temporary video file exists; the rest of argv is `lmpc`'s.
+_FAKE_FRAMES_RENDER = r"""
+import sys, time
+import numpy as np
+from lmpc_jax import cli, render
+
+ready = sys.argv[1]
+
+class Renderer:
+    def __init__(self, *args, **kwargs):
+        self.n = 0
+
+    def sample(self, ep, i, note=""):
+        if self.n == 0:
+            open(ready, "w").close()
+        self.n += 1
+        time.sleep(0.01)
+        return np.full((64, 96, 3), i % 256, np.uint8)
+
+    def close(self):
+        pass
+
+class Result:
+    fell = False
+
+    def summary(self):
+        return {}
+
+def record_episode(*args, **kwargs):
+    t = np.zeros(10**6)
+    return render.Episode(t=t, qpos=t, mocap_pos=t, mocap_quat=t, result=Result())
+
+render.choose_gl_backend = lambda: "none"
+render.render_model = lambda *args, **kwargs: None
+render.FrameRenderer = Renderer
+render.record_episode = record_episode
+sys.exit(cli.main(sys.argv[2:]))
+"""
+
+VIDEO_EXTS = [".gif"] + ([".mp4"] if render.find_ffmpeg() is not None else [])
+
+
+def _stop_when(proc, ready, sig, timeout=90.0):
+    """Send `sig` to `proc` once ready() holds; (returncode, stderr)."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    try:
+        while not ready():
+            if proc.poll() is not None:
+                pytest.fail(f"ended before the signal: {proc.communicate()[1][-3000:]}")
+            assert time.monotonic() < deadline, "never got ready"
+            time.sleep(0.05)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+def _temporary_files(folder):
+    return [p.name for p in folder.iterdir() if p.name.startswith(".") and p.suffix == ".tmp"]
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("ext", VIDEO_EXTS)
+def test_a_stopped_render_leaves_no_temporary_file_and_one_line(seed_file, tmp_path, sig, ext):
+    """SIGTERM (a supervisor, `timeout`, `kill`) used to end the process on the spot,
+    leaving the empty hidden temporary file beside --out; now it is removed as on Ctrl-C,
+    an older video under the name stays as it was, and the command ends with one line,
+    exit 130."""
+    import signal
+
+    pytest.importorskip("PIL")
+    folder = tmp_path / "videos"
+    folder.mkdir()
+    out = folder / f"walk{ext}"
+    out.write_bytes(b"old video")
+    ready = tmp_path / "ready"
+    argv = ["render", str(seed_file), "--track", "0:2", "--seconds", "5", "--fps", "10"]
+    argv += ["--width", "96", "--height", "64", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _FAKE_FRAMES_RENDER, str(ready), *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen = []
+
+    def frames_flow():  # the temporary file is there while the frames come
+        if ready.exists():
+            seen.extend(_temporary_files(folder))
+            return True
+        return False
+
+    code, err = _stop_when(proc, frames_flow, getattr(signal, sig))
+    assert len(seen) == 1, seen
+    assert err.strip().splitlines() == ["lmpc render: interrupted"], err[-3000:]
+    assert code == 130
+    assert sorted(p.name for p in folder.iterdir()) == [out.name]
+    assert out.read_bytes() == b"old video"
+
+
+def test_cli_render_stopped_by_sigterm(gl, seed_file, tmp_path):
+    """The real thing (OpenGL, the episode, the encoder): SIGTERM once the temporary file
+    exists (the GL probe or the episode runs then) leaves nothing and says one line."""
+    import signal
+
+    pytest.importorskip("PIL")
+    out = tmp_path / "walk.gif"
+    argv = ["render", str(seed_file), "--track", "0:2", "--seconds", "60", "--fps", "10"]
+    argv += ["--width", "96", "--height", "64", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lmpc_jax.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    code, err = _stop_when(proc, lambda: bool(_temporary_files(tmp_path)), signal.SIGTERM)
+    assert err.strip().splitlines() == ["lmpc render: interrupted"], err[-3000:]
+    assert code == 130
+    assert os.listdir(tmp_path) == []
