@@ -136,6 +136,16 @@ class TrainConfig:
                 f"(ars.episode_seconds={secs:g}): no push would act; start them earlier or "
                 "set world.pushes.probability 0"
             )
+        if pushes.probability > 0 and not any(pushes.fx_n):
+            from lmpc_jax.commands import is_planar_model
+
+            if is_planar_model(robot.load_model()):
+                raise ValueError(
+                    f"world.pushes.fx_n={pushes.fx_n!r} with world.pushes.probability "
+                    f"{pushes.probability!r}: {robot.name} is planar (it moves in the x-z plane "
+                    "only), so sideways pushes (fy) never act on it; give a nonzero fx range "
+                    "or set world.pushes.probability 0"
+                )
         for name in ("lr", "noise"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 10):

@@ -226,6 +226,16 @@ def test_a_push_config_without_force_is_allowed_when_nothing_is_pushed():
     assert world_pushes.PushConfig(probability=0.5, fx_n=(0.0, 0.0)).fy_n == (-50.0, 50.0)
 
 
+def test_sideways_only_training_pushes_on_planar_rabbit_are_refused():
+    from lmpc_jax.train import TrainConfig
+    from lmpc_jax.world.sample import WorldConfig
+
+    side = world_pushes.PushConfig(probability=0.5, fx_n=(0.0, 0.0))
+    with pytest.raises(ValueError, match="rabbit is planar"):
+        TrainConfig(robot="rabbit", world=WorldConfig(pushes=side)).validate()
+    TrainConfig(robot="digit", world=WorldConfig(pushes=side)).validate()  # 3D: they act
+
+
 def test_training_with_pushes_differs_only_by_the_pushes():
     """With pushes off the iteration is the one without the feature (same keys); with them
     on, the same directions and tracks are drawn and the pushes are added."""
