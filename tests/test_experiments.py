@@ -383,6 +383,83 @@ def test_report_all_checks_the_shipped_behaviour_policies_without_rewriting_them
     assert seen == [str(pdir / "rabbit_slopes.json")] * 2
 
 
+def _fake_report_walks(monkeypatch):
+    """The report's own walks (slopes, pushes, behaviours) as tiny hand-written facts and
+    traces, so that `report.run` only draws (in seconds)."""
+    t = np.round(np.arange(1, 201) * 0.01, 2)
+    walk = {"t": t.tolist(), "x": (0.7 * t).tolist(), "pitch": (0.05 * np.sin(t)).tolist()}
+    walk.update(z=[0.75] * 200, ground=[0.0] * 200, roll=[0.0] * 200)
+    push = {"t": 1.0, "fx": -100.0, "fy": 0.0, "dur": 0.25}
+    slope = {"track": "0:1,11:3", "fell": False, "time_s": 2.0, "distance_m": 1.4}
+    slope.update(pitch_range_deg=[-0.2, 5.6], roll_range_deg=[0.0, 0.0])
+    slope.update(hip_above_terrain_m=[0.69, 0.76], speed_mps={"flat": 0.7})
+    test = {"name": "-100N", "track": "0:1,7:30", "seconds": 2.0, "push": push}
+    test.update(fell=False, angle="pitch", t=walk["t"], pitch=walk["pitch"])
+    monkeypatch.setattr(
+        report,
+        "slopes",
+        lambda *a: (
+            {"11 deg": slope},
+            [{"label": "11 deg", "track": "0:1,11:3", "fell": False, **walk}],
+        ),
+    )
+    monkeypatch.setattr(
+        report,
+        "pushes",
+        lambda *a: (
+            {"-100N": {"fell": False, "note": "", "push": push, "track": "0:1,7:30"}},
+            {"baselines": [{"track": "0:1,7:30", "seconds": 2.0, **walk}], "tests": [test]},
+        ),
+    )
+    monkeypatch.setattr(report, "behaviours", lambda *a: ({}, []))
+
+
+@pytest.mark.parametrize("passed", [False, True])
+def test_report_all_exits_1_with_one_line_when_the_behaviours_check_fails(
+    passed, tmp_path, monkeypatch, capsys
+):
+    """`python -m experiments.report --all` carries the behaviours experiment's verdict:
+    a failed check still writes the report (figures, README.md, the behaviours' results),
+    then one line naming the robot, the behaviour, the walk and what it missed, exit 1
+    (it exited 0); all passing: exit 0, nothing on stderr."""
+    from lmpc_jax.experiments import behaviours as behaviours_exp
+
+    pdir = _report_policies(tmp_path)
+    out = tmp_path / "r"
+    row = {"backend": "mujoco", "seed": None, "seconds": 20.0, "time_s": 20.0, "fell": False}
+    row.update(distance_m=-1.5, excursion_m=1.5, max_abs_pitch_deg=1.0)
+
+    def check_policy(robot, params, name, *a, **k):
+        ok = passed or name != "backward"  # backward walked 1.5 m of the 2 m it needs
+        return [dict(row, behaviour=name, robot=robot.name, passed=ok)]
+
+    monkeypatch.setattr(behaviours_exp, "check_policy", check_policy)
+    monkeypatch.setattr(push_recovery, "run", lambda c, log=None: None)
+    monkeypatch.setattr(slope_sweep, "run", lambda c, log=None: None)
+    _fake_report_walks(monkeypatch)
+    args = ["--all", "--robots", "rabbit", "--out-dir", str(out), "--policy-dir", str(pdir)]
+    code = report.main(args)
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    # everything is written either way
+    for name in ("README.md", "report.json", "fig3_slopes_rabbit.png", "behaviours_rabbit.json"):
+        assert os.path.getsize(out / name) > 100, name
+    doc = json.loads((out / "report.json").read_text())
+    if passed:
+        assert code == 0 and err == [] and doc["failed_checks"] == []
+        return
+    line = (
+        "behaviours of rabbit: backward failed 1 of 1 walk(s) (first: mujoco, 20 s, no joint "
+        "offsets: distance -1.5 m, needs <= -2 m)"
+    )
+    assert code == 1 and err == [f"python -m experiments.report: check failed: {line}"], err
+    assert doc["failed_checks"] == [line]
+    rows = json.loads((out / "behaviours_rabbit.json").read_text())["rows"]
+    assert [(r["behaviour"], r["passed"]) for r in rows] == [
+        ("backward", False),
+        ("in_place", True),
+    ]
+
+
 # -- presentation from saved results -------------------------------------------------------
 
 

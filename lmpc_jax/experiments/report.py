@@ -13,7 +13,10 @@ Figures (CPU runtime, one walk each; the robot's policy is policies/<robot>_slop
 README.md collects the paper's claims and our figures, each with the command that produced
 it: numbers of this report, and those of results/behaviours_<robot>.json,
 results/push_recovery_<robot>.json and results/slope_sweep_<robot>.json when they exist.
-`--all` first regenerates those (behaviours, push recovery, slope sweep) with their defaults.
+`--all` first regenerates those (behaviours, push recovery, slope sweep) with their defaults;
+a sub-experiment's failed check (the behaviours' criteria; push recovery and the slope sweep
+have none) does not stop the report: it writes everything, then prints one line naming each
+failure and exits 1 (`report.json`'s "failed_checks" keeps them).
 
 Compute and presentation: this module runs the report's walks (`record_walks`) and saves
 their numbers to `<out_dir>/report.json` and the recorded walks the figures show to
@@ -267,19 +270,22 @@ def behaviours(robot, policy_dir: str, seconds: float = 20.0) -> tuple[dict, lis
     return facts, traces
 
 
-def run_all(cfg: ReportConfig, log=print):
-    """Regenerate the experiments' results with their default settings."""
+def run_all(cfg: ReportConfig, log=print) -> list[str]:
+    """Regenerate the experiments' results with their default settings. Returns the
+    failed checks, one 'EXPERIMENT of ROBOT: WHAT FAILED' each (empty: all passed); only
+    the behaviours experiment has a verdict (push recovery and the slope sweep measure)."""
     from lmpc_jax import behaviours as lmpc_behaviours
     from lmpc_jax.experiments import behaviours as behaviours_exp
     from lmpc_jax.experiments import push_recovery, slope_sweep
     from lmpc_jax.robots import get_robot
 
+    failed = []
     for r in cfg.robots:
         get_robot(r)
         if not os.path.exists(os.path.join(cfg.policy_dir, f"{r}_slopes.json")):
             continue
         if r in lmpc_behaviours.TABLE:
-            behaviours_exp.run(
+            rows = behaviours_exp.run(
                 behaviours_exp.BehavioursConfig(
                     robot=r,
                     out_dir=cfg.policy_dir,
@@ -288,6 +294,9 @@ def run_all(cfg: ReportConfig, log=print):
                 ),
                 log=log,
             )
+            why = behaviours_exp.failed_checks(rows)
+            if why is not None:
+                failed.append(f"behaviours of {r}: {why}")
         else:
             log(f"behaviours of {r}: no settings in lmpc_jax.behaviours, skipped")
         policy = os.path.join(cfg.policy_dir, f"{r}_slopes.json")
@@ -303,18 +312,19 @@ def run_all(cfg: ReportConfig, log=print):
             ),
             log=log,
         )
+    return failed
 
 
 def compute(cfg: ReportConfig, log=print) -> dict:
-    """The report's walks: writes `<out_dir>/report.json` and the traces files; returns
-    the saved report document."""
+    """The report's walks (after the experiments, `run_all`, with cfg.all): writes
+    `<out_dir>/report.json` and the traces files; returns the saved report document (with
+    cfg.all, its "failed_checks": those of `run_all`)."""
     from lmpc_jax.policy_file import load_policy, robot_of
     from lmpc_jax.robots import get_robot
 
     t0 = time.time()
     os.makedirs(cfg.out_dir, exist_ok=True)
-    if cfg.all:
-        run_all(cfg, log)
+    failed = run_all(cfg, log) if cfg.all else None
     all_facts, missing = {}, {}
     for r in cfg.robots:
         get_robot(r)  # (an unknown robot is an error)
@@ -348,28 +358,35 @@ def compute(cfg: ReportConfig, log=print) -> dict:
         "all": bool(cfg.all),
         "wall_s": round(time.time() - t0, 1),
     }
+    if failed is not None:
+        doc["failed_checks"] = failed
     write_text(os.path.join(cfg.out_dir, "report.json"), json.dumps(doc, indent=2, default=float))
     return doc
 
 
 def run(cfg: ReportConfig, log=print) -> dict:
     """Compute (unless cfg.from_results) and present: the figures and README.md, drawn
-    from the saved JSON only. Returns {facts, missing, readme, figures}."""
+    from the saved JSON only. Returns {facts, missing, readme, figures, failed_checks}:
+    the experiments' failed checks of this run (`run_all`; empty without cfg.all)."""
     from lmpc_jax.experiments.present import report as present
 
-    if not cfg.from_results:
-        compute(cfg, log)
+    failed = [] if cfg.from_results else compute(cfg, log).get("failed_checks", [])
     res = present.write(cfg.out_dir, cfg.robots, log=lambda *a: None)
     log(f"wrote {res['readme']} and " + ", ".join(res["figures"]))
-    return res
+    return {**res, "failed_checks": failed}
 
 
 def main(argv=None):
     from lmpc_jax import config_cli
 
-    cfg = config_cli.parse(ReportConfig, argv, prog="python -m experiments.report")
-    run(cfg)
-    return 0
+    prog = "python -m experiments.report"
+    cfg = config_cli.parse(ReportConfig, argv, prog=prog)
+    failed = run(cfg)["failed_checks"]
+    if not failed:
+        return 0
+    # (after every file is written: a failed check of --all's experiments is not silent)
+    print(f"{config_cli._prog(prog)}: check failed: {'; '.join(failed)}", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":
