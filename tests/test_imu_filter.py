@@ -25,7 +25,8 @@ def _with(robot, **kw):
 
 
 def test_off_by_default():
-    assert RABBIT.controller.imu_filter == 0.0 and robot_of(SLOPES).controller.imu_filter == 0.0
+    assert RABBIT.controller.imu_filter == 0.0  # (rabbit_slopes's seventh revision: 0.9)
+    assert robot_of(SLOPES).controller.imu_filter == 0.9
     assert control.initial_state(2, xp=np)["pitch_filtered"] == 0.0
     assert _with(RABBIT, imu_filter=0.9).controller.calibrates
     with pytest.raises(ValueError, match="imu_filter=1.0 is out of range"):
@@ -103,11 +104,12 @@ def _success(robot, noise_deg, n=16):
 
 def test_it_walks_through_imu_angle_noise_that_topples_the_unfiltered_controller():
     """TUNE seed 1001, 16 episodes of 20 s on random slopes to 15 deg, IMU angle noise of up
-    to 4 deg (std, drawn per episode): the shipped `rabbit_slopes` falls in most
-    episodes, with the filter (a = 0.9) it walks nearly all; without noise both walk
-    every episode."""
-    base = robot_of(SLOPES)
-    filtered = _with(base, imu_filter=0.9)
-    assert _success(base, 0.0) == 1.0 and _success(filtered, 0.0) == 1.0
+    to 4 deg (std, drawn per episode): `rabbit_slopes`'s sixth revision (no filter) falls
+    in most episodes, with the filter (a = 0.9), the shipped seventh revision, it walks
+    nearly all; without noise both walk every episode."""
+    shipped = robot_of(SLOPES)
+    base = _with(shipped, imu_filter=0.0)
+    assert _with(base, imu_filter=0.9).controller == shipped.controller
+    assert _success(base, 0.0) == 1.0 and _success(shipped, 0.0) == 1.0
     assert _success(base, 4.0) <= 0.5
-    assert _success(filtered, 4.0) >= 0.85
+    assert _success(shipped, 4.0) >= 0.85
