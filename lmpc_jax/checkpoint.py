@@ -16,7 +16,8 @@ FORCE_AFTER_S after the first, for a write that hangs; one outside the main thre
 while steps are read), the threads orbax started in the call are waited for, what they
 log is not shown and a step's partial temporary folder is removed
 (`_settled_on_interrupt`): no orbax traceback after the command's one line, no
-`<step>.orbax-checkpoint-tmp` left.
+`<step>.orbax-checkpoint-tmp` left. A SIGTERM under `safeio.terminate_as_interrupt` (that
+of `lmpc train`) is a Ctrl-C here: held the same way, then raised as `safeio.Terminated`.
 """
 
 from __future__ import annotations
@@ -177,28 +178,48 @@ def _ctrl_c_after():
     landing in orbax's or tensorstore's machinery can even abort the process). One
     pressed FORCE_AFTER_S or more after the first raises at once: a write that hangs can
     still be stopped. Only in the main thread under Python's own Ctrl-C handler
-    (elsewhere nothing changes); a failure of the block passes unchanged."""
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
+    (elsewhere nothing changes); a failure of the block passes unchanged.
+
+    A SIGTERM under `safeio.terminate_as_interrupt` (lmpc train's, as a cluster scheduler
+    sends before it kills a job) is held the same way and raised at the end as that
+    block's `safeio.Terminated`; a SIGTERM with any other handler is left alone."""
+    from lmpc_jax import safeio
+
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = []  # the time of the first Ctrl-C
+    previous = {}  # the handlers replaced: SIGINT's (Python's own), SIGTERM's (ours)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.default_int_handler
+    if safeio.is_terminate_handler(signal.getsignal(signal.SIGTERM)):
+        previous[signal.SIGTERM] = signal.getsignal(signal.SIGTERM)
+    if not previous:
+        yield
+        return
+    first, held = [], []  # the time of the first signal; the signals held, in order
+
+    def raise_for(signum, frame):
+        if signum != signal.SIGTERM:
+            raise KeyboardInterrupt
+        # safeio.Terminated, or nothing for a SIGTERM more after the one it raised
+        previous[signal.SIGTERM](signum, frame)
 
     def hold(signum, frame):
-        if not held:
-            held.append(time.monotonic())
-        elif time.monotonic() - held[0] >= FORCE_AFTER_S:
-            raise KeyboardInterrupt
+        if not first:
+            first.append(time.monotonic())
+        elif time.monotonic() - first[0] >= FORCE_AFTER_S:
+            raise_for(signum, frame)
+        held.append(signum)
 
-    signal.signal(signal.SIGINT, hold)
+    for signum in previous:
+        signal.signal(signum, hold)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if held:
-        raise KeyboardInterrupt
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    for signum in held:
+        raise_for(signum, None)
 
 
 def _manager(directory: str, max_to_keep: int = 3):
@@ -231,7 +252,8 @@ def save(directory: str, state, max_to_keep: int = 3) -> int:
     """Save `state` (an ARSState) as step state.iteration. Returns the step.
 
     Failures are one short CheckpointError line (exit code 3 for a full disk). A Ctrl-C
-    is raised once the step is written (`_ctrl_c_after`); one that stops the write
+    (or lmpc train's SIGTERM, `safeio.terminate_as_interrupt`) is raised once the step
+    is written (`_ctrl_c_after`); one that stops the write
     (FORCE_AFTER_S after the first) leaves the steps before it and no partial folder
     (`_settled_on_interrupt`)."""
     import orbax.checkpoint as ocp

@@ -15,7 +15,9 @@ Errors end with one line on stderr, never a traceback, and one exit code scheme:
        files and folders, unknown robots, a run folder in use by another training
   3    the environment lacks something: an optional dependency (matplotlib, Pillow,
        imageio-ffmpeg), a display or OpenGL, a working C compiler, disk space
-  130  interrupted (Ctrl-C; for lmpc render also SIGTERM, its partial video removed)
+  130  interrupted (Ctrl-C; while lmpc train or an experiment trains also SIGTERM, as a
+       scheduler sends: the checkpoints kept, --resume goes on; for lmpc render too, its
+       partial video removed)
 """
 
 from __future__ import annotations

@@ -70,11 +70,17 @@ def fail(prog: str, e: BaseException) -> int:
 
 
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
-    """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line."""
+    """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line, an
+    interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`) 130 with one line."""
+    from lmpc_jax import safeio
+
     prog = _prog(prog)
     cfg = parse(cls, argv, prog=prog)
     try:
         fn(cfg)
     except bad_input_types() as e:
         raise SystemExit(fail(prog, e)) from None
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        raise SystemExit(safeio.EXIT_INTERRUPTED) from None
     return 0

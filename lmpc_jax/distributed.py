@@ -270,6 +270,25 @@ def broadcast(tree):
     return jax.tree_util.tree_map(lambda a, b: jax.numpy.asarray(a, b.dtype), out, tree)
 
 
+def preempted(step: int) -> bool:
+    """Whether the run stops before its iteration `step` (counted from 0 where this launch
+    began: the same on every process), on every process: once any process got a SIGTERM
+    (caught by the preemption notifier that jax.distributed.initialize installs), JAX's
+    preemption sync point is the first step that no process has reached yet, and this is
+    True there on all of them (`multihost_utils.reached_preemption_sync_point`; every
+    process must call it at every step, from 0: a resumed run's own iteration numbers
+    would miss a SIGTERM that comes before its first step). False when JAX's preemption
+    service is off (jax_enable_preemption_service): then SIGTERM ends a process at once."""
+    from jax.experimental import multihost_utils
+
+    try:
+        return bool(multihost_utils.reached_preemption_sync_point(step))
+    except RuntimeError as e:
+        if "not been initialized" in str(e):  # (the preemption service is off)
+            return False
+        raise
+
+
 def agree(error: str | None) -> str | None:
     """Process 0's check result on every process: None (go on) or its one-line error
     (every process then stops with it, instead of waiting for a partner that left)."""

@@ -278,11 +278,19 @@ def terminate_as_interrupt():
             received.append(signum)
             raise Terminated("terminated (SIGTERM)")
 
+    handler._lmpc_terminate = True  # (`is_terminate_handler`: checkpoint.save holds it)
     signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def is_terminate_handler(handler) -> bool:
+    """Whether `handler` (a signal.getsignal result) is the SIGTERM handler of a
+    `terminate_as_interrupt` block: a block that must not be cut short (a checkpoint
+    write) may hold it, then call it to raise `Terminated` once the block is done."""
+    return getattr(handler, "_lmpc_terminate", False) is True
 
 
 def keep_interrupts() -> None:

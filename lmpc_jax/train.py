@@ -365,10 +365,28 @@ def train(cfg: TrainConfig, log=print):
     Ctrl-C stops it as KeyboardInterrupt (the lock released, the steps saved before
     kept): one landing in a garbage-collector callback is raised again, not dropped
     (`safeio.keep_interrupts`); one while a checkpoint is written is raised once the step
-    is complete (`checkpoint.save`)."""
-    from lmpc_jax import runlock, safeio
+    is complete (`checkpoint.save`). SIGTERM (what a cluster scheduler such as SLURM
+    sends before it kills a job) does the same: it is raised as `safeio.Terminated`, a
+    KeyboardInterrupt (`safeio.terminate_as_interrupt`: in the main thread, unless
+    SIGTERM already has a handler of its own), and `--resume` goes on from the last step.
+
+    With `distributed`, SIGTERM is left to the preemption notifier that
+    jax.distributed.initialize installs: a SIGTERM to any process stops every process at
+    the same iteration (JAX's preemption sync point, `distributed.preempted`), where
+    process 0 saves that step; all then end as interrupted (`safeio.Terminated`). (One
+    process leaving alone would leave the others waiting for it in a collective.)"""
+    from lmpc_jax import safeio
 
     safeio.keep_interrupts()
+    if cfg.distributed:
+        return _train(cfg, log)
+    with safeio.terminate_as_interrupt():
+        return _train(cfg, log)
+
+
+def _train(cfg: TrainConfig, log):
+    from lmpc_jax import runlock, safeio
+
     cfg.validate()
     cluster = None
     if cfg.distributed:  # first: every process must join before anyone computes
@@ -436,6 +454,8 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     from lmpc_jax.robots import get_robot
     from lmpc_jax.world import sample as world_sample
 
+    if cluster is not None:
+        from lmpc_jax import distributed
     many = cluster is not None and cluster.count > 1
     main = cluster is None or cluster.is_main  # only process 0 writes the run folder
     if main:
@@ -532,6 +552,11 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
 
         limit = float(distributed.broadcast(np.array([limit], np.float64))[0])
     for it in range(start, cfg.iterations):
+        if cluster is not None and distributed.preempted(it - start):
+            # a SIGTERM reached some process; every process is here, at iteration `it`
+            if main and it > start and checkpoint.latest_step(ckpt_dir) != it:
+                checkpoint.save(ckpt_dir, state)
+            raise safeio.Terminated(f"terminated (SIGTERM) at iteration {it}")
         t = time.time()
         if cfg.curriculum.on:
             hyper = hyper.replace(slope_limit=jnp.asarray(math.radians(limit), jnp.float32))

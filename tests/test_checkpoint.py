@@ -305,3 +305,65 @@ def test_lmpc_train_interrupted_while_checkpointing_is_one_line_and_keeps_the_st
     assert not (run / ".lock").exists() and not (run / "policy.json").exists()
     restored, step = checkpoint.restore(str(run / "checkpoints"), seed_state_template(ROBOT))
     assert step == 2 and int(restored.iteration) == 2
+
+
+def test_a_sigterm_of_terminate_as_interrupt_is_held_as_a_ctrl_c_is():
+    """Under safeio.terminate_as_interrupt (lmpc train's), a SIGTERM while a step is
+    written waits for the block and is raised then as safeio.Terminated; the SIGTERM
+    handler is back afterwards. A SIGTERM handler of someone else's is left alone."""
+    import signal
+
+    import pytest
+
+    from lmpc_jax import safeio
+
+    outer = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        with safeio.terminate_as_interrupt():
+            ours = signal.getsignal(signal.SIGTERM)
+            assert safeio.is_terminate_handler(ours)
+            done = False
+            with pytest.raises(safeio.Terminated), checkpoint._ctrl_c_after():
+                signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)  # a SIGTERM lands
+                done = True
+            assert done and signal.getsignal(signal.SIGTERM) is ours
+            # a SIGTERM more while the interrupted command cleans up is ignored, held or not
+            with checkpoint._ctrl_c_after():
+                signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+        def theirs(signum, frame):
+            pass
+
+        signal.signal(signal.SIGTERM, theirs)
+        with checkpoint._ctrl_c_after():
+            assert signal.getsignal(signal.SIGTERM) is theirs
+        assert signal.getsignal(signal.SIGTERM) is theirs
+    finally:
+        signal.signal(signal.SIGTERM, outer)
+
+
+def test_lmpc_train_stopped_by_sigterm_while_checkpointing_is_one_line_and_keeps_the_step(
+    tmp_path,
+):
+    """SIGTERM (a cluster scheduler's, before it kills the job) lands while step 2 is
+    written: as for Ctrl-C, the step is written whole and the run ends with one line,
+    exit 130, no partial folder, no lock (it used to die on the spot: exit 143, the lock
+    and possibly `2.orbax-checkpoint-tmp` left)."""
+    import subprocess
+    import sys
+
+    from lmpc_jax.iteration import seed_state_template
+
+    run = tmp_path / "run"
+    argv = ["train", "rabbit", "--run-dir", str(run), *TINY_TRAIN]
+    script = _TRAIN_CTRL_C_MID_WRITE.replace("signal.SIGINT", "signal.SIGTERM")
+    r = subprocess.run(
+        [sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=300
+    )
+    assert r.stderr == "lmpc train: interrupted\n", r.stderr[-3000:]
+    assert r.returncode == 130
+    assert sorted(os.listdir(run / "checkpoints")) == ["2"]
+    assert not (run / ".lock").exists() and not (run / "policy.json").exists()
+    restored, step = checkpoint.restore(str(run / "checkpoints"), seed_state_template(ROBOT))
+    assert step == 2 and int(restored.iteration) == 2

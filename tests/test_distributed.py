@@ -195,6 +195,61 @@ def test_two_processes_train_as_one_and_resume_mjx(tmp_path, monkeypatch):
     _two_processes_train_as_one_and_resume(tmp_path, "mjx", ref_env)
 
 
+@pytest.mark.slow  # about 40 s on 2 cores
+def test_a_sigterm_to_one_process_stops_every_process_at_the_same_iteration(tmp_path):
+    """SIGTERM to process 1 (a scheduler's notice): JAX's preemption notifier tells both,
+    both stop at the same iteration (its preemption sync point), process 0 saves that
+    iteration (no regular checkpoint falls on it here) and releases the lock, each ends
+    with 'interrupted', exit 130; `--resume` goes on from there. (JAX's notifier used to
+    swallow the SIGTERM: the run went on until it was killed.)"""
+    import signal
+
+    port = _free_port()
+    folder = tmp_path / "dist"
+    cmd = _cmd("mujoco", 100000, "--distributed")
+    cmd[cmd.index("--checkpoint-every") + 1] = "100000"
+    procs, logs = [], []
+    for i in range(2):
+        cwd = folder / f"p{i}"
+        cwd.mkdir(parents=True)
+        env = _env(
+            LMPC_COORDINATOR=f"localhost:{port}",
+            LMPC_NUM_PROCESSES="2",
+            LMPC_PROCESS_ID=str(i),
+            LMPC_THREADS="1",
+        )
+        logs.append(folder / f"log{i}")
+        with open(logs[-1], "w") as f:
+            procs.append(
+                subprocess.Popen(cmd, cwd=cwd, env=env, stdout=f, stderr=subprocess.STDOUT)
+            )
+    try:
+        deadline = time.monotonic() + 300
+        while "iter 3:" not in logs[0].read_text() and time.monotonic() < deadline:
+            assert all(p.poll() is None for p in procs), logs[0].read_text()[-3000:]
+            time.sleep(0.05)
+        procs[1].send_signal(signal.SIGTERM)
+        rcs = [p.wait(timeout=120) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    outs = [log.read_text() for log in logs]
+    for rc, out in zip(rcs, outs, strict=True):
+        assert rc == 130, out[-3000:]
+        assert out.rstrip().splitlines()[-1] == "lmpc train: interrupted", out[-3000:]
+        assert "Traceback" not in out
+    done = [ln.split()[1] for ln in outs[0].splitlines() if ln.startswith("iter ")]
+    last = int(done[-1].rstrip(":"))  # the iterations both processes ran
+    assert _steps(folder / "p0") == [last]
+    assert not (folder / "p0" / "run" / ".lock").exists()
+    assert os.listdir(folder / "p1") == []
+
+    outs = _two(folder, "mujoco", last + 1, "--resume")
+    assert f"resumed run at iteration {last}" in outs[0][1]
+    assert _steps(folder / "p0") == [last, last + 1]
+
+
 def test_cluster_from_env():
     assert distributed.cluster_from_env({}) is None
     got = distributed.cluster_from_env(

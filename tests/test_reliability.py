@@ -154,6 +154,43 @@ def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_warning(tmp_path):
         RunLock.acquire(str(tmp_path))
 
 
+def test_sigterm_stops_lmpc_train_as_ctrl_c_does_and_the_run_resumes(tmp_path):
+    """SIGTERM (what SLURM and other schedulers send before they kill a job) mid-run: one
+    line, exit 130, the lock released, no partial checkpoint folder; `--resume` goes on
+    from the newest checkpoint. It used to end the process on the spot (exit 143, the
+    lock left, at times `<step>.orbax-checkpoint-tmp`)."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    out, err = tmp_path / "out", tmp_path / "err"
+    with open(out, "w") as fo, open(err, "w") as fe:  # files: no pipe to fill up and stall
+        p = subprocess.Popen(
+            [sys.executable, "-m", "lmpc_jax.cli", "train", "rabbit", "--run-dir", str(run),
+             *TINY, "--iterations", "10000", "--validation-episodes", "0"],
+            stdout=fo, stderr=fe, text=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 120
+            while "iter 3:" not in out.read_text() and time.monotonic() < deadline:
+                assert p.poll() is None, err.read_text()[-3000:]
+                time.sleep(0.05)
+            p.send_signal(signal.SIGTERM)
+            rc = p.wait(timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+    assert (rc, err.read_text()) == (130, "lmpc train: interrupted\n"), err.read_text()[-3000:]
+    assert not (run / ".lock").exists()
+    names = os.listdir(run / "checkpoints")
+    assert names and all(n.isdigit() for n in names), names  # no tmp folder
+    last = max(map(int, names))
+    r = train(run, "--resume", "--iterations", last + 1, "--validation-episodes", "0")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"resumed {run} at iteration {last}" in r.stdout
+    assert "taking over the lock" not in r.stdout + r.stderr
+
+
 def test_metrics_and_config_are_written_atomically(tmp_path, monkeypatch):
     """An interrupted write leaves the old file and no temporary file."""
     target = tmp_path / "config.json"
@@ -387,6 +424,25 @@ def test_the_exit_code_scheme_is_documented_and_kept(capsys, monkeypatch):
 
     monkeypatch.setitem(cli.COMMANDS, "plot", (cli.Plot, interrupted))
     assert cli.main(["plot", "somewhere"]) == 130
+
+
+def test_an_experiment_that_trains_ends_interrupted_in_one_line(monkeypatch, capsys):
+    """`python -m experiments.rabbit_slopes` and `lmpc experiment rabbit_slopes` stopped
+    while they train (Ctrl-C, or SIGTERM as safeio.Terminated): one line, exit 130 (the
+    module's main printed a KeyboardInterrupt traceback)."""
+    import lmpc_jax.train
+    from lmpc_jax.experiments import rabbit_slopes
+
+    def stopped(cfg, log=print):
+        raise safeio.Terminated("terminated (SIGTERM)")
+
+    monkeypatch.setattr(lmpc_jax.train, "train", stopped)
+    with pytest.raises(SystemExit) as e:
+        rabbit_slopes.main([])
+    assert e.value.code == 130
+    assert capsys.readouterr().err == "python -m experiments.rabbit_slopes: interrupted\n"
+    assert cli.main(["experiment", "rabbit_slopes"]) == 130
+    assert capsys.readouterr().err == "lmpc experiment rabbit_slopes: interrupted\n"
 
 
 def test_render_unavailable_is_exit_3(seed_file, monkeypatch, capsys):
