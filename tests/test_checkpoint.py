@@ -2,6 +2,7 @@ import os
 
 import jax
 import numpy as np
+import pytest
 
 from lmpc_jax import ars, checkpoint, policy
 from lmpc_jax.robots import get_robot
@@ -282,10 +283,13 @@ TINY_TRAIN = [
 ]  # fmt: skip
 
 
-def test_lmpc_train_interrupted_while_checkpointing_is_one_line_and_keeps_the_step(tmp_path):
-    """One line, exit 130, the step being written when Ctrl-C came kept whole (the run
-    resumes from it: `lmpc train --resume` restores the newest readable step), no partial
-    folder, no lock left."""
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_lmpc_train_interrupted_while_checkpointing_is_one_line_and_keeps_the_step(tmp_path, sig):
+    """Ctrl-C (SIGINT) or SIGTERM (a scheduler's stop) while a checkpoint is written: one
+    line, exit 130, the step being written kept whole (the run resumes from it: `lmpc
+    train --resume` restores the newest readable step), no partial folder, no lock left
+    (SIGTERM used to end it on the spot: exit 143, the lock and possibly
+    `2.orbax-checkpoint-tmp` left)."""
     import subprocess
     import sys
 
@@ -293,11 +297,9 @@ def test_lmpc_train_interrupted_while_checkpointing_is_one_line_and_keeps_the_st
 
     run = tmp_path / "run"
     argv = ["train", "rabbit", "--run-dir", str(run), *TINY_TRAIN]
+    script = _TRAIN_CTRL_C_MID_WRITE.replace("signal.SIGINT", f"signal.{sig}")
     r = subprocess.run(
-        [sys.executable, "-c", _TRAIN_CTRL_C_MID_WRITE, *argv],
-        capture_output=True,
-        text=True,
-        timeout=300,
+        [sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=300
     )
     assert r.stderr == "lmpc train: interrupted\n", r.stderr[-3000:]
     assert r.returncode == 130
@@ -343,27 +345,3 @@ def test_a_sigterm_of_terminate_as_interrupt_is_held_as_a_ctrl_c_is():
         signal.signal(signal.SIGTERM, outer)
 
 
-def test_lmpc_train_stopped_by_sigterm_while_checkpointing_is_one_line_and_keeps_the_step(
-    tmp_path,
-):
-    """SIGTERM (a cluster scheduler's, before it kills the job) lands while step 2 is
-    written: as for Ctrl-C, the step is written whole and the run ends with one line,
-    exit 130, no partial folder, no lock (it used to die on the spot: exit 143, the lock
-    and possibly `2.orbax-checkpoint-tmp` left)."""
-    import subprocess
-    import sys
-
-    from lmpc_jax.iteration import seed_state_template
-
-    run = tmp_path / "run"
-    argv = ["train", "rabbit", "--run-dir", str(run), *TINY_TRAIN]
-    script = _TRAIN_CTRL_C_MID_WRITE.replace("signal.SIGINT", "signal.SIGTERM")
-    r = subprocess.run(
-        [sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=300
-    )
-    assert r.stderr == "lmpc train: interrupted\n", r.stderr[-3000:]
-    assert r.returncode == 130
-    assert sorted(os.listdir(run / "checkpoints")) == ["2"]
-    assert not (run / ".lock").exists() and not (run / "policy.json").exists()
-    restored, step = checkpoint.restore(str(run / "checkpoints"), seed_state_template(ROBOT))
-    assert step == 2 and int(restored.iteration) == 2
