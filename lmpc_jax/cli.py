@@ -90,7 +90,7 @@ def start_not_level(robot, track) -> str | None:
 def rolls_ignored(robot, track) -> str | None:
     """A one-line note when a planar robot (no free joint: it moves in the x-z plane) is
     given a track with cross-slopes, which cannot act on it. None otherwise."""
-    from lmpc_jax.commands import is_planar_model
+    from lmpc_jax.robots.base import is_planar_model
 
     if not any(r != 0.0 for r in getattr(track, "rolls", ())):
         return None
@@ -106,7 +106,7 @@ def rolls_ignored(robot, track) -> str | None:
 def lateral_pushes_ignored(robot, pushes) -> str | None:
     """A one-line note when a planar robot is given pushes with a sideways part (fy),
     which cannot act on it (their fx does). None otherwise."""
-    from lmpc_jax.commands import is_planar_model
+    from lmpc_jax.robots.base import is_planar_model
 
     sideways = [p for p in pushes if p.fy != 0.0]
     if not sideways or not is_planar_model(robot.load_model()):
@@ -410,8 +410,7 @@ def main(argv=None):
             return e.code or 0
         raise
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        return config_cli.interrupted(prog)
     except (*config_cli.bad_input_types(), BadInputError) as e:
         if isinstance(e, OSError) and safeio.exit_code(e) != EXIT_BAD_INPUT:
             return _failed(prog, e)  # e.g. a full disk: the machine's, not the input's

@@ -280,9 +280,12 @@ def check_pushes_act(robot, model, pushes, seconds: float) -> None:
     the episode's end), or a sideways-only push on a planar robot: it would never act."""
     import math
 
+    from lmpc_jax.robots.base import is_planar_model
+
     dt = float(model.opt.timestep)
+    planar = is_planar_model(model)
     for p in pushes:
-        if p.fx == 0.0 and is_planar_model(model):
+        if p.fx == 0.0 and planar:
             raise ValueError(
                 f"--push t={p.t:g},fx=0,fy={p.fy:g}: {robot.name} is planar (it moves in the "
                 "x-z plane only), so a sideways force (fy) never acts on it; give fx=N, nonzero"
@@ -294,13 +297,6 @@ def check_pushes_act(robot, model, pushes, seconds: float) -> None:
                 f"{dt:g} s) starts within it before the episode's end, so it would never act; "
                 f"give dur >= {dt:g} s and t at least {dt:g} s before --seconds {seconds:g}"
             )
-
-
-def is_planar_model(model) -> bool:
-    """True for a model without a free joint: its robot moves in the x-z plane only."""
-    import mujoco
-
-    return int(mujoco.mjtJoint.mjJNT_FREE) not in {int(t) for t in model.jnt_type}
 
 
 def check_control_steps(robot, model, seconds: float) -> None:

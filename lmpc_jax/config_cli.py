@@ -69,11 +69,18 @@ def fail(prog: str, e: BaseException) -> int:
     return EXIT_BAD_INPUT
 
 
+def interrupted(prog: str) -> int:
+    """Print `prog: interrupted` on stderr; the exit code of an interrupted command (Ctrl-C,
+    or SIGTERM where it is raised as `safeio.Terminated`)."""
+    from lmpc_jax import safeio
+
+    print(f"{prog}: interrupted", file=sys.stderr)
+    return safeio.EXIT_INTERRUPTED
+
+
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line, an
     interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`) 130 with one line."""
-    from lmpc_jax import safeio
-
     prog = _prog(prog)
     cfg = parse(cls, argv, prog=prog)
     try:
@@ -81,6 +88,5 @@ def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     except bad_input_types() as e:
         raise SystemExit(fail(prog, e)) from None
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        raise SystemExit(safeio.EXIT_INTERRUPTED) from None
+        raise SystemExit(interrupted(prog)) from None
     return 0

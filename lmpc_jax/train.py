@@ -137,7 +137,7 @@ class TrainConfig:
                 "set world.pushes.probability 0"
             )
         if pushes.probability > 0 and not any(pushes.fx_n):
-            from lmpc_jax.commands import is_planar_model
+            from lmpc_jax.robots.base import is_planar_model
 
             if is_planar_model(robot.load_model()):
                 raise ValueError(
@@ -450,12 +450,10 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     import jax
     import jax.numpy as jnp
 
-    from lmpc_jax import ars, behaviours, checkpoint, policy_file, safeio, tracks
+    from lmpc_jax import ars, behaviours, checkpoint, distributed, policy_file, safeio, tracks
     from lmpc_jax.robots import get_robot
     from lmpc_jax.world import sample as world_sample
 
-    if cluster is not None:
-        from lmpc_jax import distributed
     many = cluster is not None and cluster.count > 1
     main = cluster is None or cluster.is_main  # only process 0 writes the run folder
     if main:
@@ -505,8 +503,6 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
             "observation statistics" + (" (compiling them first)..." if backend == "mjx" else "...")
         )
     if many:  # the others learn from process 0 whether and where it resumed
-        from lmpc_jax import distributed
-
         start = int(distributed.broadcast(np.array([start], np.int32))[0])
     if state is None and not (many and start > 0):
         state = seed_state(env, robot, cfg, pool, key, backend)
@@ -548,8 +544,6 @@ def _train_locked(cfg: TrainConfig, log, cluster=None):
     cap = float(np.degrees(np.max(tracks.steepest(pool))))  # the pool's steepest track
     limit = curriculum.first_limit(cfg.curriculum, metrics_log.rows if main else (), cap)
     if many and cfg.curriculum.on:  # the others take process 0's (they have no log)
-        from lmpc_jax import distributed
-
         limit = float(distributed.broadcast(np.array([limit], np.float64))[0])
     for it in range(start, cfg.iterations):
         if cluster is not None and distributed.preempted(it - start):

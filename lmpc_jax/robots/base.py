@@ -288,3 +288,10 @@ class RobotSpec:
 
     def control_dt(self, model) -> float:
         return float(model.opt.timestep) * self.n_substeps
+
+
+def is_planar_model(model) -> bool:
+    """True for a model without a free joint: its robot moves in the x-z plane only."""
+    import mujoco
+
+    return int(mujoco.mjtJoint.mjJNT_FREE) not in {int(t) for t in model.jnt_type}
