@@ -27,6 +27,19 @@ def initial_state(n_legs: int, xp=None):
         "support_pitch": zero,
         "support_roll": zero,
         "contact": xp.ones((n_legs,), dtype=bool),
+        # the contact debounce (`Controller.debounce_contacts`): how many steps in a row
+        # each raw switch has read otherwise than "contact" (n_legs,)
+        "contact_count": xp.zeros((n_legs,)),
+        # the remembered footholds (Rabbit's foothold_memory): which feet were planted at
+        # the last step (none at the start), which have been planted since the start,
+        # each foot's foothold and its position then
+        # (x, z in the gravity frame at the hip, m, (n_legs, 2)), and the hip's last
+        # motion as the planted feet saw it (m per control step, (2,))
+        "planted": xp.zeros((n_legs,), dtype=bool),
+        "foothold_known": xp.zeros((n_legs,), dtype=bool),
+        "foothold": xp.zeros((n_legs, 2)),
+        "feet_last": xp.zeros((n_legs, 2)),
+        "foot_motion": xp.zeros((2,)),
         # for controllers that confirm a landing at the next step (Rabbit's
         # landing_check): the support-plane pitch the last step's landing gives (rad),
         # and the feet that landed then (n_legs,)
@@ -69,6 +82,7 @@ def gain_scale(robot, ctrl_state, s, dt: float | None = None):
     if robot.actuator_gain_scale is None:
         return None
     if dt is not None and robot.controller.calibrates:
+        ctrl_state, s = robot.controller.debounce_contacts(ctrl_state, s)
         ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
     return robot.actuator_gain_scale(ctrl_state["phase"], s)
 
@@ -106,6 +120,7 @@ def control_step(robot, params, ctrl_state, s, dt: float):
 
 def _step(robot, params, ctrl_state, s, dt: float):
     """The control step on good sensor readings (see `control_step`)."""
+    ctrl_state, s = robot.controller.debounce_contacts(ctrl_state, s)
     ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
     ctrl_state, obs = perceive(robot, ctrl_state, s, dt)
     action = policy.act(params, obs)

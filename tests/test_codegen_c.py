@@ -63,6 +63,14 @@ def _random_batch(robot, rng, n):
     st["phase"] = rng.uniform(0, 1, n)
     st["support_pitch"] = rng.uniform(-0.3, 0.3, n)
     st["contact"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
+    # (the contact debounce reads it: 0, 1 or 2 steps of a differing switch so far)
+    st["contact_count"] = rng.integers(0, 3, (n, robot.n_legs)).astype(float)
+    # (Rabbit's remembered footholds read them)
+    st["planted"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
+    st["foothold_known"] = rng.uniform(size=(n, robot.n_legs)) < 0.8
+    st["foothold"] = rng.normal(0, 0.2, (n, robot.n_legs, 2)) + [0.0, -0.7]
+    st["feet_last"] = rng.normal(0, 0.2, (n, robot.n_legs, 2)) + [0.0, -0.7]
+    st["foot_motion"] = rng.normal(0, 0.005, (n, 2))
     st["speed_fast"] = rng.uniform(-0.5, 2.0, n)  # (Rabbit's overspeed step reads it)
     # (Rabbit's landing check reads them)
     st["landing"] = rng.uniform(size=(n, robot.n_legs)) < 0.3
@@ -129,6 +137,20 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "level_weight": 0.7,
                 "landing_check": 1.0,
                 "imu_filter": 0.9,
+                "contact_debounce": 2.0,
+            },
+        ),
+        (
+            RABBIT,
+            {
+                "level_start": 1.0,
+                "pitch_bias_gain": 0.02,
+                "stand_time": 0.5,
+                "support_filter": 0.7,
+                "imu_filter": 0.9,
+                "foothold_memory": 1.0,
+                "landing_window": 0.2,
+                "contact_debounce": 2.0,
             },
         ),
         (
@@ -146,15 +168,16 @@ def test_digit_control_step_matches_numpy(c_digit):
                 "stair_placement": 0.06,
                 "terrain_level_start": 1.0,
                 "slope_start": 0.1,
+                "contact_debounce": 3.0,
             },
         ),
     ],
-    ids=["rabbit", "digit"],
+    ids=["rabbit", "rabbit-footholds", "digit"],
 )
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
     integrator; with a swing lift, the overspeed step, the landing check and the IMU
-    filter, and for Digit the cross-slope shear and lift, the lateral foot placement,
+    filter, the contact debounce, the remembered footholds, and for Digit the cross-slope shear and lift, the lateral foot placement,
     the incline lead, the stair placement and the terrain sensor's calibration) in the
     generated C: numpy's step on random states standing and walking."""
     calibrating = dataclasses.replace(

@@ -66,6 +66,12 @@ DOCS = {
     "speed_fast": ("m/s", "fast forward speed estimate (Rabbit's overspeed step)"),
     "support_next": ("rad", "support-plane pitch of the last step's landing, to confirm"),
     "landing": ("bool", "feet that landed at the last step (Rabbit's landing_check)"),
+    "contact_count": ("1", "steps in a row each raw switch has read otherwise (debounce)"),
+    "planted": ("bool", "feet planted at the last step (Rabbit's foothold_memory)"),
+    "foothold_known": ("bool", "feet planted since the start (Rabbit's foothold_memory)"),
+    "foothold": ("m", "each foot's remembered foothold: x, z in the gravity frame at the hip"),
+    "feet_last": ("m", "each foot's x, z in the gravity frame at the hip, last step"),
+    "foot_motion": ("m", "the footholds' last move per step (leg odometry)"),
     "pitch_filtered": ("rad", "the IMU pitch filter's last output (Rabbit's imu_filter)"),
     "pitch_rate_last": ("rad/s", "the gyro's pitch rate at the last step (Rabbit's imu_filter)"),
     "fault_hold": ("rad", "last good joint targets (fault fallback)"),
@@ -440,7 +446,7 @@ def _assign(em: Emitter, group: str, f: Field, value, lines: list[str]):
 
 
 #: keys whose meaning in the controller state differs from the sensor's
-STATE_DOCS = {"contact": ("bool", "the contact switches of the previous step")}
+STATE_DOCS = {"contact": ("bool", "the contact switches of the previous step (debounced, if on)")}
 
 
 def _field_doc(f: Field, state: bool = False) -> str:

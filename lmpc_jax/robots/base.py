@@ -9,6 +9,8 @@ from importlib import resources
 
 import numpy as np
 
+from lmpc_jax._xp import namespace
+
 
 def load_attr(target: str):
     """The object named by "package.module:ATTR" (imported on first use)."""
@@ -16,6 +18,7 @@ def load_attr(target: str):
     return getattr(importlib.import_module(module), attr)
 
 
+@dataclasses.dataclass(frozen=True)
 class Controller:
     """Base of a robot's controller: a frozen dataclass whose fields are its tuned constants
     (floats) and whose methods are the control laws that read them. The constants are data
@@ -36,6 +39,33 @@ class Controller:
     """
 
     actuator_gain_scale = None
+
+    #: the contact debounce (`debounce_contacts`): a switch's change of reading is taken
+    #: only once it has held this many consecutive control steps (N readings: a true
+    #: landing or lift-off is seen N - 1 steps late, a wrong reading shorter than N steps
+    #: is not seen). 0 or 1 = every reading as it is (the paper's controller)
+    contact_debounce: float = 0.0
+
+    #: what contact_debounce allows (`check_ranges`)
+    DEBOUNCE = (0.0, 10.0, "a whole number of steps in [0, 10]", tuple(map(float, range(11))))
+
+    def debounce_contacts(self, ctrl_state, s):
+        """(ctrl_state, s) with s["contact"] the debounced switches: each leg's contact is
+        the previous step's (ctrl_state["contact"]) until the raw switch has read
+        otherwise contact_debounce steps in a row (state contact_count, the run so far).
+        A bouncing or spurious switch (a missed landing, a closing in swing) then neither
+        starts a support-plane update nor drops a planted foot. Off (no change) below 2."""
+        if self.contact_debounce < 2.0:
+            return ctrl_state, s
+        xp = namespace(s["pitch"], ctrl_state["contact_count"])
+        raw = s["contact"]
+        was = ctrl_state["contact"]
+        differs = raw != was
+        count = xp.where(differs, ctrl_state["contact_count"] + 1.0, 0.0)
+        flip = count >= self.contact_debounce
+        contact = xp.where(flip, raw, was)
+        state = {**ctrl_state, "contact_count": xp.where(flip, 0.0, count)}
+        return state, {**s, "contact": contact}
 
     @property
     def calibrates(self) -> bool:

@@ -213,6 +213,7 @@ class DigitController(Controller):
             "stand_time": (0.0, 10.0, "in [0, 10] s"),
             "stand_shift": (-0.2, 0.2, "in [-0.2, 0.2] m"),
             "max_imu_bias": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
+            "contact_debounce": self.DEBOUNCE,
             "slope_start": (0.0, 0.349, "in [0, 0.349] rad (20 deg)"),
             "swing_lift": (-0.04, 0.1, "in [-0.04, 0.1] m"),
             "roll_shear": (0.0, 1.0, "in [0, 1]"),

@@ -143,6 +143,20 @@ class RabbitController(Controller):
     #: swing) is then not a landing; a true one is seen one step (10 ms) later. 0 = every
     #: landing counts at once (the paper's estimate)
     landing_check: float = 0.0
+    #: 1 = the support-plane estimate reads the chord from a landing foot to the other
+    #: foot's remembered foothold (`foothold_update`): where that foot stood when it was
+    #: last planted, carried along by leg odometry since. A landing then updates the
+    #: estimate whether or not the other foot still reads down (a flight phase down a
+    #: steep decline, late or wrong contact readings), and a foot counts as planted only
+    #: while the gait schedules its stance (or the last landing_window of its swing), so
+    #: a spurious contact in mid-swing is no landing and a foot that the switch reports
+    #: down after its scheduled lift is no longer read. 0 = the chord through both feet
+    #: now, at double support (the paper's estimate; handover_update, landing_check)
+    foothold_memory: float = 0.0
+    #: with foothold_memory = 1: the end share of a leg's swing (leg phase) in which a
+    #: contact counts as a landing (an early landing on an incline); after it the foot
+    #: is expected down
+    landing_window: float = 0.15
     #: weight of the gyro-propagated estimate in a complementary filter of the IMU pitch
     #: (state pitch_filtered): pitch <- a (last + rate dt) + (1 - a) reading, rate the mean
     #: of this step's and the last step's pitch_rate (state pitch_rate_last), taken
@@ -221,8 +235,16 @@ class RabbitController(Controller):
             "overspeed_step": (0.0, 1.0, "in [0, 1] s"),
             "overspeed_threshold": (0.0, 5.0, "in [0, 5] m/s"),
             "fast_speed_filter": (0.01, 1.0, "in [0.01, 1]"),
+            "contact_debounce": self.DEBOUNCE,
+            "foothold_memory": (0.0, 1.0, self.SWITCH),
+            "landing_window": (0.0, 0.5, "in [0, 0.5] (leg phase)"),
         }
         self.check_ranges(ranges)
+        if self.foothold_memory and (self.landing_check or self.handover_update):
+            raise ValueError(
+                "controller constant foothold_memory=1.0 replaces handover_update and "
+                "landing_check: set those to 0"
+            )
 
     @property
     def calibrates(self) -> bool:
@@ -331,6 +353,8 @@ class RabbitController(Controller):
         (state support_next, from the kinematics at the landing) is taken at the next
         step, and only if the feet that landed (state landing) still read down.
         """
+        if self.foothold_memory > 0.0:
+            return self.foothold_update(ctrl_state, s)
         xp = namespace(s["q"], ctrl_state["support_pitch"])
         was = ctrl_state["contact"]  # the contact switches at the step before
         old = ctrl_state["support_pitch"]
@@ -361,6 +385,59 @@ class RabbitController(Controller):
             "support_next": new,
             "landing": landed & update[..., None],
             "contact": s["contact"],
+        }
+
+    def foothold_update(self, ctrl_state, s):
+        """Support-plane pitch from a landing foot and the other's remembered foothold.
+
+        A foot is planted while its switch reads down and the gait schedules its stance
+        (leg phase < 0.5) or the last landing_window of its swing. Each foot's foothold
+        (state foothold, (n_legs, 2): x, z in the gravity frame at the hip, m) is where
+        it is while planted; once it lifts, the foothold is carried along by the hip's
+        motion as the planted feet see it (their move since the last step; with none
+        planted the last such move, state foot_motion). When exactly one foot lands
+        (planted now, not at the last step: state planted) and the other has been
+        planted since the start (state foothold_known), the chord from the other's
+        foothold to it gives the reading, which moves the estimate support_filter of the
+        way, as at double support; kept when the feet are closer than
+        min_contact_spacing along x.
+        """
+        xp = namespace(s["q"], ctrl_state["support_pitch"])
+        ph = gait.leg_phases(ctrl_state["phase"], 2)
+        scheduled = (ph < 0.5) | (ph >= 1.0 - self.landing_window)
+        was = ctrl_state["planted"]
+        planted = s["contact"] & (was | scheduled)
+        x, z = feet_in_gravity_frame(s)
+        feet = xp.stack([x, z], axis=-1)  # (..., 2 legs, 2)
+        both = (planted & was)[..., None]
+        n_both = xp.sum(xp.where(both, 1.0, 0.0), axis=-2)  # (..., 1)
+        seen = xp.sum(xp.where(both, feet - ctrl_state["feet_last"], 0.0), axis=-2)
+        motion = xp.where(n_both > 0.0, seen / xp.maximum(n_both, 1.0), ctrl_state["foot_motion"])
+        carried = ctrl_state["foothold"] + motion[..., None, :]
+        foothold = xp.where(planted[..., None], feet, carried)
+        landed = planted & ~was
+        known = ctrl_state["foothold_known"] | planted  # (a foot not planted yet: none)
+        # exactly one foot landed, and the other has a foothold
+        one = (landed[..., 0] != landed[..., 1]) & xp.all(known, axis=-1)
+        # the landing foot now, the other at its foothold
+        ends = xp.where(landed[..., None], feet, foothold)
+        dx = ends[..., 0, 0] - ends[..., 1, 0]
+        dz = ends[..., 0, 1] - ends[..., 1, 1]
+        ok = xp.abs(dx) > self.min_contact_spacing
+        estimate = xp.arctan(dz / xp.where(ok, dx, 1.0))
+        estimate = xp.clip(estimate, -self.max_support_pitch, self.max_support_pitch)
+        old = ctrl_state["support_pitch"]
+        if self.support_filter != 1.0:
+            estimate = old + self.support_filter * (estimate - old)
+        return {
+            **ctrl_state,
+            "support_pitch": xp.where(one & ok, estimate, old),
+            "contact": s["contact"],
+            "planted": planted,
+            "foothold_known": known,
+            "foothold": foothold,
+            "feet_last": feet,
+            "foot_motion": motion,
         }
 
 
