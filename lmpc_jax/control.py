@@ -31,12 +31,12 @@ def initial_state(n_legs: int, xp=None):
         # each raw switch has read otherwise than "contact" (n_legs,)
         "contact_count": xp.zeros((n_legs,)),
         # the remembered footholds (Rabbit's foothold_memory): which feet were planted at
-        # the last step (none at the start), which have been planted since the start,
+        # the last step (none at the start), the control steps since each was (1e9: never),
         # each foot's foothold and its position then
         # (x, z in the gravity frame at the hip, m, (n_legs, 2)), and the hip's last
         # motion as the planted feet saw it (m per control step, (2,))
         "planted": xp.zeros((n_legs,), dtype=bool),
-        "foothold_known": xp.zeros((n_legs,), dtype=bool),
+        "foothold_age": xp.full((n_legs,), 1e9),
         "foothold": xp.zeros((n_legs, 2)),
         "feet_last": xp.zeros((n_legs, 2)),
         "foot_motion": xp.zeros((2,)),

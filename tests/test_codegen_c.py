@@ -67,7 +67,8 @@ def _random_batch(robot, rng, n):
     st["contact_count"] = rng.integers(0, 3, (n, robot.n_legs)).astype(float)
     # (Rabbit's remembered footholds read them)
     st["planted"] = rng.uniform(size=(n, robot.n_legs)) < 0.5
-    st["foothold_known"] = rng.uniform(size=(n, robot.n_legs)) < 0.8
+    st["foothold_age"] = np.where(rng.uniform(size=(n, robot.n_legs)) < 0.2, 1e9, 0.0)
+    st["foothold_age"] += rng.integers(0, 8, (n, robot.n_legs))
     st["foothold"] = rng.normal(0, 0.2, (n, robot.n_legs, 2)) + [0.0, -0.7]
     st["feet_last"] = rng.normal(0, 0.2, (n, robot.n_legs, 2)) + [0.0, -0.7]
     st["foot_motion"] = rng.normal(0, 0.005, (n, 2))
@@ -177,9 +178,10 @@ def test_digit_control_step_matches_numpy(c_digit):
 def test_calibrating_controllers_match_numpy(tmp_path, robot, constants):
     """The IMU calibration (the level start, the stand before the walk, Rabbit's speed
     integrator; with a swing lift, the overspeed step, the landing check and the IMU
-    filter, the contact debounce, the remembered footholds, and for Digit the cross-slope shear and lift, the lateral foot placement,
-    the incline lead, the stair placement and the terrain sensor's calibration) in the
-    generated C: numpy's step on random states standing and walking."""
+    filter, the contact debounce, the remembered footholds, and for Digit the cross-slope
+    shear and lift, the lateral foot placement, the incline lead, the stair placement
+    and the terrain sensor's calibration) in the generated C: numpy's step on random
+    states standing and walking."""
     calibrating = dataclasses.replace(
         robot, controller=dataclasses.replace(robot.controller, **constants)
     )

@@ -30,7 +30,7 @@ def test_off_by_default_and_checked():
     c = RABBIT.controller
     assert c.foothold_memory == 0.0 and c.landing_window == 0.15
     st = control.initial_state(2, xp=np)
-    assert not st["planted"].any() and not st["foothold_known"].any()
+    assert not st["planted"].any() and (st["foothold_age"] == 1e9).all()
     assert st["foothold"].shape == (2, 2) and st["foot_motion"].shape == (2,)
     FOOTHOLDS.controller.check()
     with pytest.raises(ValueError, match="foothold_memory=1.0 replaces handover_update"):
@@ -118,3 +118,20 @@ def test_double_support_reads_as_the_papers_estimate():
     got = _walk(FOOTHOLDS, np, steps)[0][-1]
     assert got == pytest.approx(_walk(_with(RABBIT, support_filter=1.0), np, steps)[0][-1])
     assert got == pytest.approx(math.atan(-0.04 / -0.21))
+
+
+def test_a_foothold_is_used_for_foothold_steps_after_its_foot_was_planted():
+    """The same flight, the switches open for more steps before leg 1 lands: with leg 0
+    last planted foothold_steps (8) steps before the landing its foothold is read, one
+    step later it is not (odometry drifts; a switch open that long is not a flight)."""
+
+    def landing_after(gap):
+        open_step = (0.52, [(0.10, -0.66), (0.12, -0.68)], [False, False])
+        steps = FLIGHT[:2] + [open_step] * gap + FLIGHT[3:]
+        return _walk(FOOTHOLDS, np, steps)[0][-1]
+
+    n = int(FOOTHOLDS.controller.foothold_steps)
+    assert n == 8
+    # leg 0 last planted at step 2; the landing is gap + 1 steps later
+    assert landing_after(n - 1) == pytest.approx(math.atan(0.05 / (0.09 - 0.01 * n - 0.20)))
+    assert landing_after(n) == 0.0

@@ -68,7 +68,7 @@ DOCS = {
     "landing": ("bool", "feet that landed at the last step (Rabbit's landing_check)"),
     "contact_count": ("1", "steps in a row each raw switch has read otherwise (debounce)"),
     "planted": ("bool", "feet planted at the last step (Rabbit's foothold_memory)"),
-    "foothold_known": ("bool", "feet planted since the start (Rabbit's foothold_memory)"),
+    "foothold_age": ("1", "control steps since each foot was planted (1e9: never)"),
     "foothold": ("m", "each foot's remembered foothold: x, z in the gravity frame at the hip"),
     "feet_last": ("m", "each foot's x, z in the gravity frame at the hip, last step"),
     "foot_motion": ("m", "the footholds' last move per step (leg odometry)"),

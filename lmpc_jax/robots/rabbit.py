@@ -157,6 +157,9 @@ class RabbitController(Controller):
     #: contact counts as a landing (an early landing on an incline); after it the foot
     #: is expected down
     landing_window: float = 0.15
+    #: with foothold_memory = 1: a foothold is used for this many control steps after its
+    #: foot was last planted (a flight phase down a steep decline lasts 3-7)
+    foothold_steps: float = 8.0
     #: weight of the gyro-propagated estimate in a complementary filter of the IMU pitch
     #: (state pitch_filtered): pitch <- a (last + rate dt) + (1 - a) reading, rate the mean
     #: of this step's and the last step's pitch_rate (state pitch_rate_last), taken
@@ -238,6 +241,7 @@ class RabbitController(Controller):
             "contact_debounce": self.DEBOUNCE,
             "foothold_memory": (0.0, 1.0, self.SWITCH),
             "landing_window": (0.0, 0.5, "in [0, 0.5] (leg phase)"),
+            "foothold_steps": (0.0, 100.0, "in [0, 100] control steps"),
         }
         self.check_ranges(ranges)
         if self.foothold_memory and (self.landing_check or self.handover_update):
@@ -396,9 +400,10 @@ class RabbitController(Controller):
         it is while planted; once it lifts, the foothold is carried along by the hip's
         motion as the planted feet see it (their move since the last step; with none
         planted the last such move, state foot_motion). When exactly one foot lands
-        (planted now, not at the last step: state planted) and the other has been
-        planted since the start (state foothold_known), the chord from the other's
-        foothold to it gives the reading, which moves the estimate support_filter of the
+        (planted now, not at the last step: state planted) and the other was planted at
+        most foothold_steps control steps ago (state foothold_age; odometry drifts, and
+        a foot that reads open for long has not simply flown), the chord from the
+        other's foothold to it gives the reading, which moves the estimate support_filter of the
         way, as at double support; kept when the feet are closer than
         min_contact_spacing along x.
         """
@@ -416,9 +421,11 @@ class RabbitController(Controller):
         carried = ctrl_state["foothold"] + motion[..., None, :]
         foothold = xp.where(planted[..., None], feet, carried)
         landed = planted & ~was
-        known = ctrl_state["foothold_known"] | planted  # (a foot not planted yet: none)
-        # exactly one foot landed, and the other has a foothold
-        one = (landed[..., 0] != landed[..., 1]) & xp.all(known, axis=-1)
+        # control steps since each foot was last planted (a foot never planted: 1e9)
+        age = xp.where(planted, 0.0, ctrl_state["foothold_age"] + 1.0)
+        # exactly one foot landed, and the other's foothold is recent enough
+        recent = xp.all(age <= self.foothold_steps, axis=-1)
+        one = (landed[..., 0] != landed[..., 1]) & recent
         # the landing foot now, the other at its foothold
         ends = xp.where(landed[..., None], feet, foothold)
         dx = ends[..., 0, 0] - ends[..., 1, 0]
@@ -434,7 +441,7 @@ class RabbitController(Controller):
             "support_pitch": xp.where(one & ok, estimate, old),
             "contact": s["contact"],
             "planted": planted,
-            "foothold_known": known,
+            "foothold_age": age,
             "foothold": foothold,
             "feet_last": feet,
             "foot_motion": motion,
