@@ -385,6 +385,20 @@ def overview() -> str:
 
 
 def main(argv=None):
+    """Run the command of `argv` (default sys.argv[1:]); its exit code (`lmpc --help`).
+
+    argv None is the process's own command line (the `lmpc` program):
+    an interrupted command then ends the process at once after its one line
+    (`safeio.end_interrupted`: Python's shutdown crashed, exit 139, when the Ctrl-C or
+    SIGTERM landed while JAX compiled). Given argv (a test, another program), 130 is
+    returned."""
+    code = _main(argv)
+    if argv is None and code == safeio.EXIT_INTERRUPTED:
+        safeio.end_interrupted()
+    return code
+
+
+def _main(argv):
     # before the commands' imports: a Ctrl-C landing in JAX's garbage-collector callback
     # while they run was dropped (a traceback, then the whole command ran on)
     safeio.keep_interrupts()

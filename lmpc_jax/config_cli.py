@@ -80,7 +80,13 @@ def interrupted(prog: str) -> int:
 
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line, an
-    interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`) 130 with one line."""
+    interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`) 130 with one line.
+    With argv None (the process's own command line: a program's main, `python -m
+    experiments.NAME`) the process then ends at once (`safeio.end_interrupted`: Python's
+    shutdown could crash with JAX still compiling); given argv (another command runs it,
+    or a test), as SystemExit(130)."""
+    from lmpc_jax import safeio
+
     prog = _prog(prog)
     cfg = parse(cls, argv, prog=prog)
     try:
@@ -88,5 +94,10 @@ def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     except bad_input_types() as e:
         raise SystemExit(fail(prog, e)) from None
     except KeyboardInterrupt:
-        raise SystemExit(interrupted(prog)) from None
-    return 0
+        pass
+    else:
+        return 0
+    code = interrupted(prog)
+    if argv is None:
+        safeio.end_interrupted()
+    raise SystemExit(code) from None

@@ -10,6 +10,7 @@
     with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
     with terminate_as_interrupt(): ...  # SIGTERM cleans up as Ctrl-C does (Terminated)
     keep_interrupts()               # a Ctrl-C landing in a gc callback is not lost
+    end_interrupted()               # the program's end after its 'interrupted' line: exit 130
     with writing("--out", path): ...  # OSErrors as one line naming the option and the path
 
 Files written through a temporary file get the mode a plain open() would give: an
@@ -29,6 +30,7 @@ import json
 import os
 import stat
 import tempfile
+from typing import NoReturn
 
 #: the largest policy, config or metrics file read (bytes)
 MAX_FILE_BYTES = 16 * 2**20
@@ -319,6 +321,36 @@ def keep_interrupts() -> None:
 
     hook._lmpc_keeps_interrupts = True
     sys.unraisablehook = hook
+
+
+def end_interrupted() -> NoReturn:
+    """End the process at once with EXIT_INTERRUPTED: for a program's entry point, once
+    its one 'interrupted' line is printed and its clean-up is done (the run lock released,
+    the checkpoint step settled: they run while the KeyboardInterrupt unwinds). From here
+    SIGINT and SIGTERM are ignored; stdout, stderr and logging are flushed, a JAX cluster
+    this process joined is left (`jax.distributed.shutdown`, as at a normal exit), then
+    os._exit: Python's own shutdown is skipped, which crashed (SIGSEGV, exit 139) when
+    the Ctrl-C or SIGTERM had landed while JAX compiled, its threads still at work."""
+    import logging
+    import signal
+    import sys
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(ValueError, OSError):  # (ValueError: not the main thread)
+            signal.signal(signum, signal.SIG_IGN)
+    if "jax" in sys.modules:
+        with contextlib.suppress(Exception):
+            from jax._src import distributed
+
+            if getattr(distributed.global_state, "client", None) is not None:
+                sys.modules["jax"].distributed.shutdown()
+    with contextlib.suppress(Exception):
+        for handler in list(logging.getLogger().handlers):
+            handler.flush()
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(EXIT_INTERRUPTED)
 
 
 def atomic_write(path, data: str | bytes, fsync: bool = True, what: str | None = None) -> str:

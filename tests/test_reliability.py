@@ -496,3 +496,83 @@ def test_a_failed_policy_write_leaves_the_old_pair_whole(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="No space"):
         save_policy(str(empty / "q.json"), rabbit, policy.seed_params(rabbit))
     assert os.listdir(empty) == []
+
+
+# ---- an interrupt ends the program at once: exit 130, not Python's shutdown ---------------
+
+_INTERRUPTED_WITH_A_THREAD_AT_WORK = """
+import atexit, sys, threading, time
+from lmpc_jax import cli
+
+def stopped(cfg):
+    threading.Thread(target=time.sleep, args=(60,)).start()  # (as JAX's compile threads)
+    print("partial output", end="")  # (buffered: flushed before the process ends)
+    raise KeyboardInterrupt
+
+atexit.register(lambda: print("python shutdown ran", file=sys.stderr))
+if sys.argv[1] == "lmpc":
+    cli.COMMANDS["plot"] = (cli.Plot, stopped)
+    sys.argv = ["lmpc", "plot", "somewhere"]
+    sys.exit(cli.main())
+import lmpc_jax.train  # python -m experiments.rabbit_slopes: config_cli.run_main
+from lmpc_jax.experiments import rabbit_slopes
+
+lmpc_jax.train.train = lambda cfg, log=print: stopped(cfg)
+sys.argv = ["rabbit_slopes"]
+sys.exit(rabbit_slopes.main())
+"""
+
+
+@pytest.mark.parametrize(
+    "program, line",
+    [("lmpc", "lmpc plot"), ("experiment", "python -m experiments.rabbit_slopes")],
+)
+def test_an_interrupted_command_ends_the_process_without_pythons_shutdown(program, line):
+    """`lmpc` (cli.main with the process's own command line) and `python -m
+    experiments.NAME` (config_cli.run_main, likewise) end an interrupted command
+    with its one line, the outputs flushed, then exit 130 at once (os._exit): Python's
+    shutdown, which crashed (SIGSEGV, exit 139) after a Ctrl-C or SIGTERM landing while
+    JAX compiled, never runs (no atexit handler; a thread still at work is not waited
+    for: the 60 s sleep above would hold a normal exit)."""
+    import time
+
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [sys.executable, "-c", _INTERRUPTED_WITH_A_THREAD_AT_WORK, program],
+        capture_output=True, text=True, timeout=50,
+    )  # fmt: skip
+    assert (r.returncode, r.stderr, r.stdout) == (130, f"{line}: interrupted\n", "partial output")
+    assert time.monotonic() - t0 < 30
+
+
+@pytest.mark.slow  # MJX starts compiling after about 5 s; each case about 10 s
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_an_interrupt_while_mjx_compiles_is_exit_130(tmp_path, sig):
+    """Ctrl-C or SIGTERM while the MJX step compiles: one line, exit 130, the lock
+    released, no checkpoint. The process used to crash in Python's shutdown after the
+    line (exit 139, SIGSEGV: JAX's compile threads outlived it), in 5 of 20 tries."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    out, err = tmp_path / "out", tmp_path / "err"
+    with open(out, "w") as fo, open(err, "w") as fe:
+        p = subprocess.Popen(
+            [sys.executable, "-m", "lmpc_jax.cli", "train", "rabbit", "--backend", "mjx",
+             "--run-dir", str(run), *TINY, "--iterations", "2", "--validation-episodes", "0"],
+            stdout=fo, stderr=fe, text=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 120
+            while "training rabbit" not in out.read_text() and time.monotonic() < deadline:
+                assert p.poll() is None, err.read_text()[-3000:]
+                time.sleep(0.05)
+            time.sleep(1.0)  # (compiling: the first iteration takes far longer)
+            assert "iter 1:" not in out.read_text()
+            p.send_signal(getattr(signal, sig))
+            rc = p.wait(timeout=120)
+        finally:
+            if p.poll() is None:
+                p.kill()
+    assert (rc, err.read_text()) == (130, "lmpc train: interrupted\n"), err.read_text()[-3000:]
+    assert not (run / ".lock").exists()
