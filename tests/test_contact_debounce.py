@@ -102,9 +102,10 @@ def _success(robot, error, n=16):
 
 def test_it_walks_through_wrong_contact_readings_that_topple_rabbit_without_it():
     """TUNE seed 1001, 16 episodes of 20 s on random slopes to 15 deg, each contact switch
-    wrong at 5 % of the control steps: `rabbit_slopes` without the debounce falls in most
-    episodes, with 2 steps it walks nearly all."""
+    wrong at 5 % of the control steps: `rabbit_slopes` with the paper's support-plane
+    estimate (its seventh revision: handover updates, no remembered footholds) falls in
+    most episodes without the debounce, with 2 steps it walks nearly all."""
     shipped = robot_of(SLOPES)
-    base = _with(shipped, contact_debounce=0.0)
+    base = _with(shipped, contact_debounce=0.0, foothold_memory=0.0, handover_update=1.0)
     assert _success(base, 0.05) <= 0.5
     assert _success(_with(base, contact_debounce=2.0), 0.05) >= 0.85

@@ -84,12 +84,13 @@ def _success(robot, error_prob, n=16):
 def test_it_walks_through_wrong_contact_readings_that_topple_the_papers_estimate():
     """TUNE seed 1001, 16 episodes of 20 s on random slopes to 15 deg, each contact switch
     wrong at 5 % of the control steps: `rabbit_slopes`'s sixth revision (no check, no IMU
-    filter; the shipped seventh has the filter, not the check) falls in most episodes (a
-    spurious closing in swing reads the swing foot's height as a slope), with the landing
-    check it walks nearly all; without contact errors both walk every episode."""
+    filter, the paper's estimate with handover updates; the shipped eighth has the filter
+    and the remembered footholds, not the check) falls in most episodes (a spurious
+    closing in swing reads the swing foot's height as a slope), with the landing check it
+    walks nearly all; without contact errors both walk every episode."""
     shipped = robot_of(SLOPES)
-    assert shipped.controller.landing_check == 0.0  # an option (README: the valley's cost)
-    base = _with(shipped, imu_filter=0.0)
+    assert shipped.controller.landing_check == 0.0  # an option (README: its cost in delays)
+    base = _with(shipped, imu_filter=0.0, foothold_memory=0.0, handover_update=1.0)
     checked = _with(base, landing_check=1.0)
     assert _success(base, 0.0) == 1.0 and _success(checked, 0.0) == 1.0
     assert _success(base, 0.05) <= 0.5

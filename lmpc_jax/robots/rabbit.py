@@ -140,8 +140,9 @@ class RabbitController(Controller):
     #: 1 = a landing updates the support-plane estimate only once confirmed: the reading
     #: (the kinematics at the landing) is taken at the next control step if the feet that
     #: landed still read down. One wrong contact reading (a bounce, a spurious closing in
-    #: swing) is then not a landing; a true one is seen one step (10 ms) later. 0 = every
-    #: landing counts at once (the paper's estimate)
+    #: swing) is then not a landing; a true one is seen one step (10 ms) later. With
+    #: foothold_memory = 1: a foot becomes planted only once its switch has read down at
+    #: two steps in a row. 0 = every landing counts at once (the paper's estimate)
     landing_check: float = 0.0
     #: 1 = the support-plane estimate reads the chord from a landing foot to the other
     #: foot's remembered foothold (`foothold_update`): where that foot stood when it was
@@ -244,10 +245,10 @@ class RabbitController(Controller):
             "foothold_steps": (0.0, 100.0, "in [0, 100] control steps"),
         }
         self.check_ranges(ranges)
-        if self.foothold_memory and (self.landing_check or self.handover_update):
+        if self.foothold_memory and self.handover_update:
             raise ValueError(
-                "controller constant foothold_memory=1.0 replaces handover_update and "
-                "landing_check: set those to 0"
+                "controller constant foothold_memory=1.0 replaces handover_update: set "
+                "handover_update to 0"
             )
 
     @property
@@ -394,8 +395,11 @@ class RabbitController(Controller):
     def foothold_update(self, ctrl_state, s):
         """Support-plane pitch from a landing foot and the other's remembered foothold.
 
-        A foot is planted while its switch reads down and the gait schedules its stance
-        (leg phase < 0.5) or the last landing_window of its swing. Each foot's foothold
+        A foot becomes planted when its switch reads down while the gait schedules its
+        stance (leg phase < 0.5) or the last landing_window of its swing (with
+        landing_check = 1: reads down at two steps in a row, so one wrong reading is no
+        landing; a true one is seen a step later), and stays planted while the switch
+        reads down. Each foot's foothold
         (state foothold, (n_legs, 2): x, z in the gravity frame at the hip, m) is where
         it is while planted; once it lifts, the foothold is carried along by the hip's
         motion as the planted feet see it (their move since the last step; with none
@@ -411,6 +415,8 @@ class RabbitController(Controller):
         ph = gait.leg_phases(ctrl_state["phase"], 2)
         scheduled = (ph < 0.5) | (ph >= 1.0 - self.landing_window)
         was = ctrl_state["planted"]
+        if self.landing_check > 0.0:  # a landing is confirmed by a second reading
+            scheduled = scheduled & ctrl_state["contact"]
         planted = s["contact"] & (was | scheduled)
         x, z = feet_in_gravity_frame(s)
         feet = xp.stack([x, z], axis=-1)  # (..., 2 legs, 2)
