@@ -135,3 +135,17 @@ def test_a_foothold_is_used_for_foothold_steps_after_its_foot_was_planted():
     # leg 0 last planted at step 2; the landing is gap + 1 steps later
     assert landing_after(n - 1) == pytest.approx(math.atan(0.05 / (0.09 - 0.01 * n - 0.20)))
     assert landing_after(n) == 0.0
+
+
+def test_with_the_landing_check_a_landing_needs_two_readings():
+    """landing_check = 1 with the footholds: leg 1's switch closing at a landing phase is
+    a landing only at its second reading down in a row (one wrong reading is none)."""
+    checked = _with(FOOTHOLDS, landing_check=1.0)
+    stance, swing = (0.10, -0.70), (0.05, -0.62)
+    first = [(0.20, [stance, (-0.10, -0.62)], [True, False])]
+    once = first + [(0.40, [stance, swing], [True, True])]
+    twice = once + [(0.42, [stance, swing], [True, True])]
+    assert _walk(checked, np, once)[0][-1] == 0.0
+    assert _walk(_with(checked, landing_check=0.0), np, once)[0][-1] != 0.0
+    want = max(math.atan(-0.08 / 0.05), -checked.controller.max_support_pitch)
+    assert _walk(checked, np, twice)[0][-1] == pytest.approx(want)
