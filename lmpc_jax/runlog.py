@@ -67,47 +67,43 @@ def parse_metrics(data: bytes) -> tuple[list[dict], list[tuple[int, str]]]:
     """(rows, problems) of the bytes of a metrics.jsonl: the valid rows in order, and
     (line number, what is wrong) of each other non-empty line. A last line without its
     newline that is not JSON is a row being written (or cut short by a killed run): it is
-    left out, not a problem."""
+    left out, not a problem (`_parse_line`)."""
     rows, problems = [], []
     lines = data.split(b"\n")
     for no, raw in enumerate(lines, 1):
         if not raw.strip():
             continue
-        torn = no == len(lines)
-        try:
-            row = json.loads(raw.decode("utf-8"))
-        except UnicodeDecodeError:
-            problems.append((no, "is not UTF-8 text"))
-            continue
-        except json.JSONDecodeError as e:
-            if not torn:
-                problems.append((no, f"is not valid JSON ({e.msg} at column {e.colno})"))
-            continue
-        except (ValueError, RecursionError) as e:  # a huge integer, deep nesting
-            problems.append((no, f"is not a valid JSON row ({type(e).__name__})"))
-            continue
-        why = row_problem(row)
-        if why is None:
-            rows.append(row)
-        else:
+        row, why = _parse_line(raw, last=no == len(lines))
+        if why is not None:
             problems.append((no, why))
+        elif row is not None:
+            rows.append(row)
     return rows, problems
+
+
+def _parse_line(raw: bytes, last: bool) -> tuple[dict | None, str | None]:
+    """(row, None) for a valid non-empty line of metrics.jsonl, (None or the parsed value,
+    what is wrong) for a damaged one, and (None, None) for a cut-off line: the `last`
+    one (no newline after it) when it is not JSON for its syntax (a row being written, or
+    cut short). Not UTF-8, a huge integer or deep nesting is damage, never a cut."""
+    try:
+        row = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        return None, "is not UTF-8 text"
+    except json.JSONDecodeError as e:
+        return None, None if last else f"is not valid JSON ({e.msg} at column {e.colno})"
+    except (ValueError, RecursionError) as e:  # a huge integer, deep nesting
+        return None, f"is not a valid JSON row ({type(e).__name__})"
+    return row, row_problem(row)
 
 
 def cut_off_bytes(data: bytes) -> int:
     """The length (bytes) of the cut-off last line of a metrics.jsonl's bytes that
-    `parse_metrics` leaves out (a last line without its newline that is not JSON), 0 if
-    there is none."""
+    `parse_metrics` leaves out (`_parse_line`'s rule), 0 if there is none."""
     tail = data.rpartition(b"\n")[2]
     if not tail.strip():
         return 0
-    try:
-        json.loads(tail.decode("utf-8"))
-    except json.JSONDecodeError:
-        return len(tail)
-    except (ValueError, RecursionError):  # not UTF-8, a huge integer: damage, not a cut
-        return 0
-    return 0
+    return len(tail) if _parse_line(tail, last=True) == (None, None) else 0
 
 
 def _problem_line(path: str, problems) -> str:
