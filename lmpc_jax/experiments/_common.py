@@ -85,8 +85,12 @@ def check_trains(train, robot_name: str) -> None:
 
 
 def is_planar(robot) -> bool:
-    """True for a robot without roll (a planar biped: pushes along x only, no roll plots)."""
-    return "roll" not in " ".join(robot.obs_names)
+    """True for a planar robot (pushes along x only, no roll plots): one whose model has
+    no free joint, so that it moves in the x-z plane only (`robots.base.is_planar_model`,
+    the notion lmpc train and lmpc evaluate use)."""
+    from lmpc_jax.robots.base import is_planar_model
+
+    return is_planar_model(robot.load_model())
 
 
 def load_policy_or_seed(robot_name: str, path: str | None = None):
