@@ -7,6 +7,7 @@ and a start position along each (inside the jitted iteration).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -111,9 +112,7 @@ class TrackConfig:
                         f"or leave it at its default {defaults[name]!r}"
                     )
         else:
-            from lmpc_jax.stats import parse_random_tracks
-
-            parse_random_tracks(self.random_tracks, "tracks.random_tracks")
+            _random_spec(self.random_tracks)  # (its errors first: one line naming the part)
             n = self.random_count
             if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1000:
                 raise ValueError(
@@ -155,15 +154,27 @@ def shortest_end_m(cfg: TrackConfig) -> float:
     return min(ends)
 
 
-def _random_tracks(cfg: TrackConfig) -> list[terrain.Track]:
-    """The pool's random tracks (none without random_tracks), drawn with `seed`."""
-    if cfg.random_tracks is None:
-        return []
+@functools.lru_cache(maxsize=16)
+def _random_spec(spec: str):
+    """`stats.parse_random_tracks` of tracks.random_tracks (parsed once per spec)."""
     from lmpc_jax.stats import parse_random_tracks
 
-    spec = parse_random_tracks(cfg.random_tracks, "tracks.random_tracks")
-    rng_r = np.random.default_rng([cfg.seed, 1])  # the TRAIN set (lmpc_jax.protocol)
-    return [spec.sample(rng_r, cfg.random_cover_s) for _ in range(cfg.random_count)]
+    return parse_random_tracks(spec, "tracks.random_tracks")
+
+
+def _random_tracks(cfg: TrackConfig) -> tuple[terrain.Track, ...]:
+    """The pool's random tracks (none without random_tracks), drawn with `seed`."""
+    if cfg.random_tracks is None:
+        return ()
+    return _drawn(cfg.random_tracks, cfg.seed, cfg.random_cover_s, cfg.random_count)
+
+
+@functools.lru_cache(maxsize=16)
+def _drawn(spec: str, seed: int, cover_s: float, count: int) -> tuple[terrain.Track, ...]:
+    """`count` random tracks of `spec` drawn with `seed`, once: TrackConfig's check of
+    start_range_m (`shortest_end_m`) and `training_tracks` share them (the same draws)."""
+    rng_r = np.random.default_rng([seed, 1])  # the TRAIN set (lmpc_jax.protocol)
+    return tuple(_random_spec(spec).sample(rng_r, cover_s) for _ in range(count))
 
 
 def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
@@ -188,7 +199,7 @@ def training_tracks(cfg: TrackConfig) -> list[terrain.Track]:
                 )
     if cfg.include_flat:
         tracks.append(terrain.Track(((0.0, FLAT_M),)))
-    return tracks + _random_tracks(cfg)
+    return [*tracks, *_random_tracks(cfg)]
 
 
 def track_pool(cfg: TrackConfig) -> dict[str, np.ndarray]:
