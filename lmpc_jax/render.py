@@ -312,9 +312,10 @@ def render_video(
 
     `out` is checked, and its temporary file made (`video.write_video`), before the
     episode is simulated; the video appears under `out` only when it is complete. A
-    SIGTERM in here is a `safeio.Terminated` (a KeyboardInterrupt) as in write_video:
-    the command ends as interrupted (one line), whatever step it was at; a Ctrl-C landing
-    in a garbage-collector callback is not dropped (`safeio.keep_interrupts`)."""
+    SIGTERM in here is a `safeio.Terminated` (a KeyboardInterrupt; write_video removes
+    its temporary file for it as for Ctrl-C): the command ends as interrupted (one line),
+    whatever step it was at; a Ctrl-C landing in a garbage-collector callback is not
+    dropped (`safeio.keep_interrupts`)."""
     from lmpc_jax import safeio
 
     safeio.keep_interrupts()

@@ -2,9 +2,10 @@
 ffmpeg), GIF through Pillow.
 
 `write_video(path, frames, ...)` writes into a temporary file beside `path` and renames
-it at the end: an interrupted (Ctrl-C or SIGTERM) or failed video never lies under the
-final name (an older file there stays as it was) and leaves no temporary file, and the
-file gets the mode a plain open() would give.
+it at the end: an interrupted (Ctrl-C; SIGTERM under `safeio.terminate_as_interrupt`, as
+lmpc render has it) or failed video never lies under the final name (an older file there
+stays as it was) and leaves no temporary file, and the file gets the mode a plain open()
+would give.
 """
 
 from __future__ import annotations
@@ -122,11 +123,12 @@ def write_video(path: str, frames, width: int, height: int, fps: float, what="--
     """Write the RGB frames (H, W, 3) uint8 of the iterable `frames` to the video `path`
     (.mp4 or .gif); returns how many. The temporary file beside `path` is made before the
     first frame is asked for (so a folder that takes no files is found before a long
-    episode is simulated), renamed to `path` at the end and removed on any failure,
-    Ctrl-C or SIGTERM (`path` untouched; a SIGTERM is raised as `safeio.Terminated`, a
-    KeyboardInterrupt: `safeio.terminate_as_interrupt`). Errors writing are one line
-    naming `what` (the option) and `path`; errors of `frames` itself pass unchanged;
-    `frames.close()` is called."""
+    episode is simulated), renamed to `path` at the end and removed on any failure or
+    Ctrl-C (`path` untouched), and on SIGTERM where the caller raises it as
+    `safeio.Terminated`, a KeyboardInterrupt, with `safeio.terminate_as_interrupt` (as
+    `render.render_video`, lmpc render's, does around the whole command). Errors writing
+    are one line naming `what` (the option) and `path`; errors of `frames` itself pass
+    unchanged; `frames.close()` is called."""
     from lmpc_jax import safeio
 
     ext = os.path.splitext(path)[1].lower()
@@ -135,22 +137,21 @@ def write_video(path: str, frames, width: int, height: int, fps: float, what="--
     if ext == ".mp4" and find_ffmpeg() is None:
         raise _no_ffmpeg()
     n = 0
-    with safeio.terminate_as_interrupt():
-        try:
-            with safeio.atomic_output(path, what) as tmp:
-                writer = open_writer(tmp, ext, width, height, fps, name=path)
-                try:
-                    for frame in frames:
-                        with safeio.writing(what, path):
-                            writer.write(frame)
-                        n += 1
+    try:
+        with safeio.atomic_output(path, what) as tmp:
+            writer = open_writer(tmp, ext, width, height, fps, name=path)
+            try:
+                for frame in frames:
                     with safeio.writing(what, path):
-                        writer.close()
-                except BaseException:
-                    writer.abort()
-                    raise
-        finally:
-            close = getattr(frames, "close", None)
-            if callable(close):
-                close()
+                        writer.write(frame)
+                    n += 1
+                with safeio.writing(what, path):
+                    writer.close()
+            except BaseException:
+                writer.abort()
+                raise
+    finally:
+        close = getattr(frames, "close", None)
+        if callable(close):
+            close()
     return n
