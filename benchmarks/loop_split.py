@@ -17,6 +17,9 @@ Printed per repeat, interleaved so that both see the same load:
                            (below 1 by what one call per control step costs)
   other_ms_per_control_step  the rest (controller, sensing, reward, bookkeeping) per
                            control step of the whole batch (ms)
+  other_cpu_ms_per_control_step  the same in CPU time of the calling thread (ms): what
+                           the rest costs, without the time other jobs on a shared
+                           machine took the core from it
 """
 
 from __future__ import annotations
@@ -43,30 +46,33 @@ def split(robot, n: int, seconds: float, controller, replay: WalkReplay) -> dict
     n_steps = int(round(seconds / cpu.dt))
     cpu.run(pb, worlds, 2, metrics=TRAINING, controller=controller)  # warm up (and compile)
     step = mjbatch.Batch.step
-    spent = [0.0]
+    spent = [0.0, 0.0]  # wall, and this thread's CPU time, inside the physics step
 
     def timed_step(self, *a, **k):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         try:
             return step(self, *a, **k)
         finally:
             spent[0] += time.perf_counter() - t
+            spent[1] += time.thread_time() - c
 
     mjbatch.Batch.step = timed_step
     try:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         out = cpu.run(pb, worlds, n_steps, metrics=TRAINING, controller=controller)
-        total = time.perf_counter() - t
+        total, total_cpu = time.perf_counter() - t, time.thread_time() - c
     finally:
         mjbatch.Batch.step = step
     steps = float(out["steps"].sum()) * robot.n_substeps
     ceiling = replay.rate()
     inside = spent[0]
+    other_cpu = total_cpu - spent[1]
     return {
         "loop_vs_ceiling": round(steps / total / ceiling, 3),
         "physics_share": round(inside / total, 3),
         "walk_physics_vs_ceiling": round(steps / inside / ceiling, 3),
         "other_ms_per_control_step": round(1e3 * (total - inside) / n_steps, 3),
+        "other_cpu_ms_per_control_step": round(1e3 * other_cpu / n_steps, 3),
         "ceiling_steps_per_s": round(ceiling, 1),
         "fell": int(out["fell"].sum()),
     }

@@ -29,7 +29,10 @@ falls and every backend does the same work):
                            around the torso, as MuJoCo C collides), for the ratio
 steps are physics steps (a control step is robot.n_substeps of them). The MuJoCo C rows
 of a batch size are timed --repeats times, interleaved, and each keeps its best: on a
-shared machine the ratios between rows are then taken at like load.
+shared machine the ratios between rows are then taken at like load. `paired_ratios`
+are the medians, over the repeats, of the ratios within one repeat (rows timed one
+after the other): less swayed than the ratio of bests by one repeat that caught a
+quiet moment.
 """
 
 from __future__ import annotations
@@ -222,6 +225,20 @@ def bench_mjx(robot, n, seconds, terrain="patches", per_geom=None):
     return rate
 
 
+def _paired_ratios(rates: dict) -> dict:
+    """The medians over the repeats of each controller row over the physics row timed in
+    the same repeat (rates: row -> steps/s per repeat)."""
+    phys = np.asarray(rates["mujoco_batch_physics"])
+    rows = {
+        "numpy_controller_vs_batch_physics": "mujoco_batch_controller",
+        "c_controller_vs_batch_physics": "mujoco_batch_c_controller",
+    }
+    return {
+        name: round(float(np.median(np.asarray(rates[row]) / phys)), 3) if row in rates else None
+        for name, row in rows.items()
+    }
+
+
 def _nothing_fell(out, row: str) -> None:
     """The rows compare like work only if every episode walks the whole time."""
     fell = int(np.sum(np.asarray(out["fell"])))
@@ -250,7 +267,7 @@ def main(argv=None):
     robot = get_robot(a.robot)
     default = resolve_backend("auto")
     has_cc = find_compiler() is not None
-    per_batch = {}
+    per_batch, repeats = {}, {}
     for n in a.batch:
         timers = {
             "mujoco_batch_controller": bench_batch_controller(robot, n, a.seconds),
@@ -262,9 +279,12 @@ def main(argv=None):
         if has_cc:
             timers["mujoco_batch_c_controller"] = bench_batch_controller(robot, n, a.seconds, "c")
         row = dict.fromkeys(timers, 0.0)
+        rates = {key: [] for key in timers}
         for _ in range(max(1, a.repeats)):  # interleaved: each row sees the same load
             for key, timed in timers.items():
-                row[key] = max(row[key], timed())
+                rates[key].append(timed())
+                row[key] = max(row[key], rates[key][-1])
+        repeats[n] = rates
         if not a.skip_mjx or default == "mjx":
             row["mjx"] = bench_mjx(robot, n, a.seconds)
             if not a.skip_mjx_geometry:
@@ -315,6 +335,7 @@ def main(argv=None):
             if steps["mujoco_batch_c_controller"] is None
             else round(steps["mujoco_batch_c_controller"] / steps["mujoco_batch_physics"], 3),
         },
+        "paired_ratios": _paired_ratios(repeats[best]),
         "per_batch": {str(n): {k: round(v, 1) for k, v in r.items()} for n, r in per_batch.items()},
     }
     print(json.dumps(out) if a.json else json.dumps(out, indent=2))

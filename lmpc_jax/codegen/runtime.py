@@ -282,10 +282,11 @@ class CController:
 class CEpisode:
     """`CController.step_with_gains` over the steps of a batch of episodes, bit for bit,
     without the dicts: the policy (fixed for the episodes) is packed once and the state
-    stays a struct array from step to step; a simulation that is not alive keeps its
-    state, as Episodes.run does with the dicts. The sensors go into one struct array
-    made once (the library reads it during the call only); struct arrays are copied as
-    their bytes (numpy's struct copy goes field by field)."""
+    stays a struct array from step to step, stepped in place; a simulation that is not
+    alive keeps its state, as Episodes.run does with the dicts. The sensors go into one
+    struct array and the outputs come out of another, both made once (the library reads
+    and writes them during the call only): a step with every simulation alive copies
+    and allocates nothing."""
 
     def __init__(self, c: CController, params, ctrl_state):
         self.c = c
@@ -294,60 +295,60 @@ class CEpisode:
         self.policy, self.stride = c._policy(params, self.n)
         self.template = dict(ctrl_state)  # the keys (and any the library does not hold)
         self.state = c._pack(c.dtypes["state"], c.layout.state, ctrl_state, self.batch)
-        self.next = None
+        #: (rows, their state) of the simulations the last step must leave as they were
+        self._kept = None
         self.inputs = np.zeros(self.n, c.dtypes["inputs"])
         #: (field of self.inputs (n, *shape), sensor key, batch + shape) per input
         self._fill = [(self.inputs[f.name], f.key, self.batch + f.shape) for f in c.layout.inputs]
-        #: (field, its shape batch-shaped where the batch is not flat (n,)) per output
-        self._outputs = [
-            (f.name, None if len(self.batch) == 1 else self.batch + f.shape)
-            for f in c.layout.outputs
-        ]
-        self._pointers = (self.policy.ctypes.data, self.inputs.ctypes.data)
+        self.outputs = np.zeros(self.n, c.dtypes["outputs"])
+        o = {f.key: self.outputs[f.name].reshape(self.batch + f.shape) for f in c.layout.outputs}
+        #: what `step` returns: views of self.outputs, batch-shaped
+        self._returned = (o["q_target"], o["obs"], o["action"], o["gain_scale"])
+        self._call = (
+            self.n,
+            self.policy.ctypes.data,
+            self.stride,
+            self.inputs.ctypes.data,
+            self.state.ctypes.data,
+            self.outputs.ctypes.data,
+        )
 
-    def step(self, s):
+    def step(self, s, alive=None):
         """(q_target, obs, action, gain_scale), batch-shaped, of one step on the sensors s
-        from the current state; the new state waits for `advance`."""
-        c, n = self.c, self.n
+        from the current state: views of the outputs, which the next step overwrites. The
+        new state is held until `advance`, which gives back the old state of the
+        simulations where `alive` (bool, batch; None: all) is False."""
         for field, key, shape in self._fill:  # CController._pack, into the kept array
             v = np.asarray(s[key])
             if v.shape != shape:  # (broadcast_to is slow: only where needed)
                 v = np.broadcast_to(v, shape)
             field[...] = v.reshape(field.shape)
-        st = _copy_struct(self.state)  # the library writes the new state over its input
-        out = np.empty(n, c.dtypes["outputs"])
-        pol, ins = self._pointers
-        c.lib.lmpc_step_batch(n, pol, self.stride, ins, st.ctypes.data, out.ctypes.data)
-        self.next = st
-        o = {n: out[n] if shape is None else out[n].reshape(shape) for n, shape in self._outputs}
-        return o["q_target"], o["obs"], o["action"], o["gain_scale"]
+        self._kept = None
+        if alive is not None and not alive.all():
+            keep = np.flatnonzero(~alive.reshape(-1))
+            self._kept = (keep, _rows(self.state)[keep])  # (a copy: fancy indexing)
+        self.c.lib.lmpc_step_batch(*self._call)  # the new state over the old
+        return self._returned
 
     def ctrl_state(self) -> dict:
-        """The new state of the last step as step_with_gains' dict."""
+        """The new state of the last step as step_with_gains' dict (arrays of their own)."""
         new = dict(self.template)
         for f in self.c.layout.state:
-            v = self.next[f.name].reshape(self.batch + f.shape)
-            new[f.key] = v.astype(bool) if f.dtype == "b" else v
+            v = self.state[f.name].reshape(self.batch + f.shape)
+            new[f.key] = v.astype(bool) if f.dtype == "b" else v.copy()
         return new
 
-    def advance(self, alive=None):
-        """Take the last step's state, except where `alive` (bool, batch) is False."""
-        new = self.next
-        if alive is not None and not alive.all():
-            new = _copy_struct(new)  # (ctrl_state's arrays are views of the last step's state)
-            keep = ~alive.reshape(-1)
-            _rows(new)[keep] = _rows(self.state)[keep]
-        self.state, self.next = new, None
+    def advance(self):
+        """Take the last step's state, except for the simulations it was told to keep."""
+        if self._kept is not None:
+            keep, old = self._kept
+            _rows(self.state)[keep] = old
+            self._kept = None
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
     """The bytes of a contiguous 1-D struct array, one row per element: (n, itemsize) uint8."""
     return a.view(np.uint8).reshape(a.shape[0], a.dtype.itemsize)
-
-
-def _copy_struct(a: np.ndarray) -> np.ndarray:
-    """A copy of a contiguous 1-D struct array, padding included, as one byte copy."""
-    return _rows(a).copy().view(a.dtype).reshape(a.shape[0])
 
 
 def build_for_robot(robot, model=None):

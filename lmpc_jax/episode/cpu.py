@@ -135,7 +135,9 @@ class Episodes:
         """Each foot's support patch on the track's plane under it (sims `ids`, or all);
         with terrain="geometry" the window of terrain boxes around each torso instead.
         foot_x: the feet's x of those simulations (n, legs), if already read; foot_j: their
-        rows of the plane tables (`PatchTable.index`), if already computed."""
+        rows of the plane tables (`PatchTable.index`), if already computed (all
+        simulations': nothing is written where the patches already stand there,
+        `PatchTable.in_place`)."""
         if self.terrain != "patches":
             if self.terrain == "geometry":
                 self._place_window(b, table, ids)
@@ -148,6 +150,8 @@ class Episodes:
                 if ids is None
                 else site[ids[:, None], self.foot_sites[None, :], 0]
             )
+        if ids is None and foot_j is not None and table.in_place(foot_j):
+            return  # (the patches stand where these poses would put them)
         pos, quat = table.poses(foot_x, ids, foot_j)
         if ids is None and self._patch_slice is not None:
             v["mocap_pos"][:, self._patch_slice] = pos
@@ -156,6 +160,7 @@ class Episodes:
             rows = table.rows if ids is None else ids[:, None]
             v["mocap_pos"][rows, self.patch_mocap[None, :]] = pos
             v["mocap_quat"][rows, self.patch_mocap[None, :]] = quat
+        table.placed(foot_j if ids is None else None)
 
     def _place_window(self, b, table, ids):
         """The terrain boxes around each torso (sims `ids`, or all): poses and sizes,
@@ -380,12 +385,16 @@ class Episodes:
         # the C controller's own episode loop (its state kept in the library's struct)
         stepper = getattr(step_fn, "episode_stepper", None)
         c_ep = None if stepper is None else stepper(p, ctrl, self.dt)
+        all_ids = np.arange(R)
         for k in range(n_steps):
-            ids = np.flatnonzero(alive)
+            every = bool(alive.all())  # (the usual case: the fast paths below)
+            ids = all_ids if every else np.flatnonzero(alive)
             if ids.size == 0:
                 break
             if c_ep is not None:
-                targets, obs, action, scale = c_ep.step(s)
+                targets, obs, action, scale = c_ep.step(s, None if every else alive)
+                if on_step is not None:  # (views of the library's outputs: the next step's)
+                    obs, action = obs.copy(), action.copy()
             elif with_gains is not None:  # the C controller: targets and gains in one call
                 targets, ctrl_next, obs, action, scale = with_gains(robot, p, ctrl, s, self.dt)
             else:
@@ -400,7 +409,7 @@ class Episodes:
             pose0 = pose
             if rand is not None:  # control latency: the targets of `latency` steps ago act
                 line_t, targets = sensors.delayed(line_t, targets, rand["latency"])
-            if ids.size == R:
+            if every:
                 self._views["ctrl"][:] = targets
             else:
                 self._views["ctrl"][ids] = targets[ids]
@@ -420,7 +429,7 @@ class Episodes:
                 "center": p["mu"],
                 "peak_angles": k + 1 >= settle_steps,
             }
-            acc = em.update(acc, record, all_alive=ids.size == R)
+            acc = em.update(acc, record, all_alive=every)
             if on_step is not None:
                 if c_ep is not None:
                     ctrl_next = c_ep.ctrl_state()
@@ -435,9 +444,9 @@ class Episodes:
                     },
                 )
             if c_ep is not None:
-                c_ep.advance(None if ids.size == R else alive)
+                c_ep.advance()
             else:
-                ctrl = _keep_fallen(ctrl, ctrl_next, alive, ids.size == R)
+                ctrl = _keep_fallen(ctrl, ctrl_next, alive, every)
             alive = record["live"] & ~done  # (alive & ~(done | ~finite))
         return em.finish(acc, alive)
 

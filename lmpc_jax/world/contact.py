@@ -50,12 +50,27 @@ class PatchTable:
         self.xk = terrain.kinks(track_bp)[:, None, :]  # the same, inf where no kink
         #: whether a track of the batch has a kink at all (else no foot is ever near one)
         self.has_kinks = bool(np.isfinite(self.xk).any())
+        self._count = _count_dtype(k2)
+        #: the rows every simulation's patches were last placed from (`placed`), or None
+        self._placed = None
 
     def index(self, foot_x, ids=None):
         """The rows of the flat plane tables under feet at foot_x (n, legs) (m) of the
         simulations `ids` (None: all R): (n, legs) int, `HeightTable.index` of the same x."""
         xb, first = (self.xb, self.first) if ids is None else (self.xb[ids], self.first[ids])
-        return first + np.add.reduce(foot_x[..., None] >= xb, axis=-1)
+        return first + _count_at_or_below(foot_x, xb, self._count)
+
+    def placed(self, j) -> None:
+        """Record that every simulation's patches now stand on the rows j (R, legs)
+        (`index`), or None: unknown (some simulations' were placed, or j not given)."""
+        self._placed = j
+
+    def in_place(self, j) -> bool:
+        """Whether the patches for rows j (R, legs) of every simulation already stand
+        (`placed`): point feet on the rows last placed (a point foot's patch is its row's
+        plane; a sole's depends on where it spans a kink)."""
+        last = self._placed
+        return self.half_length == 0 and last is not None and bool((j == last).all())
 
     def poses(self, foot_x, ids=None, j=None):
         """pos (n, legs, 3), quat (n, legs, 4) for feet at foot_x (n, legs) of the
@@ -110,6 +125,7 @@ class HeightTable:
         flat[:, 0] = flat[:, -1] = True
         self.outside = flat.reshape(-1)
         self.first = (np.arange(R) * (k + 2))[:, None]
+        self._count = _count_dtype(k + 2)
         # the same for one point per track, x (R,): the torso (the reward's ground)
         self.xb1, self.first1 = xb, self.first[:, 0]
 
@@ -117,7 +133,7 @@ class HeightTable:
         """The table entries under x (R, n) or (R,) (m): int of x's shape (for (R, n) the
         rows of `PatchTable`'s flat plane tables under x, `PatchTable.index`)."""
         xb, first = (self.xb1, self.first1) if x.ndim == 1 else (self.xb, self.first)
-        return first + np.add.reduce(x[..., None] >= xb, axis=-1)
+        return first + _count_at_or_below(x, xb, self._count)
 
     def height(self, x, j=None):
         """Terrain height z (m) under x (R, n) or (R,) (m): `terrain.height(track_bp, x)`.
@@ -126,3 +142,18 @@ class HeightTable:
             j = self.index(x)
         x0, z0, dz, den, z_out = self.cols.take(j, axis=1)
         return np.where(self.outside.take(j), z_out, z0 + (x - x0) * dz / den)
+
+
+def _count_dtype(n_rows: int):
+    """The integer type that counts a track's breakpoints (fewer than n_rows): a byte
+    where it holds them (bool's own size, summed without a cast), else intp."""
+    return np.uint8 if n_rows <= 256 else np.intp
+
+
+def _count_at_or_below(x, xb, dtype):
+    """count(xb <= x) per point: x (R, n) or (R,), xb (R, 1, K+1) or (R, K+1); int of
+    dtype (`_count_dtype`), x's shape."""
+    below = x[..., None] >= xb
+    if dtype == np.uint8:
+        below = below.view(np.uint8)
+    return np.add.reduce(below, axis=-1, dtype=dtype)
