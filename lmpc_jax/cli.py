@@ -387,7 +387,7 @@ def overview() -> str:
 def main(argv=None):
     """Run the command of `argv` (default sys.argv[1:]); its exit code (`lmpc --help`).
 
-    argv None is the process's own command line (the `lmpc` program):
+    argv None is the process's own command line (the `lmpc` program, `lmpc_jax.entry`):
     an interrupted command then ends the process at once after its one line
     (`safeio.end_interrupted`: Python's shutdown crashed, exit 139, when the Ctrl-C or
     SIGTERM landed while JAX compiled). Given argv (a test, another program), 130 is
@@ -425,11 +425,13 @@ def _main(argv):
         raise
     except KeyboardInterrupt:
         return config_cli.interrupted(prog)
-    except (*config_cli.bad_input_types(), BadInputError) as e:
-        if isinstance(e, OSError) and safeio.exit_code(e) != EXIT_BAD_INPUT:
-            return _failed(prog, e)  # e.g. a full disk: the machine's, not the input's
-        return config_cli.fail(prog, e)
     except Exception as e:  # noqa: BLE001 (one line, whatever it is; LMPC_DEBUG=1: raise)
+        if safeio.from_interrupt(e):  # e.g. a Ctrl-C while MuJoCo's extension initialised
+            return config_cli.interrupted(prog)
+        if isinstance(e, (*config_cli.bad_input_types(), BadInputError)):
+            if isinstance(e, OSError) and safeio.exit_code(e) != EXIT_BAD_INPUT:
+                return _failed(prog, e)  # e.g. a full disk: the machine's, not the input's
+            return config_cli.fail(prog, e)
         if os.environ.get("LMPC_DEBUG", "").strip() not in ("", "0"):
             raise
         return _failed(prog, e)

@@ -80,21 +80,24 @@ def interrupted(prog: str) -> int:
 
 def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     """Parse `cls` from argv, then `fn(cfg)`; bad input exits 2 with one line, an
-    interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`) 130 with one line.
-    With argv None (the process's own command line: a program's main, `python -m
-    experiments.NAME`) the process then ends at once (`safeio.end_interrupted`: Python's
-    shutdown could crash with JAX still compiling); given argv (another command runs it,
-    or a test), as SystemExit(130)."""
+    interrupt (Ctrl-C; SIGTERM while it trains, `safeio.Terminated`; an error a Ctrl-C
+    caused, `safeio.from_interrupt`) 130 with one line. With argv None (the process's own
+    command line: a program's main, `python -m experiments.NAME`) the process then ends
+    at once (`safeio.end_interrupted`: Python's shutdown could crash with JAX still
+    compiling); given argv (another command runs it, or a test), as SystemExit(130)."""
     from lmpc_jax import safeio
 
     prog = _prog(prog)
     cfg = parse(cls, argv, prog=prog)
     try:
         fn(cfg)
-    except bad_input_types() as e:
-        raise SystemExit(fail(prog, e)) from None
     except KeyboardInterrupt:
         pass
+    except Exception as e:
+        if not safeio.from_interrupt(e):
+            if isinstance(e, bad_input_types()):
+                raise SystemExit(fail(prog, e)) from None
+            raise
     else:
         return 0
     code = interrupted(prog)

@@ -10,6 +10,7 @@
     with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
     with terminate_as_interrupt(): ...  # SIGTERM cleans up as Ctrl-C does (Terminated)
     keep_interrupts()               # a Ctrl-C landing in a gc callback is not lost
+    from_interrupt(e)               # an error a Ctrl-C caused (an extension's failed import)
     end_interrupted()               # the program's end after its 'interrupted' line: exit 130
     with writing("--out", path): ...  # OSErrors as one line naming the option and the path
 
@@ -301,26 +302,66 @@ def keep_interrupts() -> None:
     collector callback, JAX has one; a __del__; a weakref callback) is printed as
     "Exception ignored in ..." with a traceback, and the program goes on as if Ctrl-C
     had not been pressed. Here it is raised again in the main thread a moment later
-    (`_thread.interrupt_main` from a timer thread: raised in the hook it would be dropped
-    too), with no traceback. Everything else goes to the hook that was there."""
+    (`_thread.interrupt_main`, from a thread of its own started now: raised in the hook
+    it would be dropped too), with no traceback. Everything else goes to the hook that
+    was there.
+
+    The hook only sets a flag: it starts no thread and waits for nothing, and the
+    interrupt is raised again only while the main thread is not in the hook. (While a C
+    extension initialises, the interrupt raised again can land in JAX's gc callback once
+    more, and again; a hook that started a thread per interrupt was itself hit by one
+    while it waited for that thread to start, and the Ctrl-C was lost: the command went
+    on, 7 of 20 Ctrl-Cs 2-9 s into lmpc train on a busy machine.)"""
     import _thread
     import sys
     import threading
+    import time
 
     previous = sys.unraisablehook
     if getattr(previous, "_lmpc_keeps_interrupts", False):
         return
+    wanted = threading.Event()
+    main = threading.main_thread()
+
+    def in_hook() -> bool:
+        frame = getattr(sys, "_current_frames", dict)().get(main.ident)
+        while frame is not None:
+            if frame.f_code is hook.__code__:
+                return True
+            frame = frame.f_back
+        return False
+
+    def raise_again():
+        while True:
+            wanted.wait()
+            wanted.clear()
+            time.sleep(0.01)
+            while in_hook():
+                time.sleep(0.001)
+            _thread.interrupt_main()
 
     def hook(unraisable):
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
-            again = threading.Timer(0.01, _thread.interrupt_main)
-            again.daemon = True
-            again.start()
+            wanted.set()
             return
         previous(unraisable)
 
+    threading.Thread(target=raise_again, name="lmpc-keep-interrupts", daemon=True).start()
     hook._lmpc_keeps_interrupts = True
     sys.unraisablehook = hook
+
+
+def from_interrupt(e: BaseException) -> bool:
+    """Whether `e` is a KeyboardInterrupt or an error that one caused: a Ctrl-C landing
+    while a C++ extension module initialises (MuJoCo's, pybind11) comes out as
+    ImportError("initialization failed") whose cause is the KeyboardInterrupt."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def end_interrupted() -> NoReturn:
@@ -523,8 +564,9 @@ def check_existing_folder(folder, what: str) -> None:
 
 
 def exit_code(e: BaseException) -> int:
-    """The exit code of an exception under the scheme above."""
-    if isinstance(e, KeyboardInterrupt):
+    """The exit code of an exception under the scheme above (EXIT_INTERRUPTED also for
+    an error a Ctrl-C caused, `from_interrupt`)."""
+    if from_interrupt(e):
         return EXIT_INTERRUPTED
     if isinstance(e, EnvironmentUnavailableError | ModuleNotFoundError):
         return EXIT_ENVIRONMENT

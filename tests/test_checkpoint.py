@@ -256,6 +256,49 @@ def test_a_ctrl_c_in_a_gc_callback_is_not_lost():
     assert (r.returncode, r.stderr) == (130, "interrupted\n"), r.stderr[-3000:]
 
 
+# A Ctrl-C landing in JAX's gc callback while a C extension initialises (ml_dtypes', as
+# jax is imported): Python runs nothing but gc callbacks there, so the interrupt raised again
+# landed in one more, and again; the hook that started a thread for each was hit by one
+# while it waited for that thread to start, and the Ctrl-C was lost (the command went on)
+_CTRL_C_IN_GC_CALLBACKS_MANY_TIMES = """
+import sys, threading, time
+from lmpc_jax import safeio
+
+safeio.keep_interrupts()
+hook = sys.unraisablehook
+threads = threading.active_count()
+
+class Landing:
+    exc_type, exc_value, exc_traceback, err_msg, object = KeyboardInterrupt, None, None, None, None
+
+try:
+    for _ in range(200):  # the interrupt lands in gc callbacks 200 times in a row
+        landing = Landing()
+        landing.exc_value = KeyboardInterrupt()
+        hook(landing)
+    assert threading.active_count() == threads, "the hook started a thread"
+    for _ in range(500):
+        time.sleep(0.01)
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+print("the Ctrl-C was lost", file=sys.stderr)
+"""
+
+
+def test_a_ctrl_c_landing_in_gc_callbacks_again_and_again_is_not_lost():
+    """The hook only flags the interrupt (it starts no thread and waits for nothing: an
+    interrupt raised again while it waited was lost); it comes back in the main thread."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _CTRL_C_IN_GC_CALLBACKS_MANY_TIMES],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert (r.returncode, r.stderr) == (130, "interrupted\n"), r.stderr[-3000:]
+
+
 # `lmpc train` in a fresh Python, with the Ctrl-C of _CTRL_C_MID_WRITE landing while its
 # first checkpoint (step 2) is written; the rest of argv is `lmpc`'s.
 _TRAIN_CTRL_C_MID_WRITE = r"""

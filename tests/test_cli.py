@@ -345,3 +345,109 @@ def test_evaluate_notes_a_level_start_calibration_on_ground_that_is_not_level(ca
     out = capsys.readouterr()
     assert json.loads(out.out)["robot"] == "rabbit"
     assert out.err.count("note: this policy calibrates") == 1
+
+
+# ---- a Ctrl-C while lmpc starts -----------------------------------------------------------
+
+# `lmpc` (lmpc_jax.entry, the console script) whose import of lmpc_jax.cli hangs in
+# lmpc_jax.commands (as jax and mujoco take their time): argv[1] is touched once the import
+# is under way, the rest is lmpc's command line
+_SLOW_START = r"""
+import importlib.abc, sys, time
+ready = sys.argv.pop(1)
+
+class Slow(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "lmpc_jax.commands":
+            open(ready, "w").close()
+            time.sleep(60)
+        return None
+
+sys.meta_path.insert(0, Slow())
+from lmpc_jax import entry
+sys.exit(entry.main())
+"""
+
+
+@pytest.mark.parametrize(
+    "argv, line", [(["train", "rabbit"], "lmpc train"), (["--help"], "lmpc"), ([], "lmpc")]
+)
+def test_a_ctrl_c_while_lmpc_starts_is_one_line_exit_130(tmp_path, argv, line):
+    """A Ctrl-C while `lmpc` imports lmpc_jax.cli printed a KeyboardInterrupt traceback:
+    now one line naming the command (as a command's own interrupt does), exit 130."""
+    import signal
+    import time
+
+    ready = tmp_path / "ready"
+    p = subprocess.Popen(
+        [sys.executable, "-c", _SLOW_START, str(ready), *argv],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not ready.exists():
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()[1][-3000:]
+            time.sleep(0.02)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert (p.returncode, err, out) == (130, f"{line}: interrupted\n", "")
+
+
+def test_the_lmpc_program_is_the_light_entry_module():
+    """pyproject's `lmpc` script is lmpc_jax.entry:main, which imports nothing of the
+    package before its guard (so a Ctrl-C in the imports meets it) and names the same
+    commands as lmpc_jax.cli."""
+    import os
+
+    import tomllib
+
+    from lmpc_jax import entry
+
+    root = os.path.join(os.path.dirname(__file__), "..")
+    with open(os.path.join(root, "pyproject.toml"), "rb") as f:
+        scripts = tomllib.load(f)["project"]["scripts"]
+    assert scripts == {"lmpc": "lmpc_jax.entry:main"}
+    assert tuple(cli.COMMANDS) == entry.COMMAND_NAMES
+    code = "import sys, lmpc_jax.entry; print(*sorted(m for m in sys.modules if 'lmpc_jax.' in m))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.split() == ["lmpc_jax.entry"], r.stderr[-2000:]
+
+
+def _ctrl_c_in_an_extensions_start(cfg=None):
+    """What a Ctrl-C landing while MuJoCo's C++ extension initialises raises (pybind11)."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as e:
+        raise ImportError("initialization failed") from e
+
+
+def test_an_error_a_ctrl_c_caused_ends_as_interrupted(monkeypatch, capsys):
+    """`lmpc evaluate` stopped by a Ctrl-C while mujoco was first imported ended as
+    'internal error (ImportError: initialization failed)', exit 1 (4 of 30 tries): an
+    error caused by a KeyboardInterrupt is an interrupt (one line, 130), in lmpc and in
+    the experiments' mains; an ImportError of its own stays an error."""
+    from lmpc_jax import config_cli, safeio
+    from lmpc_jax.commands import Plot
+
+    monkeypatch.setitem(cli.COMMANDS, "plot", (Plot, _ctrl_c_in_an_extensions_start))
+    assert cli.main(["plot", "somewhere"]) == 130
+    assert capsys.readouterr().err == "lmpc plot: interrupted\n"
+    with pytest.raises(SystemExit) as e:
+        config_cli.run_main(Plot, _ctrl_c_in_an_extensions_start, ["somewhere"], prog="p")
+    assert e.value.code == 130 and capsys.readouterr().err == "p: interrupted\n"
+    try:
+        _ctrl_c_in_an_extensions_start()
+    except ImportError as err:
+        assert safeio.from_interrupt(err) and safeio.exit_code(err) == 130
+    assert not safeio.from_interrupt(ImportError("no module named x"))
+
+    def broken(cfg):
+        raise ImportError("libGL.so.1: cannot open shared object file")
+
+    monkeypatch.setitem(cli.COMMANDS, "plot", (Plot, broken))
+    assert cli.main(["plot", "somewhere"]) == 1
+    assert "internal error (ImportError: libGL" in capsys.readouterr().err
