@@ -177,8 +177,9 @@ def _ctrl_c_after():
     is written whole, not left half-written with orbax's threads still at work (a Ctrl-C
     landing in orbax's or tensorstore's machinery can even abort the process). One
     pressed FORCE_AFTER_S or more after the first raises at once: a write that hangs can
-    still be stopped. Only in the main thread under Python's own Ctrl-C handler
-    (elsewhere nothing changes); a failure of the block passes unchanged.
+    still be stopped. Only in the main thread under Python's own Ctrl-C handler or
+    `safeio.interrupts_after_imports`' (elsewhere nothing changes); a failure of the
+    block passes unchanged.
 
     A SIGTERM under `safeio.terminate_as_interrupt` (lmpc train's, as a cluster scheduler
     sends before it kills a job) is held the same way and raised at the end as that
@@ -188,9 +189,9 @@ def _ctrl_c_after():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {}  # the handlers replaced: SIGINT's (Python's own), SIGTERM's (ours)
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        previous[signal.SIGINT] = signal.default_int_handler
+    previous = {}  # the handlers replaced: SIGINT's (Python's own or lmpc's), SIGTERM's (ours)
+    if safeio.is_ctrl_c_handler(signal.getsignal(signal.SIGINT)):
+        previous[signal.SIGINT] = signal.getsignal(signal.SIGINT)
     if safeio.is_terminate_handler(signal.getsignal(signal.SIGTERM)):
         previous[signal.SIGTERM] = signal.getsignal(signal.SIGTERM)
     if not previous:

@@ -392,6 +392,8 @@ def main(argv=None):
     (`safeio.end_interrupted`: Python's shutdown crashed, exit 139, when the Ctrl-C or
     SIGTERM landed while JAX compiled). Given argv (a test, another program), 130 is
     returned."""
+    if argv is None:  # (a Ctrl-C in the commands' imports is raised once they are done)
+        safeio.interrupts_after_imports()
     code = _main(argv)
     if argv is None and code == safeio.EXIT_INTERRUPTED:
         safeio.end_interrupted()

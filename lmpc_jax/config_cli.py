@@ -88,6 +88,8 @@ def run_main(cls, fn, argv=None, prog: str = "lmpc"):
     from lmpc_jax import safeio
 
     prog = _prog(prog)
+    if argv is None:  # (a Ctrl-C in an import is raised once it is done)
+        safeio.interrupts_after_imports()
     cfg = parse(cls, argv, prog=prog)
     try:
         fn(cfg)

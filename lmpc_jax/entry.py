@@ -25,6 +25,9 @@ def prog(argv: list[str]) -> str:
 def main() -> int:
     """Run `lmpc` with sys.argv; its exit code (an interrupt ends the process itself, 130)."""
     try:
+        from lmpc_jax import safeio
+
+        safeio.interrupts_after_imports()  # (a Ctrl-C in an import: raised after it)
         from lmpc_jax import cli
 
         return cli.main()  # (it ends an interrupted command itself: exit 130)

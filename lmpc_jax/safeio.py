@@ -10,6 +10,7 @@
     with atomic_output(path, "--out") as tmp: ...   # a writer that needs a path (ffmpeg)
     with terminate_as_interrupt(): ...  # SIGTERM cleans up as Ctrl-C does (Terminated)
     keep_interrupts()               # a Ctrl-C landing in a gc callback is not lost
+    interrupts_after_imports()      # (a program's) a Ctrl-C in an import waits for its end
     from_interrupt(e)               # an error a Ctrl-C caused (an extension's failed import)
     end_interrupted()               # the program's end after its 'interrupted' line: exit 130
     with writing("--out", path): ...  # OSErrors as one line naming the option and the path
@@ -349,6 +350,65 @@ def keep_interrupts() -> None:
     threading.Thread(target=raise_again, name="lmpc-keep-interrupts", daemon=True).start()
     hook._lmpc_keeps_interrupts = True
     sys.unraisablehook = hook
+
+
+def interrupts_after_imports() -> None:
+    """Install (once; in the main thread, where SIGINT has Python's own handler) a SIGINT
+    handler that raises KeyboardInterrupt as Python's does, except while the main thread
+    imports a module: then the interrupt waits until that import (the outermost) is done
+    and is raised there (a thread of its own looks every 20 ms). For a program's entry
+    point: a Ctrl-C landing in an import was lost or garbled, as libraries import their
+    optional parts under `except BaseException` (trimesh, which MuJoCo's MJX imports: the
+    Ctrl-C was swallowed and lmpc train went on) or turn it into an ImportError (pybind11,
+    `from_interrupt`). An import takes seconds at most; `checkpoint`'s hold of Ctrl-C
+    while a step is written takes this handler as Python's (`is_ctrl_c_handler`)."""
+    import _thread
+    import signal
+    import sys
+    import threading
+    import time
+
+    main = threading.main_thread()
+    if threading.current_thread() is not main:
+        return
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # ours already, or the program's own (or SIGINT ignored)
+    pending = threading.Event()
+
+    def importing(frame) -> bool:
+        while frame is not None:
+            if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
+                return True
+            frame = frame.f_back
+        return False
+
+    def handler(signum, frame):
+        if importing(frame):
+            pending.set()
+            return
+        pending.clear()
+        raise KeyboardInterrupt
+
+    def raise_after_import():
+        while True:
+            pending.wait()
+            time.sleep(0.02)
+            frame = getattr(sys, "_current_frames", dict)().get(main.ident)
+            if pending.is_set() and not importing(frame):
+                pending.clear()
+                _thread.interrupt_main()  # (calls `handler` in the main thread)
+
+    handler._lmpc_ctrl_c = True
+    threading.Thread(target=raise_after_import, name="lmpc-ctrl-c", daemon=True).start()
+    signal.signal(signal.SIGINT, handler)
+
+
+def is_ctrl_c_handler(handler) -> bool:
+    """Whether `handler` (a signal.getsignal result) raises KeyboardInterrupt for Ctrl-C:
+    Python's own, or `interrupts_after_imports`'."""
+    import signal
+
+    return handler is signal.default_int_handler or getattr(handler, "_lmpc_ctrl_c", False)
 
 
 def from_interrupt(e: BaseException) -> bool:

@@ -360,7 +360,7 @@ class Slow(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         if name == "lmpc_jax.commands":
             open(ready, "w").close()
-            time.sleep(60)
+            time.sleep(2)
         return None
 
 sys.meta_path.insert(0, Slow())
@@ -374,7 +374,8 @@ sys.exit(entry.main())
 )
 def test_a_ctrl_c_while_lmpc_starts_is_one_line_exit_130(tmp_path, argv, line):
     """A Ctrl-C while `lmpc` imports lmpc_jax.cli printed a KeyboardInterrupt traceback:
-    now one line naming the command (as a command's own interrupt does), exit 130."""
+    now one line naming the command (as a command's own interrupt does), exit 130, once
+    the import is done (`safeio.interrupts_after_imports`)."""
     import signal
     import time
 
@@ -451,3 +452,53 @@ def test_an_error_a_ctrl_c_caused_ends_as_interrupted(monkeypatch, capsys):
     monkeypatch.setitem(cli.COMMANDS, "plot", (Plot, broken))
     assert cli.main(["plot", "somewhere"]) == 1
     assert "internal error (ImportError: libGL" in capsys.readouterr().err
+
+
+# a module that imports an optional part under `except BaseException`, as trimesh (which
+# MuJoCo's MJX imports) does; the part's import is slow and touches argv[1]
+_SWALLOWING_IMPORT = r"""
+import sys, time
+sys.path.insert(0, sys.argv[2])
+from lmpc_jax import safeio
+
+safeio.interrupts_after_imports()
+try:
+    import swallows
+    print("imported", flush=True)
+    time.sleep(10)
+    print("the Ctrl-C was lost", file=sys.stderr)
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+"""
+
+
+def test_a_ctrl_c_in_an_import_that_swallows_it_is_raised_after_the_import(tmp_path):
+    """trimesh imports its optional dependencies under `except BaseException`: a Ctrl-C
+    landing there was swallowed and lmpc train went on (1 of 12 SIGINTs 1-9 s into
+    lmpc train --backend mjx). lmpc's SIGINT handler keeps it until the import is done."""
+    import signal
+    import time
+
+    swallows = "try:\n    import slow\nexcept BaseException:\n    pass\n"
+    (tmp_path / "swallows.py").write_text(swallows)
+    ready = tmp_path / "ready"
+    (tmp_path / "slow.py").write_text(
+        f"import time\nopen({str(ready)!r}, 'w').close()\ntime.sleep(2)\n"
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", _SWALLOWING_IMPORT, str(ready), str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not ready.exists():
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()[1][-3000:]
+            time.sleep(0.02)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert (p.returncode, err) == (130, "interrupted\n") and out in ("imported\n", "")
