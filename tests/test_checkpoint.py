@@ -386,5 +386,3 @@ def test_a_sigterm_of_terminate_as_interrupt_is_held_as_a_ctrl_c_is():
         assert signal.getsignal(signal.SIGTERM) is theirs
     finally:
         signal.signal(signal.SIGTERM, outer)
-
-
