@@ -376,14 +376,18 @@ def test_a_ctrl_c_while_lmpc_starts_is_one_line_exit_130(tmp_path, argv, line):
     """A Ctrl-C while `lmpc` imports lmpc_jax.cli printed a KeyboardInterrupt traceback:
     now one line naming the command (as a command's own interrupt does), exit 130, once
     the import is done (`safeio.interrupts_after_imports`)."""
+
+    ready = tmp_path / "ready"
+    rc, out, err = _ctrl_c_when_ready([sys.executable, "-c", _SLOW_START, str(ready), *argv], ready)
+    assert (rc, err, out) == (130, f"{line}: interrupted\n", "")
+
+
+def _ctrl_c_when_ready(cmd, ready):
+    """Run cmd, send it SIGINT once it has made the file `ready`: (exit code, out, err)."""
     import signal
     import time
 
-    ready = tmp_path / "ready"
-    p = subprocess.Popen(
-        [sys.executable, "-c", _SLOW_START, str(ready), *argv],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
         while not ready.exists():
@@ -395,7 +399,7 @@ def test_a_ctrl_c_while_lmpc_starts_is_one_line_exit_130(tmp_path, argv, line):
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert (p.returncode, err, out) == (130, f"{line}: interrupted\n", "")
+    return p.returncode, out, err
 
 
 def test_the_lmpc_program_is_the_light_entry_module():
@@ -477,8 +481,6 @@ def test_a_ctrl_c_in_an_import_that_swallows_it_is_raised_after_the_import(tmp_p
     """trimesh imports its optional dependencies under `except BaseException`: a Ctrl-C
     landing there was swallowed and lmpc train went on (1 of 12 SIGINTs 1-9 s into
     lmpc train --backend mjx). lmpc's SIGINT handler keeps it until the import is done."""
-    import signal
-    import time
 
     swallows = "try:\n    import slow\nexcept BaseException:\n    pass\n"
     (tmp_path / "swallows.py").write_text(swallows)
@@ -486,19 +488,6 @@ def test_a_ctrl_c_in_an_import_that_swallows_it_is_raised_after_the_import(tmp_p
     (tmp_path / "slow.py").write_text(
         f"import time\nopen({str(ready)!r}, 'w').close()\ntime.sleep(2)\n"
     )
-    p = subprocess.Popen(
-        [sys.executable, "-c", _SWALLOWING_IMPORT, str(ready), str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not ready.exists():
-            assert p.poll() is None and time.monotonic() < deadline, p.communicate()[1][-3000:]
-            time.sleep(0.02)
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert (p.returncode, err) == (130, "interrupted\n") and out in ("imported\n", "")
+    cmd = [sys.executable, "-c", _SWALLOWING_IMPORT, str(ready), str(tmp_path)]
+    rc, out, err = _ctrl_c_when_ready(cmd, ready)
+    assert (rc, err) == (130, "interrupted\n") and out in ("imported\n", "")
