@@ -74,6 +74,8 @@ def os_error_message(e: OSError, path: str | None = None, doing: str = "writing"
         return f"{path} already exists"
     if code == errno.ENOENT:
         return f"{path} does not exist"
+    if code == errno.EPIPE and path == "?":  # (the output a pipe's reader closed: `| head`)
+        return "the output was closed before it was all written (broken pipe)"
     reason = e.strerror or type(e).__name__
     return f"{doing} {path} failed: {reason}"
 

@@ -576,3 +576,16 @@ def test_an_interrupt_while_mjx_compiles_is_exit_130(tmp_path, sig):
                 p.kill()
     assert (rc, err.read_text()) == (130, "lmpc train: interrupted\n"), err.read_text()[-3000:]
     assert not (run / ".lock").exists()
+
+
+def test_output_cut_by_a_closed_pipe_is_one_line_saying_so():
+    """`lmpc evaluate ... --json | head -c 10`: the reader closes the pipe; the line said
+    'writing ? failed: Broken pipe' (no path: it is the standard output)."""
+    import errno
+
+    from lmpc_jax import safeio
+
+    e = BrokenPipeError(errno.EPIPE, "Broken pipe")
+    assert safeio.one_line(e) == "the output was closed before it was all written (broken pipe)"
+    named = BrokenPipeError(errno.EPIPE, "Broken pipe", "out.fifo")
+    assert safeio.one_line(named) == "writing out.fifo failed: Broken pipe"
