@@ -148,11 +148,11 @@ class RabbitController(Controller):
     #: foot's remembered foothold (`foothold_update`): where that foot stood when it was
     #: last planted, carried along by leg odometry since. A landing then updates the
     #: estimate whether or not the other foot still reads down (a flight phase down a
-    #: steep decline, late or wrong contact readings), and a foot counts as planted only
-    #: while the gait schedules its stance (or the last landing_window of its swing), so
-    #: a spurious contact in mid-swing is no landing and a foot that the switch reports
-    #: down after its scheduled lift is no longer read. 0 = the chord through both feet
-    #: now, at double support (the paper's estimate; handover_update, landing_check)
+    #: steep decline), and a foot becomes planted only when its switch reads down while
+    #: the gait schedules its stance (or the last landing_window of its swing), so a
+    #: spurious contact in mid-swing is no landing; it stays planted while the switch
+    #: reads down. 0 = the chord through both feet now, at double support (the paper's
+    #: estimate; handover_update, landing_check)
     foothold_memory: float = 0.0
     #: with foothold_memory = 1: the end share of a leg's swing (leg phase) in which a
     #: contact counts as a landing (an early landing on an incline); after it the foot
@@ -407,9 +407,9 @@ class RabbitController(Controller):
         (planted now, not at the last step: state planted) and the other was planted at
         most foothold_steps control steps ago (state foothold_age; odometry drifts, and
         a foot that reads open for long has not simply flown), the chord from the
-        other's foothold to it gives the reading, which moves the estimate support_filter of the
-        way, as at double support; kept when the feet are closer than
-        min_contact_spacing along x.
+        other's foothold to it gives the reading, which moves the estimate support_filter
+        of the way, as at double support; kept when the feet are closer than
+        min_contact_spacing along x. Shapes: feet and footholds (..., 2 legs, 2 (x, z)).
         """
         xp = namespace(s["q"], ctrl_state["support_pitch"])
         ph = gait.leg_phases(ctrl_state["phase"], 2)
