@@ -75,16 +75,23 @@ def gain_scale(robot, ctrl_state, s, dt: float | None = None):
     """Factor (nu,) on the actuators' kp and kd for the coming control step, or None.
 
     It is taken at the phase the step actuates: after the controller's calibration
-    (`Controller.calibrate`, which holds the phase while the robot stands), as in
+    (`corrected`: `Controller.calibrate` holds the phase while the robot stands), as in
     `control_step`. dt: the control period (s): ctrl_state is the state before the step
     (the MuJoCo C episode, the C controller) and the calibration is run on it first;
     None: ctrl_state is already calibrated (the MJX environment keeps it so)."""
     if robot.actuator_gain_scale is None:
         return None
     if dt is not None and robot.controller.calibrates:
-        ctrl_state, s = robot.controller.debounce_contacts(ctrl_state, s)
-        ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
+        ctrl_state, s = corrected(robot, ctrl_state, s, dt)
     return robot.actuator_gain_scale(ctrl_state["phase"], s)
+
+
+def corrected(robot, ctrl_state, s, dt: float):
+    """(ctrl_state, s) with the sensors as the rest of the step reads them: the contact
+    switches debounced (`Controller.debounce_contacts`), then the controller's online
+    calibration (`Controller.calibrate`). dt: control period (s)."""
+    ctrl_state, s = robot.controller.debounce_contacts(ctrl_state, s)
+    return robot.controller.calibrate(ctrl_state, s, dt)
 
 
 def perceive(robot, ctrl_state, s, dt: float):
@@ -120,8 +127,7 @@ def control_step(robot, params, ctrl_state, s, dt: float):
 
 def _step(robot, params, ctrl_state, s, dt: float):
     """The control step on good sensor readings (see `control_step`)."""
-    ctrl_state, s = robot.controller.debounce_contacts(ctrl_state, s)
-    ctrl_state, s = robot.controller.calibrate(ctrl_state, s, dt)
+    ctrl_state, s = corrected(robot, ctrl_state, s, dt)
     ctrl_state, obs = perceive(robot, ctrl_state, s, dt)
     action = policy.act(params, obs)
     targets, ctrl_state = actuate(robot, action, ctrl_state, s, dt)

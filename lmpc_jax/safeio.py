@@ -324,15 +324,9 @@ def keep_interrupts() -> None:
     if getattr(previous, "_lmpc_keeps_interrupts", False):
         return
     wanted = threading.Event()
-    main = threading.main_thread()
 
     def in_hook() -> bool:
-        frame = getattr(sys, "_current_frames", dict)().get(main.ident)
-        while frame is not None:
-            if frame.f_code is hook.__code__:
-                return True
-            frame = frame.f_back
-        return False
+        return _in_stack(_main_frame(), lambda code: code is hook.__code__)
 
     def raise_again():
         while True:
@@ -366,7 +360,6 @@ def interrupts_after_imports() -> None:
     while a step is written takes this handler as Python's (`is_ctrl_c_handler`)."""
     import _thread
     import signal
-    import sys
     import threading
     import time
 
@@ -378,11 +371,7 @@ def interrupts_after_imports() -> None:
     pending = threading.Event()
 
     def importing(frame) -> bool:
-        while frame is not None:
-            if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
-                return True
-            frame = frame.f_back
-        return False
+        return _in_stack(frame, lambda code: code.co_filename.startswith(_IMPORTLIB))
 
     def handler(signum, frame):
         if importing(frame):
@@ -395,14 +384,34 @@ def interrupts_after_imports() -> None:
         while True:
             pending.wait()
             time.sleep(0.02)
-            frame = getattr(sys, "_current_frames", dict)().get(main.ident)
-            if pending.is_set() and not importing(frame):
+            if pending.is_set() and not importing(_main_frame()):
                 pending.clear()
                 _thread.interrupt_main()  # (calls `handler` in the main thread)
 
     handler._lmpc_ctrl_c = True
     threading.Thread(target=raise_after_import, name="lmpc-ctrl-c", daemon=True).start()
     signal.signal(signal.SIGINT, handler)
+
+
+#: the file name of the import machinery's frames (`interrupts_after_imports`)
+_IMPORTLIB = "<frozen importlib._bootstrap"
+
+
+def _main_frame():
+    """The main thread's current frame (None where the interpreter cannot tell)."""
+    import sys
+    import threading
+
+    return getattr(sys, "_current_frames", dict)().get(threading.main_thread().ident)
+
+
+def _in_stack(frame, test) -> bool:
+    """Whether `test(code)` holds for the code of `frame` or of a frame that called it."""
+    while frame is not None:
+        if test(frame.f_code):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def is_ctrl_c_handler(handler) -> bool:
